@@ -1,0 +1,1 @@
+//! ATPPNet inference on wgpu.
