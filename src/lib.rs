@@ -1,1 +1,9 @@
 //! ATPPNet inference on wgpu.
+
+pub mod config;
+pub mod error;
+pub mod gpu;
+
+pub use config::SensorConfig;
+pub use error::{Error, Result};
+pub use gpu::Context;

@@ -1,0 +1,309 @@
+//! [`Context`]: one wgpu device and queue plus the engine's shader and pipeline caches.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use super::shaders;
+use crate::error::{Error, Result};
+
+/// How [`Context::with_options`] picks an adapter.
+#[derive(Clone, Debug, Default)]
+pub struct ContextOptions {
+    /// Case-insensitive substring the adapter name must contain. `None` reads
+    /// `WGPU_ADAPTER_NAME` from the environment.
+    pub adapter_name: Option<String>,
+    /// Backends to consider. `None` reads `WGPU_BACKEND` (e.g. `vulkan`, `gl`), else all.
+    pub backends: Option<wgpu::Backends>,
+}
+
+struct Inner {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    info: wgpu::AdapterInfo,
+    modules: Mutex<HashMap<&'static str, Arc<wgpu::ShaderModule>>>,
+    pipelines: Mutex<HashMap<PipelineKey, Arc<wgpu::ComputePipeline>>>,
+    /// First uncaptured wgpu error on a device this context created (see `take_error`).
+    uncaptured: Arc<Mutex<Option<String>>>,
+}
+
+/// Identifies a compiled pipeline: shader file, entry point, override constants.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+struct PipelineKey {
+    file: &'static str,
+    entry: &'static str,
+    constants: Vec<(&'static str, u64)>,
+}
+
+/// A GPU device and queue with the engine's caches. Cheap to clone (an `Arc`); share
+/// one per process: building a pipeline is expensive on software adapters (lavapipe
+/// JIT-compiles each one), and the cache makes every later use free.
+#[derive(Clone)]
+pub struct Context {
+    inner: Arc<Inner>,
+}
+
+impl std::fmt::Debug for Context {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Context")
+            .field("adapter", &self.inner.info.name)
+            .field("backend", &self.inner.info.backend)
+            .finish()
+    }
+}
+
+fn device_type_rank(t: wgpu::DeviceType) -> u8 {
+    // Prefer real hardware; a software adapter is the fallback that always exists in CI.
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    }
+}
+
+impl Context {
+    /// A headless context on the best adapter, honouring `WGPU_BACKEND` and
+    /// `WGPU_ADAPTER_NAME`. Prefers discrete, then integrated GPUs, then software.
+    pub fn new() -> Result<Self> {
+        Self::with_options(&ContextOptions::default())
+    }
+
+    /// A headless context chosen by `opts` (unset fields fall back to the environment).
+    pub fn with_options(opts: &ContextOptions) -> Result<Self> {
+        pollster::block_on(Self::with_options_async(opts))
+    }
+
+    /// Async form of [`Context::with_options`].
+    pub async fn with_options_async(opts: &ContextOptions) -> Result<Self> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        if let Some(b) = opts.backends {
+            desc.backends = b;
+        }
+        let instance = wgpu::Instance::new(desc);
+        let name_filter = opts
+            .adapter_name
+            .clone()
+            .or_else(|| std::env::var("WGPU_ADAPTER_NAME").ok())
+            .filter(|s| !s.trim().is_empty());
+        let mut adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
+        let seen: Vec<String> = adapters
+            .iter()
+            .map(|a| {
+                let i = a.get_info();
+                format!("{} ({:?}, {:?})", i.name, i.backend, i.device_type)
+            })
+            .collect();
+        if let Some(filter) = &name_filter {
+            let f = filter.to_lowercase();
+            adapters.retain(|a| a.get_info().name.to_lowercase().contains(&f));
+        }
+        // Adapters that cannot run compute shaders (e.g. GL ES 2 contexts) are useless here.
+        adapters.retain(|a| {
+            a.get_downlevel_capabilities()
+                .flags
+                .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
+        });
+        adapters.sort_by_key(|a| {
+            let i = a.get_info();
+            // Vulkan/Metal/DX12 before GL on the same device: GL compute is slower.
+            let backend = u8::from(i.backend == wgpu::Backend::Gl);
+            (device_type_rank(i.device_type), backend)
+        });
+        let Some(adapter) = adapters.into_iter().next() else {
+            let what = match &name_filter {
+                Some(f) => format!("none matches WGPU_ADAPTER_NAME / name filter `{f}`"),
+                None => "none with compute shaders found".to_string(),
+            };
+            let list = if seen.is_empty() {
+                "no adapters at all (install mesa-vulkan-drivers for lavapipe)".to_string()
+            } else {
+                format!("available: {}", seen.join("; "))
+            };
+            return Err(Error::NoAdapter(format!("{what}; {list}")));
+        };
+        let info = adapter.get_info();
+        let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("atppnet"),
+                required_features: features,
+                // Ask for everything the adapter offers: big storage bindings and
+                // workgroup memory decide which tilings fit.
+                required_limits: adapter.limits(),
+                experimental_features: wgpu::ExperimentalFeatures::disabled(),
+                memory_hints: wgpu::MemoryHints::Performance,
+                trace: wgpu::Trace::Off,
+            })
+            .await
+            .map_err(|e| Error::RequestDevice {
+                adapter: info.name.clone(),
+                message: e.to_string(),
+            })?;
+        let ctx = Self::from_device(device, queue, info);
+        // On a device we own, route uncaptured errors into the context instead of
+        // wgpu's default handler, which panics.
+        let slot = ctx.inner.uncaptured.clone();
+        ctx.inner
+            .device
+            .on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+                let mut s = slot.lock().unwrap_or_else(|p| p.into_inner());
+                if s.is_none() {
+                    *s = Some(e.to_string());
+                }
+            }));
+        Ok(ctx)
+    }
+
+    /// Wraps a device the caller created (e.g. the one their renderer uses). The engine
+    /// only creates buffers, pipelines and command buffers on it; it does not install an
+    /// error handler (the caller's stays in force).
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo) -> Self {
+        Self {
+            inner: Arc::new(Inner {
+                device,
+                queue,
+                info,
+                modules: Mutex::new(HashMap::new()),
+                pipelines: Mutex::new(HashMap::new()),
+                uncaptured: Arc::new(Mutex::new(None)),
+            }),
+        }
+    }
+
+    /// The wgpu device.
+    pub fn device(&self) -> &wgpu::Device {
+        &self.inner.device
+    }
+
+    /// The wgpu queue.
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.inner.queue
+    }
+
+    /// Adapter name, backend, device type, driver.
+    pub fn info(&self) -> &wgpu::AdapterInfo {
+        &self.inner.info
+    }
+
+    /// The device's limits.
+    pub fn limits(&self) -> wgpu::Limits {
+        self.inner.device.limits()
+    }
+
+    /// Whether the device can write GPU timestamps (for per-stage timing).
+    pub fn has_timestamps(&self) -> bool {
+        self.inner
+            .device
+            .features()
+            .contains(wgpu::Features::TIMESTAMP_QUERY)
+    }
+
+    /// Blocks until all submitted work is done.
+    pub fn wait(&self) -> Result<()> {
+        self.inner
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Gpu(format!("poll: {e}")))?;
+        self.take_error()
+    }
+
+    /// Returns (and clears) the first uncaptured wgpu error seen on this context's own device.
+    pub fn take_error(&self) -> Result<()> {
+        let mut s = self
+            .inner
+            .uncaptured
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        match s.take() {
+            Some(msg) => Err(Error::Gpu(msg)),
+            None => Ok(()),
+        }
+    }
+
+    /// The shader module for `shaders/<file>`, validated with naga and cached.
+    pub fn module(&self, file: &'static str) -> Result<Arc<wgpu::ShaderModule>> {
+        let mut modules = self.inner.modules.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(m) = modules.get(file) {
+            return Ok(m.clone());
+        }
+        let src = shaders::source(file)?;
+        shaders::validate(file, src)?;
+        let module = self
+            .inner
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(file),
+                source: wgpu::ShaderSource::Wgsl(src.into()),
+            });
+        let m = Arc::new(module);
+        modules.insert(file, m.clone());
+        Ok(m)
+    }
+
+    /// The compute pipeline for `entry` in `shaders/<file>` with WGSL `override`
+    /// constants set, compiled once and cached (layout derived from the shader).
+    pub fn pipeline(
+        &self,
+        file: &'static str,
+        entry: &'static str,
+        constants: &[(&'static str, u64)],
+    ) -> Result<Arc<wgpu::ComputePipeline>> {
+        let key = PipelineKey {
+            file,
+            entry,
+            constants: constants.to_vec(),
+        };
+        if let Some(p) = self
+            .inner
+            .pipelines
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(&key)
+        {
+            return Ok(p.clone());
+        }
+        let module = self.module(file)?;
+        let consts: Vec<(&str, f64)> = constants.iter().map(|(k, v)| (*k, *v as f64)).collect();
+        let scope = self.inner.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let pipeline = self
+            .inner
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: None,
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &consts,
+                    // Kernels initialise the workgroup memory they read.
+                    zero_initialize_workgroup_memory: false,
+                },
+                cache: None,
+            });
+        if let Some(err) = pollster::block_on(scope.pop()) {
+            return Err(Error::Shader {
+                file: format!("shaders/{file}"),
+                line: 0,
+                column: 0,
+                message: format!("pipeline `{entry}`: {err}"),
+            });
+        }
+        let p = Arc::new(pipeline);
+        self.inner
+            .pipelines
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert(key, p.clone());
+        Ok(p)
+    }
+
+    /// Number of pipelines compiled so far (for tests and diagnostics).
+    pub fn pipeline_count(&self) -> usize {
+        self.inner
+            .pipelines
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .len()
+    }
+}

@@ -1,0 +1,12 @@
+//! The GPU runtime: device context, shader registry and pipeline cache, buffer helpers.
+//!
+//! Everything above this module (the network plan, the Chamfer kernels) talks to wgpu
+//! through [`Context`], so a caller can hand in their own `wgpu::Device` and the engine
+//! shares it.
+
+mod context;
+mod readback;
+pub mod shaders;
+
+pub use context::{Context, ContextOptions};
+pub use readback::{read_f32, read_u32};

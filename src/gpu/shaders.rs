@@ -1,0 +1,54 @@
+//! The WGSL sources, embedded at compile time, one file per kernel family.
+//!
+//! Each source is validated with naga before wgpu sees it (see [`validate`]), so a
+//! shader error comes back as [`Error::Shader`] naming `shaders/<file>` and the line,
+//! instead of a wgpu panic deep inside pipeline creation.
+
+use crate::error::{Error, Result};
+
+/// `(file name under shaders/, WGSL source)` for every kernel family.
+pub const ALL: &[(&str, &str)] = &[
+    ("util.wgsl", include_str!("../../shaders/util.wgsl")),
+];
+
+/// The source of `shaders/<file>`.
+pub fn source(file: &str) -> Result<&'static str> {
+    ALL.iter()
+        .find(|(name, _)| *name == file)
+        .map(|(_, src)| *src)
+        .ok_or_else(|| Error::Shader {
+            file: file.to_string(),
+            line: 0,
+            column: 0,
+            message: "no such shader in the registry".into(),
+        })
+}
+
+/// Parses and validates one WGSL source with naga, mapping errors to file:line:column.
+pub fn validate(file: &str, src: &str) -> Result<naga::Module> {
+    let path = format!("shaders/{file}");
+    let module = naga::front::wgsl::parse_str(src).map_err(|e| {
+        let loc = e.location(src);
+        Error::Shader {
+            file: path.clone(),
+            line: loc.map_or(0, |l| l.line_number as usize),
+            column: loc.map_or(0, |l| l.line_position as usize),
+            message: e.emit_to_string_with_path(src, &path),
+        }
+    })?;
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    )
+    .validate(&module)
+    .map_err(|e| {
+        let loc = e.location(src);
+        Error::Shader {
+            file: path.clone(),
+            line: loc.map_or(0, |l| l.line_number as usize),
+            column: loc.map_or(0, |l| l.line_position as usize),
+            message: e.emit_to_string_with_path(src, &path),
+        }
+    })?;
+    Ok(module)
+}
