@@ -3,7 +3,13 @@
 pub mod config;
 pub mod error;
 pub mod gpu;
+pub mod model;
+pub mod plan;
+pub mod session;
+pub mod tensors;
 
 pub use config::SensorConfig;
 pub use error::{Error, Result};
 pub use gpu::Context;
+pub use model::{Model, ModelOptions};
+pub use session::{Prediction, Session};

@@ -9,4 +9,5 @@ mod readback;
 pub mod shaders;
 
 pub use context::{Context, ContextOptions};
+pub(crate) use readback::map_and_copy_async;
 pub use readback::{read_f32, read_u32};

@@ -9,6 +9,16 @@ use crate::error::{Error, Result};
 /// `(file name under shaders/, WGSL source)` for every kernel family.
 pub const ALL: &[(&str, &str)] = &[
     ("util.wgsl", include_str!("../../shaders/util.wgsl")),
+    ("conv.wgsl", include_str!("../../shaders/conv.wgsl")),
+    ("convt.wgsl", include_str!("../../shaders/convt.wgsl")),
+    ("lstm.wgsl", include_str!("../../shaders/lstm.wgsl")),
+    (
+        "attention.wgsl",
+        include_str!("../../shaders/attention.wgsl"),
+    ),
+    ("norm.wgsl", include_str!("../../shaders/norm.wgsl")),
+    ("window.wgsl", include_str!("../../shaders/window.wgsl")),
+    ("heads.wgsl", include_str!("../../shaders/heads.wgsl")),
 ];
 
 /// The source of `shaders/<file>`.
@@ -51,4 +61,30 @@ pub fn validate(file: &str, src: &str) -> Result<naga::Module> {
         }
     })?;
     Ok(module)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_shader_validates() {
+        for (file, src) in ALL {
+            if let Err(e) = validate(file, src) {
+                panic!("{e}");
+            }
+        }
+    }
+
+    #[test]
+    fn errors_name_file_and_line() {
+        let err = validate("broken.wgsl", "fn f() {\n  let x = ;\n}\n").unwrap_err();
+        match err {
+            Error::Shader { file, line, .. } => {
+                assert_eq!(file, "shaders/broken.wgsl");
+                assert_eq!(line, 2);
+            }
+            other => panic!("unexpected {other}"),
+        }
+    }
 }

@@ -1,0 +1,139 @@
+// The attention block's own kernels (its 1x1 / dilated convs run through conv.wgsl and
+// its instance norms through norm.wgsl).
+//
+// Frames are window slots x batch: frame f = slot * B + b, slot-major, so the window
+// [M * B, C, h, w] is one contiguous tensor and the context sum is order-free over
+// slots (the window is a ring; which slot is oldest does not matter for a sum).
+
+struct Att {
+    frames: u32, batch: u32, c: u32, hw: u32,
+    l_off: u32, g_off: u32, o_off: u32, wl_off: u32,
+    bl_off: u32, wg_off: u32, bg_off: u32, wc_off: u32,
+    bc_off: u32, s_off: u32, mc_off: u32, _pad: u32,
+}
+
+@group(0) @binding(0) var<storage, read_write> win: array<f32>;
+@group(0) @binding(1) var<storage, read_write> dst: array<f32>;
+@group(0) @binding(2) var<storage, read> wts: array<f32>;
+@group(0) @binding(3) var<uniform> p: Att;
+
+// j = relu(concat(W_l l, W_g g)) for every window frame: [frames, 2C, hw].
+// 4 output channels per invocation; dispatch (hw/64, 2C/4, frames).
+@compute @workgroup_size(64)
+fn att_proj(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let pix = wid.x * 64u + lid;
+    if (pix >= p.hw) {
+        return;
+    }
+    let f = wid.z;
+    let oc0 = wid.y * 4u;
+    let c = p.c;
+    var base: u32;
+    var w_off: u32;
+    var b_off: u32;
+    var o0: u32;
+    if (oc0 < c) {
+        base = p.l_off + f * c * p.hw;
+        w_off = p.wl_off;
+        b_off = p.bl_off;
+        o0 = oc0;
+    } else {
+        base = p.g_off + (f % p.batch) * c * p.hw;
+        w_off = p.wg_off;
+        b_off = p.bg_off;
+        o0 = oc0 - c;
+    }
+    var acc = vec4<f32>(0.0);
+    for (var ci = 0u; ci < c; ci++) {
+        let v = win[base + ci * p.hw + pix];
+        let wi = w_off + o0 * c + ci;
+        acc += v * vec4<f32>(wts[wi], wts[wi + c], wts[wi + 2u * c], wts[wi + 3u * c]);
+    }
+    let ob = p.o_off + f * 2u * c * p.hw + pix;
+    for (var j = 0u; j < 4u; j++) {
+        let o = o0 + j;
+        if (o < c) {
+            dst[ob + (oc0 + j) * p.hw] = max(acc[j] + wts[b_off + o], 0.0);
+        }
+    }
+}
+
+var<workgroup> red: array<f32, 256>;
+var<workgroup> gate: array<f32, 1024>;
+
+// Channel gate Mc for one frame per workgroup: mean of j over hw (the 2C averages are
+// read from `dst` at s_off, produced by norm.wgsl's channel_mean), Conv1d 2C -> C,
+// then normalisation across the C channels (InstanceNorm2d applied to a [B, C, 1]
+// tensor, i.e. one unbatched image), then ReLU. C <= 1024.
+@compute @workgroup_size(256)
+fn att_chan_gate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let f = wid.x;
+    let c = p.c;
+    let mean_base = p.s_off + f * 2u * c;
+    for (var o = lid; o < c; o += 256u) {
+        var acc = wts[p.bc_off + o];
+        for (var i = 0u; i < 2u * c; i++) {
+            acc += wts[p.wc_off + o * 2u * c + i] * dst[mean_base + i];
+        }
+        gate[o] = acc;
+    }
+    workgroupBarrier();
+    var s = 0.0;
+    for (var o = lid; o < c; o += 256u) {
+        s += gate[o];
+    }
+    red[lid] = s;
+    workgroupBarrier();
+    for (var k = 128u; k > 0u; k >>= 1u) {
+        if (lid < k) {
+            red[lid] += red[lid + k];
+        }
+        workgroupBarrier();
+    }
+    let mu = red[0] / f32(c);
+    workgroupBarrier();
+    var q = 0.0;
+    for (var o = lid; o < c; o += 256u) {
+        let d = gate[o] - mu;
+        q += d * d;
+    }
+    red[lid] = q;
+    workgroupBarrier();
+    for (var k = 128u; k > 0u; k >>= 1u) {
+        if (lid < k) {
+            red[lid] += red[lid + k];
+        }
+        workgroupBarrier();
+    }
+    let inv = inverseSqrt(red[0] / f32(c) + 1e-5);
+    for (var o = lid; o < c; o += 256u) {
+        dst[p.mc_off + f * c + o] = max((gate[o] - mu) * inv, 0.0);
+    }
+}
+
+fn sigmoid(x: f32) -> f32 {
+    return 1.0 / (1.0 + exp(-x));
+}
+
+// context[b, c, p] = sum over slots of l * sigmoid(Mc[c] * Ms[p]); dispatch (hw/64, C, B).
+// Ms (one channel per frame) is read from `dst` at s_off, Mc at mc_off; the context is
+// written at o_off.
+@compute @workgroup_size(64)
+fn att_combine(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let pix = wid.x * 64u + lid;
+    if (pix >= p.hw) {
+        return;
+    }
+    let ch = wid.y;
+    let b = wid.z;
+    let slots = p.frames / p.batch;
+    var acc = 0.0;
+    for (var s = 0u; s < slots; s++) {
+        let f = s * p.batch + b;
+        let l = win[p.l_off + (f * p.c + ch) * p.hw + pix];
+        let mc = dst[p.mc_off + f * p.c + ch];
+        let ms = dst[p.s_off + f * p.hw + pix];
+        acc += l * sigmoid(mc * ms);
+    }
+    dst[p.o_off + (b * p.c + ch) * p.hw + pix] = acc;
+}

@@ -1,0 +1,186 @@
+//! The network's architecture, read off the checkpoint's tensor shapes.
+
+use crate::error::{Error, Result};
+use crate::tensors::TensorFile;
+
+/// One 3D down block of the 3D branch (`CNN3D_block.DownLayers.k`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Block3d {
+    /// Channels in.
+    pub cin: usize,
+    /// Channels out.
+    pub cout: usize,
+    /// Temporal kernel size `t` (T shrinks by `t - 1`).
+    pub t: usize,
+}
+
+/// Everything architectural, inferred from shapes (never from the YAML, which can lie).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Architecture {
+    /// Input channels of `input_layer` (1 for the shipped models: range only).
+    pub in_channels: usize,
+    /// `MODEL.CHANNELS`: `channels[0]` after the input layer, then one per down block.
+    pub channels: Vec<usize>,
+    /// Indices `i` of down blocks whose output is a level (skip levels, then the last).
+    pub levels: Vec<usize>,
+    /// Past frames `M` (from `norm.weight`).
+    pub n_past: usize,
+    /// Future frames `N` (equal to `M`: the 3D branch joins M frames with N decoder frames).
+    pub n_future: usize,
+    /// Width of the 3D branch's 1x1x1 input conv (`3D_CHANNELS[0]`).
+    pub d3_first: usize,
+    /// Optional 3D down blocks (more `3D_CHANNELS` entries).
+    pub blocks3d: Vec<Block3d>,
+}
+
+impl Architecture {
+    /// Number of 2D down blocks.
+    pub fn n_down(&self) -> usize {
+        self.channels.len() - 1
+    }
+
+    /// Channel count of level `s`.
+    pub fn level_channels(&self, s: usize) -> usize {
+        self.channels[self.levels[s] + 1]
+    }
+
+    /// Whether down block `i`'s output channel count is a skip level (and so up block
+    /// `i` has a `conv_skip`).
+    pub fn is_skip(&self, i: usize) -> bool {
+        i + 1 < self.channels.len() - 1 && self.levels.contains(&i)
+    }
+
+    /// `(H, W)` divisors a range image must satisfy.
+    pub fn size_divisors(&self) -> (usize, usize) {
+        let k = self.n_down() + self.blocks3d.len();
+        (1 << k, 1 << (2 * k))
+    }
+
+    /// Reads the architecture from the tensor shapes of a checkpoint.
+    pub fn infer(f: &TensorFile) -> Result<Self> {
+        let shape = |name: &str| -> Result<Vec<usize>> {
+            f.shape(name)
+                .map(<[usize]>::to_vec)
+                .ok_or_else(|| Error::tensor(name, format!("missing from {}", f.path().display())))
+        };
+        let expect = |name: &str, got: &[usize], want: &[usize]| -> Result<()> {
+            if got == want {
+                Ok(())
+            } else {
+                Err(Error::tensor(
+                    name,
+                    format!("has shape {got:?}, expected {want:?} for this architecture"),
+                ))
+            }
+        };
+        let inp = shape("input_layer.conv.weight")?;
+        if inp.len() != 4 || inp[2] != 1 || inp[3] != 1 || inp[0] == 0 || inp[1] == 0 {
+            return Err(Error::tensor(
+                "input_layer.conv.weight",
+                format!("has shape {inp:?}, expected [C0, C_in, 1, 1]"),
+            ));
+        }
+        let mut channels = vec![inp[0]];
+        let mut i = 0;
+        while f.contains(&format!("DownLayers.{i}.conv1.conv.weight")) {
+            let name = format!("DownLayers.{i}.conv1.conv.weight");
+            let s = shape(&name)?;
+            let c = *channels.last().unwrap_or(&0);
+            if s.len() != 4 || s[1] != c || s[2] != 2 || s[3] != 4 {
+                return Err(Error::tensor(
+                    &name,
+                    format!("has shape {s:?}, expected [C_out, {c}, 2, 4]"),
+                ));
+            }
+            channels.push(s[0]);
+            i += 1;
+        }
+        if channels.len() < 2 {
+            return Err(Error::tensor(
+                "DownLayers.0.conv1.conv.weight",
+                format!("missing from {}: no down blocks", f.path().display()),
+            ));
+        }
+        let n_down = channels.len() - 1;
+        // Up block j = n_down-1-i mirrors down block i; a conv_skip marks a skip level.
+        let mut levels = Vec::new();
+        for i in 0..n_down - 1 {
+            let j = n_down - 1 - i;
+            if f.contains(&format!("UpLayers.{j}.conv_skip.conv.weight")) {
+                levels.push(i);
+            }
+        }
+        levels.push(n_down - 1);
+        let norm = shape("norm.weight")?;
+        if norm.len() != 1 || norm[0] == 0 {
+            return Err(Error::tensor(
+                "norm.weight",
+                format!("has shape {norm:?}, expected [M]"),
+            ));
+        }
+        let n_past = norm[0];
+        let c_last = channels[n_down];
+        let d3 = shape("CNN3D_block.input_layer.conv.weight")?;
+        if d3.len() != 5 || d3[1] != c_last || d3[2..] != [1, 1, 1] {
+            return Err(Error::tensor(
+                "CNN3D_block.input_layer.conv.weight",
+                format!("has shape {d3:?}, expected [D, {c_last}, 1, 1, 1]"),
+            ));
+        }
+        let mut blocks3d = Vec::new();
+        let mut d = d3[0];
+        let mut k = 0;
+        while f.contains(&format!("CNN3D_block.DownLayers.{k}.conv1.conv.weight")) {
+            let name = format!("CNN3D_block.DownLayers.{k}.conv1.conv.weight");
+            let s = shape(&name)?;
+            if s.len() != 5 || s[1] != d || s[3] != 2 || s[4] != 4 || s[2] == 0 {
+                return Err(Error::tensor(
+                    &name,
+                    format!("has shape {s:?}, expected [D_out, {d}, t, 2, 4]"),
+                ));
+            }
+            blocks3d.push(Block3d {
+                cin: d,
+                cout: s[0],
+                t: s[2],
+            });
+            d = s[0];
+            k += 1;
+        }
+        let arch = Self {
+            in_channels: inp[1],
+            channels,
+            levels,
+            n_past,
+            n_future: n_past,
+            d3_first: d3[0],
+            blocks3d,
+        };
+        // Cross-check a few dependent shapes so a mixed-up file fails here, by name.
+        let out = shape("output_layer.conv.weight")?;
+        expect(
+            "output_layer.conv.weight",
+            &out,
+            &[2, arch.channels[0], 1, 1],
+        )?;
+        let cs = shape("conv_skip.conv.weight")?;
+        expect("conv_skip.conv.weight", &cs, &[c_last, 2 * c_last, 3, 3])?;
+        for s in 0..arch.levels.len() {
+            let c = arch.level_channels(s);
+            if c % 8 != 0 && (2 * c) % 8 != 0 {
+                return Err(Error::tensor(
+                    format!("attention.{s}.gate_s.gate_s_conv_reduce0.weight"),
+                    format!("level {s} has {c} channels; 2C/8 must be an integer"),
+                ));
+            }
+        }
+        let t_total: usize = arch.blocks3d.iter().map(|b| b.t - 1).sum();
+        if t_total >= arch.n_past {
+            return Err(Error::Shape(format!(
+                "3D branch temporal kernels shrink {} frames to nothing",
+                arch.n_past
+            )));
+        }
+        Ok(arch)
+    }
+}

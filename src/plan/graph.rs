@@ -1,0 +1,165 @@
+//! A GPU-free description of one forward pass: symbolic tensors and the dispatches that
+//! read and write them. The network builder produces it; [`super::Plan`] turns it into
+//! buffers and bind groups. Being GPU-free, it also answers FLOP and memory questions
+//! (`atppnet info`) without a device.
+
+/// A symbolic tensor (f32 elements).
+pub type TensorId = usize;
+
+/// What a binding of a dispatch refers to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Res {
+    /// An intermediate or pinned tensor.
+    T(TensorId),
+    /// The model's packed parameter buffer.
+    Weights,
+}
+
+/// A tensor's size and the span of dispatches that use it.
+#[derive(Clone, Debug)]
+pub struct TensorInfo {
+    /// Number of f32 elements.
+    pub len: usize,
+    /// Index of the first dispatch using it.
+    pub first: usize,
+    /// Index of the last dispatch using it.
+    pub last: usize,
+    /// Pinned tensors (input and outputs) get their own buffer, never shared.
+    pub pinned: bool,
+    /// For diagnostics.
+    pub name: String,
+}
+
+/// One compute dispatch.
+#[derive(Clone, Debug)]
+pub struct OpDesc {
+    /// Shader file under `shaders/`.
+    pub file: &'static str,
+    /// Entry point.
+    pub entry: &'static str,
+    /// `(binding index, resource)` pairs; the uniform parameter block is added at
+    /// binding `uniform_binding`.
+    pub bindings: Vec<(u32, Res)>,
+    /// Binding index of the uniform parameters.
+    pub uniform_binding: u32,
+    /// Uniform parameter bytes (a multiple of 16).
+    pub params: Vec<u8>,
+    /// Workgroup counts.
+    pub groups: [u32; 3],
+    /// Stage name (for per-stage timing).
+    pub stage: String,
+    /// Floating-point operations (2 per multiply-add).
+    pub flops: u64,
+}
+
+/// The whole forward pass.
+#[derive(Clone, Debug, Default)]
+pub struct Graph {
+    /// All tensors.
+    pub tensors: Vec<TensorInfo>,
+    /// All dispatches in execution order.
+    pub ops: Vec<OpDesc>,
+    /// The stage new ops are tagged with.
+    pub stage: String,
+}
+
+/// A strided window into a tensor: frame `f` starts at `off + f * fs` (elements).
+#[derive(Clone, Copy, Debug)]
+pub struct Slice {
+    /// The tensor.
+    pub t: TensorId,
+    /// Element offset of frame 0.
+    pub off: u32,
+    /// Element stride between frames.
+    pub fs: u32,
+}
+
+impl Graph {
+    /// Adds a tensor of `len` f32 values.
+    pub fn tensor(&mut self, len: usize, name: impl Into<String>) -> TensorId {
+        self.tensors.push(TensorInfo {
+            len: len.max(1),
+            first: usize::MAX,
+            last: 0,
+            pinned: false,
+            name: name.into(),
+        });
+        self.tensors.len() - 1
+    }
+
+    /// Adds a pinned tensor (an input or output of the pass).
+    pub fn pinned(&mut self, len: usize, name: impl Into<String>) -> TensorId {
+        let id = self.tensor(len, name);
+        self.tensors[id].pinned = true;
+        id
+    }
+
+    /// Appends a dispatch and extends the lifetimes of the tensors it binds.
+    pub fn push(&mut self, mut op: OpDesc) {
+        let idx = self.ops.len();
+        for (_, r) in &op.bindings {
+            if let Res::T(t) = r {
+                let info = &mut self.tensors[*t];
+                info.first = info.first.min(idx);
+                info.last = info.last.max(idx);
+            }
+        }
+        op.stage = self.stage.clone();
+        self.ops.push(op);
+    }
+
+    /// Total floating-point operations.
+    pub fn flops(&self) -> u64 {
+        self.ops.iter().map(|o| o.flops).sum()
+    }
+}
+
+/// Assigns every unpinned tensor to a physical buffer so that tensors whose lifetimes
+/// do not overlap share memory (greedy in order of first use: the smallest free buffer
+/// that fits, else the largest free one grown to fit, else a new one). Returns each
+/// tensor's buffer index and each buffer's size in elements.
+pub fn assign_buffers(g: &Graph) -> (Vec<usize>, Vec<usize>) {
+    let mut order: Vec<TensorId> = (0..g.tensors.len()).collect();
+    order.sort_by_key(|&t| (g.tensors[t].first, t));
+    let mut sizes: Vec<usize> = Vec::new();
+    let mut busy_until: Vec<usize> = Vec::new();
+    let mut shared: Vec<bool> = Vec::new();
+    let mut assign = vec![usize::MAX; g.tensors.len()];
+    for t in order {
+        let info = &g.tensors[t];
+        if info.first == usize::MAX && !info.pinned {
+            continue; // never used
+        }
+        if info.pinned {
+            sizes.push(info.len);
+            busy_until.push(usize::MAX);
+            shared.push(false);
+            assign[t] = sizes.len() - 1;
+            continue;
+        }
+        let free: Vec<usize> = (0..sizes.len())
+            .filter(|&b| shared[b] && busy_until[b] < info.first)
+            .collect();
+        let fit = free
+            .iter()
+            .copied()
+            .filter(|&b| sizes[b] >= info.len)
+            .min_by_key(|&b| sizes[b]);
+        let chosen = fit.or_else(|| free.iter().copied().max_by_key(|&b| sizes[b]));
+        let b = match chosen {
+            Some(b) => {
+                sizes[b] = sizes[b].max(info.len);
+                b
+            }
+            None => {
+                sizes.push(info.len);
+                busy_until.push(0);
+                shared.push(true);
+                sizes.len() - 1
+            }
+        };
+        busy_until[b] = info.last;
+        assign[t] = b;
+    }
+    (assign, sizes)
+}

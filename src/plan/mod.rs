@@ -1,0 +1,352 @@
+//! Planning and replaying a forward pass on the GPU.
+//!
+//! A [`Plan`] is made once per (model, batch, H, W): tensors are assigned to pooled
+//! buffers by lifetime, every dispatch gets its bind group and its slot in one uniform
+//! buffer, and pipelines come from the context's cache. Running it uploads the input,
+//! records every dispatch (one compute pass per stage, for per-stage timing) and the
+//! output copies into one command buffer, submits once and reads back only `rv` and
+//! `mask_logits`.
+
+pub mod graph;
+pub mod network;
+pub mod ops;
+
+use std::sync::Arc;
+
+use wgpu::util::DeviceExt;
+
+use crate::error::{Error, Result};
+use crate::gpu::Context;
+use graph::{Graph, Res};
+
+struct Dispatch {
+    pipeline: Arc<wgpu::ComputePipeline>,
+    bind_group: wgpu::BindGroup,
+    groups: [u32; 3],
+}
+
+/// A stage of the pass: consecutive dispatches recorded into one compute pass.
+struct Stage {
+    name: String,
+    range: std::ops::Range<usize>,
+}
+
+/// Per-stage GPU time of one run, in milliseconds.
+#[derive(Clone, Debug, Default)]
+pub struct StageTimes {
+    /// `(stage, ms)` in execution order.
+    pub stages: Vec<(String, f64)>,
+    /// Whether the times come from GPU timestamp queries (else host-side timing of the
+    /// whole submission is all that is known and `stages` is empty).
+    pub gpu_timestamps: bool,
+}
+
+/// A planned forward pass bound to GPU buffers.
+pub struct Plan {
+    ctx: Context,
+    dispatches: Vec<Dispatch>,
+    stages: Vec<Stage>,
+    buffers: Vec<wgpu::Buffer>,
+    tensor_buffer: Vec<usize>,
+    _weights: wgpu::Buffer,
+    _uniforms: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    outputs: Vec<(usize, u64)>,
+    input: usize,
+    input_len: usize,
+    gpu_bytes: u64,
+    flops: u64,
+    timestamps: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
+}
+
+impl Plan {
+    /// Materialises `graph`: `input` is the pinned tensor written before each run,
+    /// `outputs` the pinned tensors read back after it.
+    pub fn new(
+        ctx: &Context,
+        graph: &Graph,
+        weights: &[f32],
+        input: usize,
+        outputs: &[usize],
+    ) -> Result<Self> {
+        let device = ctx.device();
+        let limits = ctx.limits();
+        let (assign, sizes) = graph::assign_buffers(graph);
+        let max_binding = limits.max_storage_buffer_binding_size as u64;
+        let max_buffer = limits.max_buffer_size;
+        for (t, info) in graph.tensors.iter().enumerate() {
+            let bytes = info.len as u64 * 4;
+            if assign[t] != usize::MAX && bytes > max_binding {
+                return Err(Error::Limit {
+                    limit: "max_storage_buffer_binding_size",
+                    have: max_binding,
+                    need: bytes,
+                    what: format!("tensor `{}`", info.name),
+                });
+            }
+        }
+        let wbytes = weights.len() as u64 * 4;
+        if wbytes > max_binding {
+            return Err(Error::Limit {
+                limit: "max_storage_buffer_binding_size",
+                have: max_binding,
+                need: wbytes,
+                what: "the packed weights".into(),
+            });
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let buffers: Vec<wgpu::Buffer> = sizes
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| {
+                let size = (n as u64 * 4).clamp(16, max_buffer);
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(&format!("arena{i}")),
+                    size,
+                    usage: wgpu::BufferUsages::STORAGE
+                        | wgpu::BufferUsages::COPY_SRC
+                        | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                })
+            })
+            .collect();
+        let weights_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("weights"),
+            contents: bytemuck::cast_slice(if weights.is_empty() {
+                &[0f32; 4]
+            } else {
+                weights
+            }),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        // All uniform blocks in one buffer, each at an aligned offset.
+        let align = limits.min_uniform_buffer_offset_alignment.max(16) as usize;
+        let mut ubytes: Vec<u8> = Vec::new();
+        let mut uoffs = Vec::with_capacity(graph.ops.len());
+        for op in &graph.ops {
+            let off = ubytes.len().div_ceil(align) * align;
+            ubytes.resize(off, 0);
+            uoffs.push(off as u64);
+            ubytes.extend_from_slice(&op.params);
+        }
+        ubytes.resize(ubytes.len().max(16).div_ceil(16) * 16, 0);
+        let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("uniforms"),
+            contents: &ubytes,
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let mut dispatches = Vec::with_capacity(graph.ops.len());
+        for (i, op) in graph.ops.iter().enumerate() {
+            let pipeline = ctx.pipeline(op.file, op.entry, &[])?;
+            let layout = pipeline.get_bind_group_layout(0);
+            let mut entries: Vec<wgpu::BindGroupEntry<'_>> = op
+                .bindings
+                .iter()
+                .map(|(b, r)| wgpu::BindGroupEntry {
+                    binding: *b,
+                    resource: match r {
+                        Res::T(t) => buffers[assign[*t]].as_entire_binding(),
+                        Res::Weights => weights_buf.as_entire_binding(),
+                    },
+                })
+                .collect();
+            entries.push(wgpu::BindGroupEntry {
+                binding: op.uniform_binding,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &uniforms,
+                    offset: uoffs[i],
+                    size: wgpu::BufferSize::new(op.params.len() as u64),
+                }),
+            });
+            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(op.entry),
+                layout: &layout,
+                entries: &entries,
+            });
+            for (axis, &n) in op.groups.iter().enumerate() {
+                if n > limits.max_compute_workgroups_per_dimension {
+                    return Err(Error::Limit {
+                        limit: "max_compute_workgroups_per_dimension",
+                        have: limits.max_compute_workgroups_per_dimension as u64,
+                        need: n as u64,
+                        what: format!("dispatch {i} ({}) axis {axis}", op.entry),
+                    });
+                }
+            }
+            dispatches.push(Dispatch {
+                pipeline,
+                bind_group,
+                groups: op.groups,
+            });
+        }
+        let mut stages: Vec<Stage> = Vec::new();
+        for (i, op) in graph.ops.iter().enumerate() {
+            match stages.last_mut() {
+                Some(s) if s.name == op.stage => s.range.end = i + 1,
+                _ => stages.push(Stage {
+                    name: op.stage.clone(),
+                    range: i..i + 1,
+                }),
+            }
+        }
+        let mut out_total = 0u64;
+        let outputs: Vec<(usize, u64)> = outputs
+            .iter()
+            .map(|&t| {
+                let b = assign[t];
+                let len = graph.tensors[t].len as u64 * 4;
+                out_total += len;
+                (b, len)
+            })
+            .collect();
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("staging"),
+            size: out_total.max(4),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let timestamps = if ctx.has_timestamps() && !stages.is_empty() {
+            let count = 2 * stages.len() as u32;
+            let qs = device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("stage timestamps"),
+                ty: wgpu::QueryType::Timestamp,
+                count,
+            });
+            let resolve = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamp resolve"),
+                size: count as u64 * 8,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            let read = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamp read"),
+                size: count as u64 * 8,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            Some((qs, resolve, read))
+        } else {
+            None
+        };
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("allocating the plan's buffers: {e}")));
+        }
+        let gpu_bytes = sizes.iter().map(|&n| n as u64 * 4).sum::<u64>()
+            + wbytes
+            + ubytes.len() as u64
+            + out_total;
+        Ok(Self {
+            ctx: ctx.clone(),
+            dispatches,
+            stages,
+            tensor_buffer: assign,
+            buffers,
+            _weights: weights_buf,
+            _uniforms: uniforms,
+            staging,
+            outputs,
+            input,
+            input_len: graph.tensors[input].len,
+            gpu_bytes,
+            flops: graph.flops(),
+            timestamps,
+        })
+    }
+
+    /// GPU memory held by the plan (arena buffers, weights, uniforms, staging), bytes.
+    pub fn gpu_bytes(&self) -> u64 {
+        self.gpu_bytes
+    }
+
+    /// Floating-point operations of one run.
+    pub fn flops(&self) -> u64 {
+        self.flops
+    }
+
+    /// Number of dispatches per run.
+    pub fn dispatch_count(&self) -> usize {
+        self.dispatches.len()
+    }
+
+    /// Runs the pass on `input` and returns each output tensor's values.
+    pub fn run(&self, input: &[f32]) -> Result<Vec<Vec<f32>>> {
+        pollster::block_on(self.run_async(input)).map(|(o, _)| o)
+    }
+
+    /// Runs the pass and also returns per-stage GPU times where timestamps exist.
+    pub fn run_timed(&self, input: &[f32]) -> Result<(Vec<Vec<f32>>, StageTimes)> {
+        pollster::block_on(self.run_async(input))
+    }
+
+    /// Async form of [`Plan::run_timed`]: awaits the buffer mapping instead of blocking
+    /// (the caller's executor must poll the device, or another thread must).
+    pub async fn run_async(&self, input: &[f32]) -> Result<(Vec<Vec<f32>>, StageTimes)> {
+        if input.len() != self.input_len {
+            return Err(Error::Shape(format!(
+                "input has {} values, the plan expects {}",
+                input.len(),
+                self.input_len
+            )));
+        }
+        let ctx = &self.ctx;
+        let input_buf = &self.buffers[self.tensor_buffer[self.input]];
+        ctx.queue()
+            .write_buffer(input_buf, 0, bytemuck::cast_slice(input));
+        let mut enc = ctx
+            .device()
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("forward"),
+            });
+        for (si, stage) in self.stages.iter().enumerate() {
+            let tw = self
+                .timestamps
+                .as_ref()
+                .map(|(qs, _, _)| wgpu::ComputePassTimestampWrites {
+                    query_set: qs,
+                    beginning_of_pass_write_index: Some(2 * si as u32),
+                    end_of_pass_write_index: Some(2 * si as u32 + 1),
+                });
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(&stage.name),
+                timestamp_writes: tw,
+            });
+            for d in &self.dispatches[stage.range.clone()] {
+                pass.set_pipeline(&d.pipeline);
+                pass.set_bind_group(0, &d.bind_group, &[]);
+                pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+            }
+        }
+        let mut off = 0;
+        for &(b, len) in &self.outputs {
+            enc.copy_buffer_to_buffer(&self.buffers[b], 0, &self.staging, off, len);
+            off += len;
+        }
+        if let Some((qs, resolve, read)) = &self.timestamps {
+            let n = 2 * self.stages.len() as u32;
+            enc.resolve_query_set(qs, 0..n, resolve, 0);
+            enc.copy_buffer_to_buffer(resolve, 0, read, 0, n as u64 * 8);
+        }
+        ctx.queue().submit(Some(enc.finish()));
+        let bytes = crate::gpu::map_and_copy_async(ctx, &self.staging).await?;
+        let floats: &[f32] = bytemuck::cast_slice(&bytes);
+        let mut outs = Vec::new();
+        let mut start = 0usize;
+        for &(_, len) in &self.outputs {
+            let n = (len / 4) as usize;
+            outs.push(floats[start..start + n].to_vec());
+            start += n;
+        }
+        let mut times = StageTimes::default();
+        if let Some((_, _, read)) = &self.timestamps {
+            let raw = crate::gpu::map_and_copy_async(ctx, read).await?;
+            let ticks: &[u64] = bytemuck::cast_slice(&raw);
+            let period = ctx.queue().get_timestamp_period() as f64;
+            times.gpu_timestamps = true;
+            for (i, s) in self.stages.iter().enumerate() {
+                let dt = ticks[2 * i + 1].saturating_sub(ticks[2 * i]) as f64 * period / 1e6;
+                times.stages.push((s.name.clone(), dt));
+            }
+        }
+        Ok((outs, times))
+    }
+}

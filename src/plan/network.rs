@@ -1,0 +1,597 @@
+//! Builds the ATPPNet forward pass as a [`Graph`], following the spec's "Forward pass"
+//! step by step. Layout conventions:
+//! - 2D features are b-major frames `[B, M, C, h, w]` (frame `b * M + t`), exactly the
+//!   reference's memory, so the 3D branch's `view` is a free reinterpretation;
+//! - the attention window is slot-major `[M, B, C, h, w]` (a ring of M slots);
+//! - decoder outputs are b-major `[B, N, C, h, w]`, the layout the up path expects.
+
+use super::graph::{Graph, Slice, TensorId};
+use super::ops::{self, Act, AttDims, ConvGeom, LstmIo, Src};
+use crate::model::params::{Branch3dW, ConvW};
+use crate::model::Model;
+
+/// Ids of the pinned tensors of a built graph.
+#[derive(Clone, Copy, Debug)]
+pub struct Io {
+    /// `past` `[B, M, C, H, W]`.
+    pub past: TensorId,
+    /// `rv` `[B, N, H, W]`.
+    pub rv: TensorId,
+    /// `mask_logits` `[B, N, H, W]`.
+    pub mask: TensorId,
+}
+
+fn whole(t: TensorId, fs: usize) -> Slice {
+    Slice {
+        t,
+        off: 0,
+        fs: fs as u32,
+    }
+}
+
+fn at(t: TensorId, off: usize, fs: usize) -> Slice {
+    Slice {
+        t,
+        off: off as u32,
+        fs: fs as u32,
+    }
+}
+
+struct Level {
+    feat: TensorId,
+    c: usize,
+    h: usize,
+    w: usize,
+}
+
+/// Builds the whole pass for `batch` samples of `channels`-channel `height x width` input.
+/// Shapes must already be validated (see `Model::check_shape`).
+pub fn build(
+    model: &Model,
+    batch: usize,
+    channels: usize,
+    height: usize,
+    width: usize,
+) -> (Graph, Io) {
+    let arch = model.arch();
+    let prm = model.params();
+    let sensor = model.sensor();
+    let (b, m, n) = (batch, arch.n_past, arch.n_future);
+    let mut g = Graph::default();
+    let hw0 = height * width;
+    let past = g.pinned(b * m * channels * hw0, "past");
+    let rv = g.pinned(b * n * hw0, "rv");
+    let mask = g.pinned(b * n * hw0, "mask_logits");
+
+    // 1. Input layer and down blocks on all B*M frames.
+    g.stage = "encoder2d".into();
+    let bm = b * m;
+    let ch = &arch.channels;
+    let mut cur = g.tensor(bm * ch[0] * hw0, "input_layer");
+    ops::conv(
+        &mut g,
+        Src {
+            s: whole(past, channels * hw0),
+            ch: arch.in_channels,
+            relu6: false,
+        },
+        None,
+        whole(cur, ch[0] * hw0),
+        &prm.input,
+        ConvGeom::same2d(bm, height, width, 0, false),
+        Act::None,
+    );
+    let (mut h, mut w) = (height, width);
+    let mut levels = Vec::new();
+    for (i, d) in prm.down.iter().enumerate() {
+        let a = g.tensor(bm * ch[i] * h * w, format!("down{i}.conv0"));
+        conv2d(
+            &mut g,
+            cur,
+            None,
+            a,
+            &d.conv0,
+            bm,
+            h,
+            w,
+            1,
+            true,
+            Act::Leaky,
+        );
+        let (h2, w2) = (h / 2, w / 4);
+        let o = g.tensor(bm * ch[i + 1] * h2 * w2, format!("down{i}.conv1"));
+        let geom = ConvGeom {
+            frames: bm,
+            input: (1, h, w),
+            stride: (1, 2, 4),
+            pad: (0, 0, 0),
+            dil: (1, 1),
+            circular: false,
+        };
+        ops::conv(
+            &mut g,
+            src(cur_slice(a, ch[i] * h * w), ch[i]),
+            None,
+            whole(o, ch[i + 1] * h2 * w2),
+            &d.conv1,
+            geom,
+            Act::Leaky,
+        );
+        if arch.levels.contains(&i) {
+            levels.push(Level {
+                feat: o,
+                c: ch[i + 1],
+                h: h2,
+                w: w2,
+            });
+        }
+        cur = o;
+        h = h2;
+        w = w2;
+    }
+
+    // 2. The 3D branch on the last level, in the reinterpreted [B, C, M, h, w] view.
+    g.stage = "branch3d".into();
+    let last =
+        levels
+            .last()
+            .map(|l| (l.feat, l.c, l.h, l.w))
+            .unwrap_or((cur, ch[ch.len() - 1], h, w));
+    let t3 = branch3d(&mut g, &prm.branch3d, last.0, b, m, last.1, last.2, last.3);
+
+    // 3. Per level: encoder stack, window, decoder with attention.
+    let mut dec_out = Vec::new();
+    for (s, lv) in levels.iter().enumerate() {
+        g.stage = format!("level{s}");
+        dec_out.push(level(&mut g, model, s, lv, b));
+    }
+
+    // 4. Deepest level joins the 3D branch; up blocks with skips; heads.
+    g.stage = "decoder2d".into();
+    let bn = b * n;
+    let deep = levels.last().expect("at least one level");
+    let (c, mut h, mut w) = (deep.c, deep.h, deep.w);
+    let mut x = g.tensor(bn * c * h * w, "conv_skip");
+    conv2d(
+        &mut g,
+        *dec_out.last().expect("level"),
+        Some((t3, c)),
+        x,
+        &prm.conv_skip,
+        bn,
+        h,
+        w,
+        1,
+        true,
+        Act::None,
+    );
+    for (j, up) in prm.up.iter().enumerate() {
+        let i = arch.n_down() - 1 - j;
+        let c = ch[i + 1];
+        if let Some(sw) = &up.skip {
+            let s = arch
+                .levels
+                .iter()
+                .position(|&l| l == i)
+                .expect("skip level");
+            let y = g.tensor(bn * c * h * w, format!("up{j}.skip"));
+            conv2d(
+                &mut g,
+                x,
+                Some((dec_out[s], c)),
+                y,
+                sw,
+                bn,
+                h,
+                w,
+                1,
+                true,
+                Act::Leaky,
+            );
+            x = y;
+        }
+        let y = g.tensor(bn * c * h * 2 * w * 4, format!("up{j}.convt"));
+        ops::convt(
+            &mut g,
+            whole(x, c * h * w),
+            whole(y, c * h * w * 8),
+            &up.convt,
+            bn,
+            (1, h, w),
+            Act::Leaky,
+        );
+        h *= 2;
+        w *= 4;
+        let z = g.tensor(bn * ch[i] * h * w, format!("up{j}.conv1"));
+        conv2d(&mut g, y, None, z, &up.conv1, bn, h, w, 1, true, Act::Leaky);
+        x = z;
+    }
+    ops::heads(
+        &mut g,
+        whole(x, ch[0] * hw0),
+        whole(rv, hw0),
+        whole(mask, hw0),
+        &prm.output,
+        bn,
+        hw0,
+        sensor.min_range,
+        sensor.max_range,
+    );
+    (g, Io { past, rv, mask })
+}
+
+fn src(s: Slice, ch: usize) -> Src {
+    Src {
+        s,
+        ch,
+        relu6: false,
+    }
+}
+
+fn cur_slice(t: TensorId, fs: usize) -> Slice {
+    whole(t, fs)
+}
+
+/// A stride-1 2D conv over whole b-major tensors, with an optional second source.
+#[allow(clippy::too_many_arguments)]
+fn conv2d(
+    g: &mut Graph,
+    a: TensorId,
+    b: Option<(TensorId, usize)>,
+    dst: TensorId,
+    w: &ConvW,
+    frames: usize,
+    h: usize,
+    ww: usize,
+    pad: usize,
+    circular: bool,
+    act: Act,
+) {
+    let hw = h * ww;
+    let a_ch = w.cin - b.map_or(0, |x| x.1);
+    let bsrc = b.map(|(t, c)| src(whole(t, c * hw), c));
+    ops::conv(
+        g,
+        src(whole(a, a_ch * hw), a_ch),
+        bsrc,
+        whole(dst, w.cout * hw),
+        w,
+        ConvGeom::same2d(frames, h, ww, pad, circular),
+        act,
+    );
+}
+
+/// The 3D branch: `E` `[B, M, C, h, w]` read as `[B, C, M, h, w]`; returns T3, whose
+/// `[B, C, M, h, w]` memory is read back as `[B*M, C, h, w]`.
+#[allow(clippy::too_many_arguments)]
+fn branch3d(
+    g: &mut Graph,
+    br: &Branch3dW,
+    e: TensorId,
+    b: usize,
+    m: usize,
+    c: usize,
+    h: usize,
+    w: usize,
+) -> TensorId {
+    let vol = m * h * w;
+    match br {
+        Branch3dW::Folded(cw) => {
+            // A 1x1x1 conv on [B, C, M*h*w]: a 1x1 2D conv on an (M*h) x w image.
+            let t3 = g.tensor(b * c * vol, "branch3d");
+            ops::conv(
+                g,
+                src(whole(e, c * vol), c),
+                None,
+                whole(t3, c * vol),
+                cw,
+                ConvGeom::same2d(b, m * h, w, 0, false),
+                Act::None,
+            );
+            t3
+        }
+        Branch3dW::General {
+            input,
+            down,
+            up,
+            output,
+        } => {
+            let geom1 = |t: usize, hh: usize, ww: usize| ConvGeom {
+                frames: b,
+                input: (t, hh, ww),
+                stride: (1, 1, 1),
+                pad: (0, 0, 0),
+                dil: (1, 1),
+                circular: false,
+            };
+            let geom3 = |t: usize, hh: usize, ww: usize| ConvGeom {
+                frames: b,
+                input: (t, hh, ww),
+                stride: (1, 1, 1),
+                pad: (1, 1, 1),
+                dil: (1, 1),
+                circular: true,
+            };
+            let (mut t, mut hh, mut ww) = (m, h, w);
+            let mut x = g.tensor(b * input.cout * vol, "3d.input");
+            ops::conv(
+                g,
+                src(whole(e, c * vol), c),
+                None,
+                whole(x, input.cout * vol),
+                input,
+                geom1(t, hh, ww),
+                Act::None,
+            );
+            for (k, d) in down.iter().enumerate() {
+                let v = t * hh * ww;
+                let y = g.tensor(b * d.conv0.cout * v, format!("3d.down{k}.conv0"));
+                ops::conv(
+                    g,
+                    src(whole(x, d.conv0.cin * v), d.conv0.cin),
+                    None,
+                    whole(y, d.conv0.cout * v),
+                    &d.conv0,
+                    geom3(t, hh, ww),
+                    Act::Leaky,
+                );
+                let geom = ConvGeom {
+                    frames: b,
+                    input: (t, hh, ww),
+                    stride: (1, 2, 4),
+                    pad: (0, 0, 0),
+                    dil: (1, 1),
+                    circular: false,
+                };
+                let (t2, h2, w2) = geom.output(&d.conv1);
+                let v2 = t2 * h2 * w2;
+                let z = g.tensor(b * d.conv1.cout * v2, format!("3d.down{k}.conv1"));
+                ops::conv(
+                    g,
+                    src(whole(y, d.conv0.cout * v), d.conv1.cin),
+                    None,
+                    whole(z, d.conv1.cout * v2),
+                    &d.conv1,
+                    geom,
+                    Act::Leaky,
+                );
+                x = z;
+                (t, hh, ww) = (t2, h2, w2);
+            }
+            for (k, u) in up.iter().enumerate() {
+                let v = t * hh * ww;
+                let (t2, h2, w2) = (t + u.convt.kt - 1, hh * 2, ww * 4);
+                let v2 = t2 * h2 * w2;
+                let y = g.tensor(b * u.convt.cout * v2, format!("3d.up{k}.convt"));
+                ops::convt(
+                    g,
+                    whole(x, u.convt.cin * v),
+                    whole(y, u.convt.cout * v2),
+                    &u.convt,
+                    b,
+                    (t, hh, ww),
+                    Act::Leaky,
+                );
+                let z = g.tensor(b * u.conv1.cout * v2, format!("3d.up{k}.conv1"));
+                ops::conv(
+                    g,
+                    src(whole(y, u.conv1.cin * v2), u.conv1.cin),
+                    None,
+                    whole(z, u.conv1.cout * v2),
+                    &u.conv1,
+                    geom3(t2, h2, w2),
+                    Act::Leaky,
+                );
+                x = z;
+                (t, hh, ww) = (t2, h2, w2);
+            }
+            let t3 = g.tensor(b * c * vol, "branch3d");
+            ops::conv(
+                g,
+                src(whole(x, output.cin * vol), output.cin),
+                None,
+                whole(t3, c * vol),
+                output,
+                geom1(t, hh, ww),
+                Act::None,
+            );
+            t3
+        }
+    }
+}
+
+/// One level: encoder stack over M frames, the normalised window, N decoder steps with
+/// attention. Returns the decoder outputs `[B, N, C, h, w]`.
+fn level(g: &mut Graph, model: &Model, s: usize, lv: &Level, b: usize) -> TensorId {
+    let arch = model.arch();
+    let prm = model.params();
+    let (m, n) = (arch.n_past, arch.n_future);
+    let (c, h, w) = (lv.c, lv.h, lv.w);
+    let hw = h * w;
+    let chw = c * hw;
+    let enc = &prm.encoder[s];
+    let dec = &prm.decoder[s];
+    let att = &prm.attention[s];
+
+    // Encoder: layer-major; layer k's outputs for all t feed layer k+1.
+    let mut seqs = Vec::new();
+    let mut cells = Vec::new();
+    let mut input = lv.feat;
+    for (k, cw) in enc.iter().enumerate() {
+        let seq = g.tensor(b * m * chw, format!("enc{s}.{k}.h"));
+        let cell = g.tensor(b * chw, format!("enc{s}.{k}.c"));
+        for t in 0..m {
+            let io = LstmIo {
+                a: at(input, t * chw, m * chw),
+                a_ch: c,
+                b: None,
+                h: (t > 0).then(|| at(seq, (t - 1) * chw, m * chw)),
+                c: whole(cell, chw),
+                has_c: t > 0,
+                out: at(seq, t * chw, m * chw),
+                out2: None,
+            };
+            ops::lstm(g, io, cw, b, c, h, w);
+        }
+        seqs.push(seq);
+        cells.push(cell);
+        input = seq;
+    }
+
+    // Window: the shared time-axis BatchNorm of the last layer's outputs.
+    let window = g.tensor(m * b * chw, format!("att{s}.window"));
+    ops::window_init(
+        g,
+        whole(seqs[2], chw),
+        whole(window, chw),
+        prm.norm,
+        b,
+        m,
+        chw,
+    );
+
+    // Attention scratch: j, the spatial-gate planes, and one tensor for means, Mc, Ms
+    // and the context (the kernels address them by offset).
+    let mb = m * b;
+    let r = 2 * c / 8;
+    let j = g.tensor(mb * 2 * c * hw, format!("att{s}.j"));
+    let s1 = g.tensor(mb * r * hw, format!("att{s}.s1"));
+    let s2 = g.tensor(mb * r * hw, format!("att{s}.s2"));
+    let align = |x: usize| x.div_ceil(4) * 4;
+    let means_off = 0;
+    let mc_off = align(means_off + mb * 2 * c);
+    let ms_off = align(mc_off + mb * c);
+    let ctx_off = align(ms_off + mb * hw);
+    let scratch = g.tensor(ctx_off + b * chw, format!("att{s}.scratch"));
+    let dims = AttDims {
+        frames: mb,
+        batch: b,
+        c,
+        hw,
+    };
+
+    let out = g.tensor(b * n * chw, format!("dec{s}.out"));
+    let ping = [
+        [
+            g.tensor(b * chw, format!("dec{s}.0.h.a")),
+            g.tensor(b * chw, format!("dec{s}.0.h.b")),
+        ],
+        [
+            g.tensor(b * chw, format!("dec{s}.1.h.a")),
+            g.tensor(b * chw, format!("dec{s}.1.h.b")),
+        ],
+    ];
+    // Hidden states start from the encoder's final step of each layer.
+    let mut hcur: Vec<Slice> = seqs
+        .iter()
+        .map(|&q| at(q, (m - 1) * chw, m * chw))
+        .collect();
+    for k in 0..n {
+        let g_off = ((k + m - 1) % m) * b * chw;
+        ops::att_proj(
+            g,
+            dims,
+            whole(window, chw),
+            g_off as u32,
+            whole(j, 2 * c * hw),
+            &att.w_l,
+            &att.w_g,
+        );
+        ops::plane_mean(
+            g,
+            whole(j, 2 * c * hw),
+            at(scratch, means_off, 0),
+            mb * 2 * c,
+            hw,
+        );
+        ops::att_chan_gate(
+            g,
+            dims,
+            scratch,
+            means_off as u32,
+            mc_off as u32,
+            &att.gate_c,
+        );
+        let one = |t: TensorId, ch: usize| src(whole(t, ch * hw), ch);
+        ops::conv(
+            g,
+            one(j, 2 * c),
+            None,
+            whole(s1, r * hw),
+            &att.s_reduce,
+            ConvGeom::same2d(mb, h, w, 0, false),
+            Act::None,
+        );
+        ops::instance_norm(g, whole(s1, 0), mb * r, hw, true);
+        let dil = ConvGeom {
+            frames: mb,
+            input: (1, h, w),
+            stride: (1, 1, 1),
+            pad: (0, 4, 4),
+            dil: (4, 4),
+            circular: false,
+        };
+        ops::conv(
+            g,
+            one(s1, r),
+            None,
+            whole(s2, r * hw),
+            &att.s_dil,
+            dil,
+            Act::None,
+        );
+        ops::instance_norm(g, whole(s2, 0), mb * r, hw, true);
+        ops::conv(
+            g,
+            one(s2, r),
+            None,
+            at(scratch, ms_off, hw),
+            &att.s_final,
+            ConvGeom::same2d(mb, h, w, 0, false),
+            Act::None,
+        );
+        ops::att_combine(
+            g,
+            dims,
+            whole(window, chw),
+            scratch,
+            ms_off as u32,
+            mc_off as u32,
+            ctx_off as u32,
+        );
+
+        // Decoder stack, one time step: concat(ctx, g) -> layer 0 -> layer 1 -> layer 2.
+        for (layer, cw) in dec.iter().enumerate() {
+            let (a, a_ch, bsrc) = if layer == 0 {
+                (
+                    at(scratch, ctx_off, chw),
+                    c,
+                    Some((at(window, g_off, chw), c)),
+                )
+            } else {
+                (hcur[layer - 1], c, None)
+            };
+            let (dst, dst2) = if layer == 2 {
+                (
+                    at(out, k * chw, n * chw),
+                    Some(at(window, (k % m) * b * chw, chw)),
+                )
+            } else {
+                (whole(ping[layer][k % 2], chw), None)
+            };
+            let io = LstmIo {
+                a,
+                a_ch,
+                b: bsrc,
+                h: Some(hcur[layer]),
+                c: whole(cells[layer], chw),
+                has_c: true,
+                out: dst,
+                out2: dst2,
+            };
+            ops::lstm(g, io, cw, b, c, h, w);
+            hcur[layer] = dst;
+        }
+    }
+    out
+}

@@ -1,0 +1,672 @@
+//! One function per GPU op: each fills its kernel's uniform block, picks the workgroup
+//! grid and declares its bindings. The structs mirror the WGSL `struct`s field for field.
+
+use bytemuck::{Pod, Zeroable};
+
+use super::graph::{Graph, OpDesc, Res, Slice};
+use crate::model::params::ConvW;
+
+fn bytes<T: Pod>(v: &T) -> Vec<u8> {
+    bytemuck::bytes_of(v).to_vec()
+}
+
+/// Activation fused after a conv.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Act {
+    /// None.
+    None = 0,
+    /// LeakyReLU(0.01).
+    Leaky = 1,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct ConvP {
+    frames: u32,
+    cout: u32,
+    tin: u32,
+    hin: u32,
+    win: u32,
+    tout: u32,
+    hout: u32,
+    wout: u32,
+    kt: u32,
+    kh: u32,
+    kw: u32,
+    st: u32,
+    sh: u32,
+    sw: u32,
+    pt: u32,
+    ph: u32,
+    pw: u32,
+    dh: u32,
+    dw: u32,
+    circular: u32,
+    act: u32,
+    a_ch: u32,
+    a_off: u32,
+    a_fs: u32,
+    relu6_a: u32,
+    b_ch: u32,
+    b_off: u32,
+    b_fs: u32,
+    relu6_b: u32,
+    o_off: u32,
+    o_fs: u32,
+    w_off: u32,
+    bias_off: u32,
+    has_bias: u32,
+    gx: u32,
+    _pad: u32,
+}
+
+/// Geometry of a convolution: input extent, stride, padding, dilation.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvGeom {
+    /// Frames (batch of independent images / volumes).
+    pub frames: usize,
+    /// Input extent `(T, H, W)` (T = 1 for 2D).
+    pub input: (usize, usize, usize),
+    /// Stride `(st, sh, sw)`.
+    pub stride: (usize, usize, usize),
+    /// Padding `(pt, ph, pw)`.
+    pub pad: (usize, usize, usize),
+    /// Dilation `(dh, dw)`.
+    pub dil: (usize, usize),
+    /// Circular padding in W (zeros in T and H).
+    pub circular: bool,
+}
+
+impl ConvGeom {
+    /// A stride-1 2D conv with `pad` on both axes, no dilation.
+    pub fn same2d(frames: usize, h: usize, w: usize, pad: usize, circular: bool) -> Self {
+        Self {
+            frames,
+            input: (1, h, w),
+            stride: (1, 1, 1),
+            pad: (0, pad, pad),
+            dil: (1, 1),
+            circular,
+        }
+    }
+
+    /// Output extent for a kernel `(kt, kh, kw)`.
+    pub fn output(&self, w: &ConvW) -> (usize, usize, usize) {
+        let (t, h, ww) = self.input;
+        let o = |n: usize, k: usize, s: usize, p: usize, d: usize| {
+            (n + 2 * p - d * (k - 1) - 1) / s + 1
+        };
+        (
+            o(t, w.kt, self.stride.0, self.pad.0, 1),
+            o(h, w.kh, self.stride.1, self.pad.1, self.dil.0),
+            o(ww, w.kw, self.stride.2, self.pad.2, self.dil.1),
+        )
+    }
+}
+
+/// An input of a conv: a slice, its channel count and whether ReLU6 is applied on read.
+#[derive(Clone, Copy, Debug)]
+pub struct Src {
+    /// Where the frames are.
+    pub s: Slice,
+    /// Channels read.
+    pub ch: usize,
+    /// Apply ReLU6 on read (Conv-LSTM stack inputs).
+    pub relu6: bool,
+}
+
+/// Direct convolution (2D or 3D) of up to two channel-concatenated sources into `dst`.
+pub fn conv(
+    g: &mut Graph,
+    a: Src,
+    b: Option<Src>,
+    dst: Slice,
+    w: &ConvW,
+    geom: ConvGeom,
+    act: Act,
+) {
+    let (tout, hout, wout) = geom.output(w);
+    let b_src = b.unwrap_or(Src {
+        s: a.s,
+        ch: 0,
+        relu6: false,
+    });
+    debug_assert_eq!(a.ch + b_src.ch, w.cin);
+    let p = ConvP {
+        frames: geom.frames as u32,
+        cout: w.cout as u32,
+        tin: geom.input.0 as u32,
+        hin: geom.input.1 as u32,
+        win: geom.input.2 as u32,
+        tout: tout as u32,
+        hout: hout as u32,
+        wout: wout as u32,
+        kt: w.kt as u32,
+        kh: w.kh as u32,
+        kw: w.kw as u32,
+        st: geom.stride.0 as u32,
+        sh: geom.stride.1 as u32,
+        sw: geom.stride.2 as u32,
+        pt: geom.pad.0 as u32,
+        ph: geom.pad.1 as u32,
+        pw: geom.pad.2 as u32,
+        dh: geom.dil.0 as u32,
+        dw: geom.dil.1 as u32,
+        circular: geom.circular as u32,
+        act: act as u32,
+        a_ch: a.ch as u32,
+        a_off: a.s.off,
+        a_fs: a.s.fs,
+        relu6_a: a.relu6 as u32,
+        b_ch: b_src.ch as u32,
+        b_off: b_src.s.off,
+        b_fs: b_src.s.fs,
+        relu6_b: b_src.relu6 as u32,
+        o_off: dst.off,
+        o_fs: dst.fs,
+        w_off: w.off,
+        bias_off: w.bias.unwrap_or(0),
+        has_bias: w.bias.is_some() as u32,
+        gx: 0,
+        _pad: 0,
+    };
+    let npix = tout * hout * wout;
+    g.push(OpDesc {
+        file: "conv.wgsl",
+        entry: "conv",
+        bindings: vec![
+            (0, Res::T(a.s.t)),
+            (1, Res::T(b_src.s.t)),
+            (2, Res::T(dst.t)),
+            (3, Res::Weights),
+        ],
+        uniform_binding: 4,
+        params: bytes(&p),
+        groups: [
+            npix.div_ceil(64) as u32,
+            w.cout.div_ceil(4) as u32,
+            geom.frames as u32,
+        ],
+        stage: String::new(),
+        flops: 2 * (geom.frames * w.cout * npix * w.macs_per_output()) as u64,
+    });
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct ConvTP {
+    frames: u32,
+    cin: u32,
+    cout: u32,
+    tin: u32,
+    hin: u32,
+    win: u32,
+    tout: u32,
+    kt: u32,
+    in_off: u32,
+    in_fs: u32,
+    o_off: u32,
+    o_fs: u32,
+    w_off: u32,
+    bias_off: u32,
+    act: u32,
+    _pad: u32,
+}
+
+/// Transposed conv, kernel `(kt, 2, 4)` = stride `(1, 2, 4)`, bias and activation fused.
+/// Input extent `(T, H, W)` -> output `(T + kt - 1, 2H, 4W)`.
+pub fn convt(
+    g: &mut Graph,
+    src: Slice,
+    dst: Slice,
+    w: &ConvW,
+    frames: usize,
+    input: (usize, usize, usize),
+    act: Act,
+) {
+    let (t, h, ww) = input;
+    let tout = t + w.kt - 1;
+    let p = ConvTP {
+        frames: frames as u32,
+        cin: w.cin as u32,
+        cout: w.cout as u32,
+        tin: t as u32,
+        hin: h as u32,
+        win: ww as u32,
+        tout: tout as u32,
+        kt: w.kt as u32,
+        in_off: src.off,
+        in_fs: src.fs,
+        o_off: dst.off,
+        o_fs: dst.fs,
+        w_off: w.off,
+        bias_off: w.bias.unwrap_or(0),
+        act: act as u32,
+        _pad: 0,
+    };
+    let npix = tout * h * 2 * ww * 4;
+    g.push(OpDesc {
+        file: "convt.wgsl",
+        entry: "convt",
+        bindings: vec![(0, Res::T(src.t)), (1, Res::T(dst.t)), (2, Res::Weights)],
+        uniform_binding: 3,
+        params: bytes(&p),
+        groups: [
+            npix.div_ceil(64) as u32,
+            w.cout.div_ceil(4) as u32,
+            frames as u32,
+        ],
+        stage: String::new(),
+        flops: 2 * (frames * w.cout * h * 2 * ww * 4 * tout * w.cin * w.kt.min(t)) as u64,
+    });
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct LstmP {
+    frames: u32,
+    hid: u32,
+    h: u32,
+    w: u32,
+    a_ch: u32,
+    a_off: u32,
+    a_fs: u32,
+    b_ch: u32,
+    b_off: u32,
+    b_fs: u32,
+    h_off: u32,
+    h_fs: u32,
+    has_h: u32,
+    c_off: u32,
+    c_fs: u32,
+    has_c: u32,
+    o_off: u32,
+    o_fs: u32,
+    o2_off: u32,
+    o2_fs: u32,
+    has_o2: u32,
+    w_off: u32,
+    bias_off: u32,
+    _pad: u32,
+}
+
+/// The slices one Conv-LSTM cell step reads and writes.
+#[derive(Clone, Copy, Debug)]
+pub struct LstmIo {
+    /// First input part (`a_ch` channels; ReLU6 on read).
+    pub a: Slice,
+    /// Channels of `a`.
+    pub a_ch: usize,
+    /// Optional second input part (ReLU6 on read).
+    pub b: Option<(Slice, usize)>,
+    /// Previous hidden state (`None`: zeros, the first encoder step).
+    pub h: Option<Slice>,
+    /// Cell state, updated in place.
+    pub c: Slice,
+    /// Whether `c` holds a previous state (else it is taken as zeros and overwritten).
+    pub has_c: bool,
+    /// New hidden state.
+    pub out: Slice,
+    /// Optional second copy of the new hidden state.
+    pub out2: Option<Slice>,
+}
+
+/// One Conv-LSTM cell step over `frames` frames of `hid` channels at `h x w`.
+pub fn lstm(g: &mut Graph, io: LstmIo, w: &ConvW, frames: usize, hid: usize, h: usize, ww: usize) {
+    let (b, b_ch) = io.b.unwrap_or((io.a, 0));
+    let hs = io.h.unwrap_or(io.a);
+    let o2 = io.out2.unwrap_or(io.out);
+    let p = LstmP {
+        frames: frames as u32,
+        hid: hid as u32,
+        h: h as u32,
+        w: ww as u32,
+        a_ch: io.a_ch as u32,
+        a_off: io.a.off,
+        a_fs: io.a.fs,
+        b_ch: b_ch as u32,
+        b_off: b.off,
+        b_fs: b.fs,
+        h_off: hs.off,
+        h_fs: hs.fs,
+        has_h: io.h.is_some() as u32,
+        c_off: io.c.off,
+        c_fs: io.c.fs,
+        has_c: io.has_c as u32,
+        o_off: io.out.off,
+        o_fs: io.out.fs,
+        o2_off: o2.off,
+        o2_fs: o2.fs,
+        has_o2: io.out2.is_some() as u32,
+        w_off: w.off,
+        bias_off: w.bias.unwrap_or(0),
+        _pad: 0,
+    };
+    let cin = io.a_ch + b_ch + if io.h.is_some() { hid } else { 0 };
+    g.push(OpDesc {
+        file: "lstm.wgsl",
+        entry: "lstm_cell",
+        bindings: vec![
+            (0, Res::T(io.a.t)),
+            (1, Res::T(b.t)),
+            (2, Res::T(hs.t)),
+            (3, Res::T(io.c.t)),
+            (4, Res::T(io.out.t)),
+            (5, Res::T(o2.t)),
+            (6, Res::Weights),
+        ],
+        uniform_binding: 7,
+        params: bytes(&p),
+        groups: [(h * ww).div_ceil(64) as u32, hid as u32, frames as u32],
+        stage: String::new(),
+        flops: 2 * (frames * 4 * hid * h * ww * cin * 9) as u64,
+    });
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct StatP {
+    planes: u32,
+    hw: u32,
+    src_off: u32,
+    dst_off: u32,
+    relu: u32,
+    _p: [u32; 7],
+}
+
+fn plane_groups(planes: usize) -> [u32; 3] {
+    let x = planes.min(65535);
+    [x as u32, planes.div_ceil(65535) as u32, 1]
+}
+
+/// InstanceNorm (+ReLU) in place on `planes` planes of `hw` values starting at `s.off`.
+pub fn instance_norm(g: &mut Graph, s: Slice, planes: usize, hw: usize, relu: bool) {
+    let p = StatP {
+        planes: planes as u32,
+        hw: hw as u32,
+        src_off: s.off,
+        dst_off: 0,
+        relu: relu as u32,
+        _p: [0; 7],
+    };
+    g.push(OpDesc {
+        file: "norm.wgsl",
+        entry: "instance_norm",
+        bindings: vec![(0, Res::T(s.t))],
+        uniform_binding: 2,
+        params: bytes(&p),
+        groups: plane_groups(planes),
+        stage: String::new(),
+        flops: (5 * planes * hw) as u64,
+    });
+}
+
+/// Mean of each of `planes` planes of `src` into `dst` (one value per plane).
+pub fn plane_mean(g: &mut Graph, src: Slice, dst: Slice, planes: usize, hw: usize) {
+    let p = StatP {
+        planes: planes as u32,
+        hw: hw as u32,
+        src_off: src.off,
+        dst_off: dst.off,
+        relu: 0,
+        _p: [0; 7],
+    };
+    g.push(OpDesc {
+        file: "norm.wgsl",
+        entry: "plane_mean",
+        bindings: vec![(0, Res::T(src.t)), (1, Res::T(dst.t))],
+        uniform_binding: 2,
+        params: bytes(&p),
+        groups: plane_groups(planes),
+        stage: String::new(),
+        flops: (planes * hw) as u64,
+    });
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct WinP {
+    batch: u32,
+    m: u32,
+    chw: u32,
+    src_off: u32,
+    dst_off: u32,
+    norm_off: u32,
+    _p: [u32; 2],
+}
+
+/// Fills the attention window (slot-major) from the encoder's last layer (b-major)
+/// through the shared time-axis BatchNorm.
+pub fn window_init(
+    g: &mut Graph,
+    seq: Slice,
+    window: Slice,
+    norm_off: u32,
+    batch: usize,
+    m: usize,
+    chw: usize,
+) {
+    let p = WinP {
+        batch: batch as u32,
+        m: m as u32,
+        chw: chw as u32,
+        src_off: seq.off,
+        dst_off: window.off,
+        norm_off,
+        _p: [0; 2],
+    };
+    let groups = chw.div_ceil(256);
+    g.push(OpDesc {
+        file: "window.wgsl",
+        entry: "window_init",
+        bindings: vec![(0, Res::T(seq.t)), (1, Res::T(window.t)), (2, Res::Weights)],
+        uniform_binding: 3,
+        params: bytes(&p),
+        groups: [
+            groups.min(65535) as u32,
+            groups.div_ceil(65535) as u32,
+            (m * batch) as u32,
+        ],
+        stage: String::new(),
+        flops: (2 * m * batch * chw) as u64,
+    });
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct AttP {
+    frames: u32,
+    batch: u32,
+    c: u32,
+    hw: u32,
+    l_off: u32,
+    g_off: u32,
+    o_off: u32,
+    wl_off: u32,
+    bl_off: u32,
+    wg_off: u32,
+    bg_off: u32,
+    wc_off: u32,
+    bc_off: u32,
+    s_off: u32,
+    mc_off: u32,
+    _pad: u32,
+}
+
+/// Offsets and sizes the attention kernels share.
+#[derive(Clone, Copy, Debug)]
+pub struct AttDims {
+    /// Window frames (M * B).
+    pub frames: usize,
+    /// Batch.
+    pub batch: usize,
+    /// Channels.
+    pub c: usize,
+    /// Pixels per plane.
+    pub hw: usize,
+}
+
+fn att_params(d: AttDims) -> AttP {
+    AttP {
+        frames: d.frames as u32,
+        batch: d.batch as u32,
+        c: d.c as u32,
+        hw: d.hw as u32,
+        l_off: 0,
+        g_off: 0,
+        o_off: 0,
+        wl_off: 0,
+        bl_off: 0,
+        wg_off: 0,
+        bg_off: 0,
+        wc_off: 0,
+        bc_off: 0,
+        s_off: 0,
+        mc_off: 0,
+        _pad: 0,
+    }
+}
+
+/// `j = relu(concat(W_l l, W_g g))` for every window frame.
+pub fn att_proj(
+    g: &mut Graph,
+    d: AttDims,
+    window: Slice,
+    g_off: u32,
+    j: Slice,
+    wl: &ConvW,
+    wg: &ConvW,
+) {
+    let mut p = att_params(d);
+    p.l_off = window.off;
+    p.g_off = g_off;
+    p.o_off = j.off;
+    p.wl_off = wl.off;
+    p.bl_off = wl.bias.unwrap_or(0);
+    p.wg_off = wg.off;
+    p.bg_off = wg.bias.unwrap_or(0);
+    g.push(OpDesc {
+        file: "attention.wgsl",
+        entry: "att_proj",
+        bindings: vec![(0, Res::T(window.t)), (1, Res::T(j.t)), (2, Res::Weights)],
+        uniform_binding: 3,
+        params: bytes(&p),
+        groups: [
+            d.hw.div_ceil(64) as u32,
+            (2 * d.c).div_ceil(4) as u32,
+            d.frames as u32,
+        ],
+        stage: String::new(),
+        flops: (2 * d.frames * 2 * d.c * d.c * d.hw) as u64,
+    });
+}
+
+/// Channel gate `Mc` from the per-channel means of `j` (at `means` in `scratch`).
+pub fn att_chan_gate(
+    g: &mut Graph,
+    d: AttDims,
+    scratch: crate::plan::graph::TensorId,
+    means_off: u32,
+    mc_off: u32,
+    wc: &ConvW,
+) {
+    let mut p = att_params(d);
+    p.s_off = means_off;
+    p.mc_off = mc_off;
+    p.wc_off = wc.off;
+    p.bc_off = wc.bias.unwrap_or(0);
+    g.push(OpDesc {
+        file: "attention.wgsl",
+        entry: "att_chan_gate",
+        bindings: vec![(1, Res::T(scratch)), (2, Res::Weights)],
+        uniform_binding: 3,
+        params: bytes(&p),
+        groups: [d.frames as u32, 1, 1],
+        stage: String::new(),
+        flops: (2 * d.frames * 2 * d.c * d.c) as u64,
+    });
+}
+
+/// `ctx = sum over slots of l * sigmoid(Mc * Ms)` into `scratch` at `ctx_off`.
+pub fn att_combine(
+    g: &mut Graph,
+    d: AttDims,
+    window: Slice,
+    scratch: crate::plan::graph::TensorId,
+    ms_off: u32,
+    mc_off: u32,
+    ctx_off: u32,
+) {
+    let mut p = att_params(d);
+    p.l_off = window.off;
+    p.s_off = ms_off;
+    p.mc_off = mc_off;
+    p.o_off = ctx_off;
+    g.push(OpDesc {
+        file: "attention.wgsl",
+        entry: "att_combine",
+        bindings: vec![(0, Res::T(window.t)), (1, Res::T(scratch))],
+        uniform_binding: 3,
+        params: bytes(&p),
+        groups: [d.hw.div_ceil(64) as u32, d.c as u32, d.batch as u32],
+        stage: String::new(),
+        flops: (4 * d.frames * d.c * d.hw) as u64,
+    });
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct HeadsP {
+    frames: u32,
+    c: u32,
+    hw: u32,
+    w_off: u32,
+    b_off: u32,
+    min_range: f32,
+    max_range: f32,
+    _pad: u32,
+}
+
+/// `output_layer` fused with the rv and mask heads.
+pub fn heads(
+    g: &mut Graph,
+    src: Slice,
+    rv: Slice,
+    mask: Slice,
+    w: &ConvW,
+    frames: usize,
+    hw: usize,
+    min_range: f32,
+    max_range: f32,
+) {
+    let p = HeadsP {
+        frames: frames as u32,
+        c: w.cin as u32,
+        hw: hw as u32,
+        w_off: w.off,
+        b_off: w.bias.unwrap_or(0),
+        min_range,
+        max_range,
+        _pad: 0,
+    };
+    let groups = hw.div_ceil(64);
+    g.push(OpDesc {
+        file: "heads.wgsl",
+        entry: "heads",
+        bindings: vec![
+            (0, Res::T(src.t)),
+            (1, Res::T(rv.t)),
+            (2, Res::T(mask.t)),
+            (3, Res::Weights),
+        ],
+        uniform_binding: 4,
+        params: bytes(&p),
+        groups: [
+            groups.min(65535) as u32,
+            groups.div_ceil(65535) as u32,
+            frames as u32,
+        ],
+        stage: String::new(),
+        flops: (2 * frames * 2 * w.cin * hw) as u64,
+    });
+}
