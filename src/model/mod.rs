@@ -2,6 +2,7 @@
 
 pub mod arch;
 pub mod params;
+pub mod synth;
 
 use std::collections::HashSet;
 use std::path::Path;
