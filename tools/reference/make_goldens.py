@@ -1,0 +1,479 @@
+"""Write the golden files of tests/golden/ (deterministic, seeded).
+
+    /work/venv/bin/python tools/reference/make_goldens.py [--only CASE ...] [--no-ops]
+
+Full-network cases: tests/golden/net/<case>.weights.safetensors (state dict with
+the reference's key names, metadata `config` = YAML, `generated` = tensors left
+out of the file and rebuilt with gen_weights.gen_tensor) and
+tests/golden/net/<case>.io.safetensors (past, future, rv, mask_logits, metrics).
+Per-kernel cases: tests/golden/ops/<name>.safetensors.
+
+Weights: every tensor comes from the gen_weights stream (seed, scale), scaled
+~gain*sqrt(3/fan_in); batch-norm statistics (incl. the shared time-axis `norm`)
+are then calibrated on the case's own input, and the output layer is rescaled so
+rv spans the range and the mask logits have both signs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import os
+import sys
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+import yaml
+from safetensors.torch import save_file
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import atppnet_ref as ar  # noqa: E402
+import loss_ref  # noqa: E402
+import scene  # noqa: E402
+from gen_weights import gen_tensor, f32_repr  # noqa: E402
+
+ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
+OUT = os.path.join(ROOT, "tests", "golden")
+GEN_THRESHOLD = 4096          # tensors with more elements may be left out
+
+# --------------------------------------------------------------------------
+# configs
+# --------------------------------------------------------------------------
+
+KITTI_DATA = dict(FOV_UP=3.0, FOV_DOWN=-25.0, MIN_RANGE=1.0, MAX_RANGE=85.0,
+                  MEAN=[10.839, 0.005, 0.494, -1.13, 0], STD=[9.314, 11.521, 8.262, 0.828, 1],
+                  DATASET_NAME="KITTIOdometry")
+NUSC_DATA = dict(FOV_UP=10.0, FOV_DOWN=-30.0, MIN_RANGE=1.0, MAX_RANGE=70.0,
+                 MEAN=[10.0, 0.0, 0.0, -1.0, 0], STD=[10.0, 10.0, 8.0, 1.0, 1],
+                 DATASET_NAME="nuScenes")
+
+
+def make_cfg(data, H, W, channels, skips, ch3d, tks=(2,), M=5, N=5, seed=43):
+    d = dict(data)
+    return {
+        "DATA_CONFIG": {
+            "COMPUTE_MEAN_AND_STD": False,
+            "DATALOADER": {"NUM_WORKER": 1, "SHUFFLE": True},
+            "DATASET_NAME": d.pop("DATASET_NAME"),
+            "FOV_DOWN": d["FOV_DOWN"], "FOV_UP": d["FOV_UP"],
+            "GENERATE_FILES": False,
+            "HEIGHT": H, "WIDTH": W,
+            "MAX_RANGE": d["MAX_RANGE"], "MIN_RANGE": d["MIN_RANGE"],
+            "MEAN": d["MEAN"], "STD": d["STD"],
+        },
+        "EXPERIMENT": {"ID": "ATPPNet", "SEED": seed},
+        "MODEL": {
+            "3D_CHANNELS": list(ch3d),
+            "CHANNELS": list(channels),
+            "CIRCULAR_PADDING": True,
+            "MASK_THRESHOLD": 0.5,
+            "NORM": "batch",
+            "N_CHANNELS_PER_GROUP": 16,
+            "N_FUTURE_STEPS": N,
+            "N_PAST_STEPS": M,
+            "SKIP_IF_3D_CHANNEL_SIZE": [],
+            "SKIP_IF_CHANNEL_SIZE": list(skips),
+            "TEMPORAL_KERNEL_SIZE": list(tks),
+            "USE": {"INTENSITY": False, "XYZ": False},
+        },
+        "TEST": {"N_DOWNSAMPLED_POINTS_CD": -1, "SAVE_POINT_CLOUDS": False},
+        "TRAIN": {"BATCH_SIZE": 2, "LR": 0.0003, "LR_DECAY": 0.99, "LR_EPOCH": 1,
+                  "MAX_EPOCH": 50, "LOSS_WEIGHT_CHAMFER_DISTANCE": 0.0,
+                  "LOSS_WEIGHT_MASK": 1.0, "LOSS_WEIGHT_RANGE_VIEW": 1.0},
+    }
+
+
+SMALL = dict(channels=[8, 16, 32], skips=[16], ch3d=[32])
+
+CASES = {
+    "kitti_16x128": dict(seed=101, B=1, cfg=make_cfg(KITTI_DATA, 16, 128, [16, 32, 64, 128], [32, 64], [256])),
+    "nuscenes_16x128": dict(seed=102, B=1, cfg=make_cfg(NUSC_DATA, 16, 128, [8, 16, 32, 64], [16, 32], [64])),
+    "m3": dict(seed=103, B=1, cfg=make_cfg(KITTI_DATA, 16, 128, M=3, N=3, **SMALL)),
+    "m7": dict(seed=104, B=1, cfg=make_cfg(KITTI_DATA, 16, 128, M=7, N=7, **SMALL)),
+    "b2": dict(seed=105, B=2, cfg=make_cfg(KITTI_DATA, 16, 128, **SMALL)),
+    "skip1": dict(seed=106, B=1, cfg=make_cfg(KITTI_DATA, 16, 128, [8, 16, 32, 64], [32], [64])),
+    "cnn3d2": dict(seed=107, B=1, cfg=make_cfg(KITTI_DATA, 16, 256, [8, 16, 32], [16], [24, 32], tks=[2])),
+    "f16": dict(seed=108, B=1, f16=True, cfg=make_cfg(KITTI_DATA, 16, 128, [4, 8, 16], [8], [16])),
+}
+
+# --------------------------------------------------------------------------
+# weights
+# --------------------------------------------------------------------------
+
+LSTM_GAIN = 2.5
+ATT_GAIN = 2.0
+BIAS_SCALE = 0.3
+BN_JITTER = 0.25
+
+
+def _fan_in(name, shape):
+    if len(shape) < 2:
+        return 1
+    if name.endswith("conv0.weight") and name.startswith(("UpLayers", "CNN3D_block.UpLayers")):
+        # ConvTranspose [in, out, (kt,) kh, kw] with stride == kernel in h, w:
+        # each output gets one tap per input channel (and kt taps in time)
+        return shape[0] * (shape[2] if len(shape) == 5 else 1)
+    return int(np.prod(shape[1:]))
+
+
+def _gain(name):
+    if ".cell_list." in name:
+        return LSTM_GAIN
+    if name.startswith("attention."):
+        return 2.0 if "gate_s_conv_final" in name else ATT_GAIN
+    return 1.0
+
+
+def init_weights(net, case_seed):
+    """Fill every tensor from the generator stream. Returns {name: (seed, scale)}
+    for tensors that are pure generator output (candidates for `generated`)."""
+    sd = net.state_dict()
+    pure = {}
+    bn_prefixes = {n[: -len("running_mean")] for n in sd if n.endswith("running_mean")}
+    with torch.no_grad():
+        for idx, (name, t) in enumerate(sd.items()):
+            seed = (case_seed << 32) + idx
+            prefix = name[: name.rfind(".") + 1]
+            leaf = name[len(prefix):]
+            if leaf == "num_batches_tracked":
+                t.fill_(1000 + idx)
+                continue
+            if name in ("mean", "std"):
+                continue
+            if prefix in bn_prefixes:
+                if leaf == "weight":
+                    t.copy_(1.0 + torch.from_numpy(gen_tensor(seed, BN_JITTER, t.shape)))
+                elif leaf == "bias":
+                    t.copy_(torch.from_numpy(gen_tensor(seed, BN_JITTER, t.shape)))
+                elif leaf == "running_mean":
+                    t.zero_()
+                else:
+                    t.fill_(1.0)
+                continue
+            if leaf == "bias":
+                scale = f32_repr(BIAS_SCALE)
+            else:
+                scale = f32_repr(_gain(name) * math.sqrt(3.0 / _fan_in(name, list(t.shape))))
+            t.copy_(torch.from_numpy(gen_tensor(seed, scale, t.shape)))
+            pure[name] = (seed, scale)
+    return pure
+
+
+def calibrate(net, past, out_targets=None):
+    """Set BN running stats to the statistics of their inputs on `past`
+    (eval-mode forward), then rescale the output layer."""
+    bns = [m for m in net.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
+    frozen = set()
+    pool = {}
+
+    def hook(mod, inp):
+        if mod in frozen:
+            return
+        x = inp[0].double()
+        dims = [0] + list(range(2, x.dim()))
+        cnt = x.numel() / x.shape[1]
+        s1, s2 = x.sum(dims), (x * x).sum(dims)
+        if mod is net.norm:           # shared by all levels: pool their statistics
+            p = pool.setdefault("norm", [0.0, 0.0, 0.0])
+            p[0] += cnt
+            p[1] = p[1] + s1
+            p[2] = p[2] + s2
+            cnt, s1, s2 = p
+        mean = s1 / cnt
+        var = (s2 / cnt - mean * mean).clamp_min(1e-6)
+        mod.running_mean.copy_(mean.float())
+        mod.running_var.copy_(var.float())
+
+    hs = [m.register_forward_pre_hook(hook) for m in bns]
+    net.eval()
+    with torch.no_grad():
+        net(past)                      # pass 1: everything, `norm` pooled over levels
+        frozen.add(net.norm)
+        net(past)                      # pass 2: downstream of `norm` now consistent
+    for h in hs:
+        h.remove()
+
+    # output layer: channel 0 ~ logit of a plausible range fraction, channel 1 mixed signs
+    feats = {}
+    hk = net.output_layer.register_forward_pre_hook(lambda m, i: feats.__setitem__("x", i[0]))
+    with torch.no_grad():
+        net(past)
+    hk.remove()
+    x = feats["x"].double()
+    w = net.output_layer.conv.weight.double()
+    y = F.conv2d(x, w)
+    mu, sd = y.mean(dim=(0, 2, 3)), y.std(dim=(0, 2, 3))
+    tgt_mean = torch.tensor(out_targets or [-1.2, 0.6], dtype=torch.float64)
+    tgt_std = torch.tensor([1.6, 2.2], dtype=torch.float64)
+    k = tgt_std / sd
+    with torch.no_grad():
+        net.output_layer.conv.weight.copy_((w * k.view(2, 1, 1, 1)).float())
+        net.output_layer.conv.bias.copy_((tgt_mean - mu * k).float())
+
+
+def act_stats(net, past):
+    """Print a few activation statistics (for tuning; --stats)."""
+    rows = []
+
+    def mk(name):
+        def f(m, i, o):
+            o = o[0] if isinstance(o, tuple) else o
+            rows.append((name, o.mean().item(), o.std().item(), o.abs().max().item()))
+        return f
+    hs = []
+    for name, m in net.named_modules():
+        if isinstance(m, (ar.ConvLSTMCell, ar.AttentionBlock, ar.DownBlock, ar.UpBlock, ar.CNN3DBlock)):
+            hs.append(m.register_forward_hook(mk(name)))
+    with torch.no_grad():
+        net(past)
+    for h in hs:
+        h.remove()
+    seen = set()
+    for r in rows:
+        if r[0] in seen:
+            continue
+        seen.add(r[0])
+        print(f"  {r[0]:32s} mean {r[1]:8.3f} std {r[2]:7.3f} max|.| {r[3]:7.3f}")
+
+
+# --------------------------------------------------------------------------
+# full-network cases
+# --------------------------------------------------------------------------
+
+def case_inputs(cfg, B, seed):
+    m = cfg["MODEL"]
+    past, fut = [], []
+    for b in range(B):
+        p, f = scene.sequence(cfg["DATA_CONFIG"], m["N_PAST_STEPS"], m["N_FUTURE_STEPS"],
+                              seed * 100 + b, ego_speed=1.0 + 0.3 * b)
+        past.append(p)
+        fut.append(f)
+    return torch.from_numpy(np.stack(past)), torch.from_numpy(np.stack(fut))
+
+
+def build_case(name, spec, stats=False):
+    cfg = copy.deepcopy(spec["cfg"])
+    torch.manual_seed(spec["seed"])
+    past, fut = case_inputs(cfg, spec["B"], spec["seed"])
+    net = ar.ATPPNet(cfg).eval()
+    pure = init_weights(net, spec["seed"])
+    calibrate(net, past)
+    for k in ("output_layer.conv.weight", "output_layer.conv.bias"):
+        pure.pop(k)                    # rescaled by the calibration
+    f16 = spec.get("f16", False)
+    sd = net.state_dict()
+    if f16:
+        sd = {k: (v.half() if v.is_floating_point() else v) for k, v in sd.items()}
+        net.load_state_dict({k: (v.float() if v.is_floating_point() else v) for k, v in sd.items()})
+    # check the pure tensors really are generator output (calibration touched only BN/output)
+    for k, (seed, scale) in pure.items():
+        if not f16:
+            assert torch.equal(sd[k], torch.from_numpy(gen_tensor(seed, scale, sd[k].shape))), k
+    if stats:
+        act_stats(net, past)
+    with torch.no_grad():
+        rv, ml = net(past)
+        net64 = copy.deepcopy(net).double()
+        rv64, ml64 = net64(past.double())
+    met = loss_ref.metrics(rv, ml, fut, cfg)
+    fp64_rv = (rv.double() - rv64).abs().max().item()
+    fp64_ml = (ml.double() - ml64).abs().max().item()
+
+    cfg_text = yaml.safe_dump(cfg, sort_keys=True)
+    generated = {}
+    tensors = {}
+    for k, v in sd.items():
+        if not f16 and k in pure and v.numel() > GEN_THRESHOLD:
+            seed, scale = pure[k]
+            generated[k] = {"shape": list(v.shape), "seed": int(seed), "scale": scale}
+        else:
+            tensors[k] = v.contiguous()
+    os.makedirs(os.path.join(OUT, "net"), exist_ok=True)
+    wmeta = {"config": cfg_text, "format": "atppnet-golden-weights-v1"}
+    if generated:
+        wmeta["generated"] = json.dumps(generated, sort_keys=True)
+    save_file(tensors, os.path.join(OUT, "net", f"{name}.weights.safetensors"), metadata=wmeta)
+    io = {"past": past.contiguous(), "future": fut.contiguous(),
+          "rv": rv.contiguous(), "mask_logits": ml.contiguous()}
+    for k, v in met.items():
+        io[k] = torch.from_numpy(np.asarray(v, dtype=np.float32))
+    iometa = {"config": cfg_text, "case": name, "seed": str(spec["seed"]),
+              "fp64_max_abs_rv": f"{fp64_rv:.6g}", "fp64_max_abs_mask_logits": f"{fp64_ml:.6g}",
+              "mask_logits_min_abs": f"{ml.abs().min().item():.6g}",
+              "weights_dtype": "F16" if f16 else "F32"}
+    save_file(io, os.path.join(OUT, "net", f"{name}.io.safetensors"), metadata=iometa)
+    info = dict(case=name, B=spec["B"], fp64_rv=fp64_rv, fp64_ml=fp64_ml,
+                rv_min=rv.min().item(), rv_max=rv.max().item(), rv_std=rv.std().item(),
+                mask_pos=(ml >= 0).float().mean().item(), n_generated=len(generated),
+                n_tensors=len(sd), params=sum(v.numel() for v in sd.values()),
+                cd=met["chamfer_per_step"].tolist(), l1=met["range_l1"].item(),
+                bce=met["mask_bce"].item(), min_abs_logit=ml.abs().min().item(),
+                H=cfg["DATA_CONFIG"]["HEIGHT"], W=cfg["DATA_CONFIG"]["WIDTH"],
+                M=cfg["MODEL"]["N_PAST_STEPS"], channels=cfg["MODEL"]["CHANNELS"],
+                skips=cfg["MODEL"]["SKIP_IF_CHANNEL_SIZE"], ch3d=cfg["MODEL"]["3D_CHANNELS"])
+    print(f"{name}: rv {info['rv_min']:.2f}..{info['rv_max']:.2f} std {info['rv_std']:.2f}, "
+          f"mask>=0 {info['mask_pos']:.2f}, fp64 floor rv {fp64_rv:.3g} m ml {fp64_ml:.3g}, "
+          f"CD {np.round(info['cd'], 2).tolist()}, L1 {info['l1']:.3f}, BCE {info['bce']:.3f}, "
+          f"{len(generated)}/{len(sd)} tensors generated")
+    return info
+
+
+# --------------------------------------------------------------------------
+# per-kernel cases
+# --------------------------------------------------------------------------
+
+def _save_op(name, tensors, meta):
+    os.makedirs(os.path.join(OUT, "ops"), exist_ok=True)
+    t = {k: v.detach().float().contiguous() for k, v in tensors.items()}
+    save_file(t, os.path.join(OUT, "ops", f"{name}.safetensors"),
+              metadata={k: str(v) for k, v in meta.items()})
+
+
+def _rand(rng, shape, lo=-1.0, hi=1.0):
+    return torch.from_numpy(rng.uniform(lo, hi, size=shape).astype(np.float32))
+
+
+def _s(t):
+    return ",".join(str(int(v)) for v in t)
+
+
+def make_ops():
+    rng = np.random.default_rng(20240601)
+    names = []
+
+    def conv2d(name, N, Cin, Cout, H, W, k, stride=(1, 1), pad=(0, 0), dil=(1, 1),
+               circ=False, act="none", bias=False):
+        x = _rand(rng, (N, Cin, H, W), -2, 2)
+        fan = Cin * k[0] * k[1]
+        w = _rand(rng, (Cout, Cin) + tuple(k)) * math.sqrt(3.0 / fan)
+        b = _rand(rng, (Cout,), -0.5, 0.5) if bias else None
+        y = ar.conv2d_ref(x, w, b, stride, pad, dil, circ)
+        if act == "leaky_relu":
+            y = ar.lrelu(y)
+        t = {"x": x, "weight": w, "y": y}
+        if bias:
+            t["bias"] = b
+        _save_op(name, t, {"stride": _s(stride), "padding": _s(pad), "dilation": _s(dil),
+                           "circular": "true" if circ else "false", "act": act})
+        names.append(name)
+
+    conv2d("conv2d_circ3x3", 2, 3, 5, 3, 6, (3, 3), pad=(1, 1), circ=True, act="leaky_relu")
+    conv2d("conv2d_circ3x3_1x1", 2, 3, 5, 1, 1, (3, 3), pad=(1, 1), circ=True, act="leaky_relu")
+    conv2d("conv2d_dil4", 1, 2, 3, 5, 7, (3, 3), pad=(4, 4), dil=(4, 4), bias=True)
+    conv2d("conv2d_down", 2, 3, 6, 4, 8, (2, 4), stride=(2, 4))
+    conv2d("conv2d_1x1_bias", 1, 1, 5, 3, 5, (1, 1), bias=True)
+
+    # transposed conv 2d
+    x = _rand(rng, (2, 3, 1, 3), -2, 2)
+    w = _rand(rng, (3, 5, 2, 4)) * math.sqrt(3.0 / 3)
+    y = F.conv_transpose2d(x, w, stride=(2, 4))
+    _save_op("convt2d_basic", {"x": x, "weight": w, "y": y}, {"stride": "2,4", "padding": "0,0"})
+    names.append("convt2d_basic")
+
+    # conv-LSTM cells
+    def lstm(name, N, C, Cx, H, W):
+        x = _rand(rng, (N, Cx, H, W), -3.0, 9.0)      # negatives and > 6
+        h = _rand(rng, (N, C, H, W), 0.0, 1.5)
+        c = _rand(rng, (N, C, H, W), -3.0, 3.0)
+        w = _rand(rng, (4 * C, Cx + C, 3, 3)) * (1.2 * math.sqrt(3.0 / ((Cx + C) * 9)))
+        b = _rand(rng, (4 * C,), -0.5, 0.5)
+        cell = ar.ConvLSTMCell(Cx, C)
+        with torch.no_grad():
+            cell.conv.weight.copy_(w)
+            cell.conv.bias.copy_(b)
+            ho, co = cell(F.relu6(x), h, c)
+        _save_op(name, {"x": x, "h": h, "c": c, "weight": w, "bias": b, "h_out": ho, "c_out": co},
+                 {"relu6_input": "true", "gate_order": "i,f,g,o", "padding": "1,1"})
+        names.append(name)
+
+    lstm("lstm_c5", 2, 5, 3, 3, 6)
+    lstm("lstm_1x1", 1, 3, 6, 1, 1)
+
+    # attention blocks
+    def attention(name, N, M, C, h, w):
+        blk = ar.AttentionBlock(C, None)
+        t = {}
+        with torch.no_grad():
+            for k, p in blk.state_dict().items():
+                if k.endswith("bias"):
+                    v = _rand(rng, tuple(p.shape), -0.3, 0.3)
+                else:
+                    fan = int(np.prod(p.shape[1:]))
+                    g = 2.0 if "final" in k else 1.3
+                    v = _rand(rng, tuple(p.shape)) * (g * math.sqrt(3.0 / fan))
+                p.copy_(v)
+                t[k] = v
+            l = torch.from_numpy(rng.normal(0, 1, (N, M, C, h, w)).astype(np.float32))
+            g = torch.from_numpy(rng.normal(0, 1, (N, C, h, w)).astype(np.float32))
+            ctx = blk(l, g)
+        t.update({"l": l, "g": g, "context": ctx})
+        _save_op(name, t, {"M": M, "C": C})
+        names.append(name)
+
+    attention("attention_c8", 2, 5, 8, 2, 6)
+    attention("attention_c24", 1, 3, 24, 3, 5)
+    attention("attention_1x1", 1, 3, 16, 1, 1)
+
+    # 3-D convs
+    def conv3d(name, N, Cin, Cout, T, H, W, k, stride, pad, circ):
+        x = _rand(rng, (N, Cin, T, H, W), -2, 2)
+        w = _rand(rng, (Cout, Cin) + tuple(k)) * math.sqrt(3.0 / (Cin * int(np.prod(k))))
+        y = ar.conv3d_ref(x, w, None, stride, pad, circ)
+        _save_op(name, {"x": x, "weight": w, "y": y},
+                 {"stride": _s(stride), "padding": _s(pad), "circular": "true" if circ else "false"})
+        names.append(name)
+
+    conv3d("conv3d_3x3x3", 2, 3, 4, 5, 2, 6, (3, 3, 3), (1, 1, 1), (1, 1, 1), True)
+    conv3d("conv3d_down", 1, 3, 5, 5, 2, 8, (2, 2, 4), (1, 2, 4), (0, 0, 0), False)
+
+    x = _rand(rng, (1, 3, 4, 1, 3), -2, 2)
+    w = _rand(rng, (3, 2, 2, 2, 4)) * math.sqrt(3.0 / 6)
+    y = F.conv_transpose3d(x, w, stride=(1, 2, 4))
+    _save_op("convt3d_basic", {"x": x, "weight": w, "y": y}, {"stride": "1,2,4", "padding": "0,0,0"})
+    names.append("convt3d_basic")
+
+    # 3-D branch memory reinterpretation with the two 1x1x1 convs
+    B, M, C, D, h, w_ = 2, 5, 6, 4, 2, 3
+    e = torch.from_numpy(rng.normal(0, 1, (B, M, C, h, w_)).astype(np.float32))
+    in_w = _rand(rng, (D, C, 1, 1, 1)) * math.sqrt(3.0 / C)
+    in_b = _rand(rng, (D,), -0.3, 0.3)
+    out_w = _rand(rng, (C, D, 1, 1, 1)) * math.sqrt(3.0 / D)
+    out_b = _rand(rng, (C,), -0.3, 0.3)
+    v = e.contiguous().view(B, C, M, h, w_)
+    v = F.conv3d(F.conv3d(v, in_w, in_b), out_w, out_b)
+    t3 = v.contiguous().view(B * M, C, h, w_)
+    _save_op("view3d_basic", {"e": e, "in_w": in_w, "in_b": in_b, "out_w": out_w, "out_b": out_b,
+                              "t3": t3}, {"B": B, "M": M, "C": C, "D": D})
+    names.append("view3d_basic")
+    print("ops:", ", ".join(names))
+    return names
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--only", nargs="*", default=None)
+    ap.add_argument("--no-ops", action="store_true")
+    ap.add_argument("--stats", action="store_true")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    infos = []
+    for name, spec in CASES.items():
+        if a.only is not None and name not in a.only:
+            continue
+        infos.append(build_case(name, spec, stats=a.stats))
+    if a.only is None:
+        with open(os.path.join(OUT, "net", "cases.json"), "w") as f:
+            json.dump(infos, f, indent=1)
+            f.write("\n")
+    if not a.no_ops and a.only is None:
+        make_ops()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
