@@ -28,7 +28,6 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 import yaml
-from safetensors.torch import save_file
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -36,6 +35,7 @@ import atppnet_ref as ar  # noqa: E402
 import loss_ref  # noqa: E402
 import scene  # noqa: E402
 from gen_weights import gen_tensor, f32_repr  # noqa: E402
+from st_io import save as save_file  # noqa: E402
 
 ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
 OUT = os.path.join(ROOT, "tests", "golden")
