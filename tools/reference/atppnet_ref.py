@@ -4,8 +4,9 @@ Written from /work/shared/reference/ATPPNET_SPEC.md (the contract).  Parameter
 and buffer names follow the spec's key table, so a real (or golden) checkpoint
 loads with ``load_state_dict(strict=True)``.
 
-Only inference semantics are modelled (eval mode: dropout is identity, batch
-norms use running statistics).  ``ablate`` switches break one semantic rule at a
+Inference semantics are the contract (eval mode: dropout is identity, batch
+norms use running statistics); train mode (batch statistics, dropout 0.2 on the
+Conv-LSTM inputs as in the reference) exists for tools/reference/train.py.  ``ablate`` switches break one semantic rule at a
 time; they exist only for tools/reference/ablate.py.
 
 Usage:
@@ -255,6 +256,7 @@ class ConvLSTMStack(nn.Module):
         self._owner = [owner]
         self.cell_list = nn.ModuleList(
             ConvLSTMCell(cx if k == 0 else ch, ch) for k in range(layers))
+        self.dropout = nn.Dropout(p=0.2)   # training only (identity in eval)
 
     def forward(self, seq, state=None):
         """seq [B, T, Cx, h, w]; state: list of (h, c) per layer or None.
@@ -273,7 +275,7 @@ class ConvLSTMStack(nn.Module):
             for x in inputs:
                 if relu6_in:
                     x = F.relu6(x)
-                h, c = cell(x, h, c)
+                h, c = cell(self.dropout(x), h, c)
                 outs.append(h)
             inputs = outs
             new_state.append((h, c))
