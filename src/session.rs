@@ -71,7 +71,7 @@ impl Session {
             ctx,
             &graph,
             &model.params().data,
-            io.past,
+            &[io.past],
             &[io.rv, io.mask],
         )?;
         Ok(Self {
@@ -151,21 +151,21 @@ impl Session {
     /// Runs one forward on `past` (`[B, M, C, H, W]`, row-major) and blocks for the result.
     pub fn predict(&mut self, past: &[f32]) -> Result<Prediction> {
         self.check_input(past)?;
-        let outs = self.plan.run(past)?;
+        let outs = self.plan.run(&[past])?;
         Ok(self.wrap(outs))
     }
 
     /// Like [`Session::predict`], also returning per-stage GPU times where available.
     pub fn predict_timed(&mut self, past: &[f32]) -> Result<(Prediction, StageTimes)> {
         self.check_input(past)?;
-        let (outs, t) = self.plan.run_timed(past)?;
+        let (outs, t) = self.plan.run_timed(&[past])?;
         Ok((self.wrap(outs), t))
     }
 
     /// Async [`Session::predict`]: awaits the GPU instead of blocking the thread.
     pub async fn predict_async(&mut self, past: &[f32]) -> Result<Prediction> {
         self.check_input(past)?;
-        let (outs, _) = self.plan.run_async(past).await?;
+        let (outs, _) = self.plan.run_async(&[past]).await?;
         Ok(self.wrap(outs))
     }
 }

@@ -47,13 +47,11 @@ pub struct Plan {
     dispatches: Vec<Dispatch>,
     stages: Vec<Stage>,
     buffers: Vec<wgpu::Buffer>,
-    tensor_buffer: Vec<usize>,
     _weights: wgpu::Buffer,
     _uniforms: wgpu::Buffer,
     staging: wgpu::Buffer,
     outputs: Vec<(usize, u64)>,
-    input: usize,
-    input_len: usize,
+    inputs: Vec<(usize, usize)>,
     gpu_bytes: u64,
     flops: u64,
     timestamps: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
@@ -66,7 +64,7 @@ impl Plan {
         ctx: &Context,
         graph: &Graph,
         weights: &[f32],
-        input: usize,
+        inputs: &[usize],
         outputs: &[usize],
     ) -> Result<Self> {
         let device = ctx.device();
@@ -239,14 +237,12 @@ impl Plan {
             ctx: ctx.clone(),
             dispatches,
             stages,
-            tensor_buffer: assign,
             buffers,
             _weights: weights_buf,
             _uniforms: uniforms,
             staging,
             outputs,
-            input,
-            input_len: graph.tensors[input].len,
+            inputs: inputs.iter().map(|&t| (assign[t], graph.tensors[t].len)).collect(),
             gpu_bytes,
             flops: graph.flops(),
             timestamps,
@@ -268,30 +264,38 @@ impl Plan {
         self.dispatches.len()
     }
 
-    /// Runs the pass on `input` and returns each output tensor's values.
-    pub fn run(&self, input: &[f32]) -> Result<Vec<Vec<f32>>> {
-        pollster::block_on(self.run_async(input)).map(|(o, _)| o)
+    /// Runs the pass on `inputs` (one slice per input tensor, in plan order) and returns
+    /// each output tensor's values.
+    pub fn run(&self, inputs: &[&[f32]]) -> Result<Vec<Vec<f32>>> {
+        pollster::block_on(self.run_async(inputs)).map(|(o, _)| o)
     }
 
     /// Runs the pass and also returns per-stage GPU times where timestamps exist.
-    pub fn run_timed(&self, input: &[f32]) -> Result<(Vec<Vec<f32>>, StageTimes)> {
-        pollster::block_on(self.run_async(input))
+    pub fn run_timed(&self, inputs: &[&[f32]]) -> Result<(Vec<Vec<f32>>, StageTimes)> {
+        pollster::block_on(self.run_async(inputs))
     }
 
     /// Async form of [`Plan::run_timed`]: awaits the buffer mapping instead of blocking
     /// (the caller's executor must poll the device, or another thread must).
-    pub async fn run_async(&self, input: &[f32]) -> Result<(Vec<Vec<f32>>, StageTimes)> {
-        if input.len() != self.input_len {
+    pub async fn run_async(&self, inputs: &[&[f32]]) -> Result<(Vec<Vec<f32>>, StageTimes)> {
+        if inputs.len() != self.inputs.len() {
             return Err(Error::Shape(format!(
-                "input has {} values, the plan expects {}",
-                input.len(),
-                self.input_len
+                "{} inputs given, the plan has {}",
+                inputs.len(),
+                self.inputs.len()
             )));
         }
         let ctx = &self.ctx;
-        let input_buf = &self.buffers[self.tensor_buffer[self.input]];
-        ctx.queue()
-            .write_buffer(input_buf, 0, bytemuck::cast_slice(input));
+        for (i, (&(b, len), data)) in self.inputs.iter().zip(inputs).enumerate() {
+            if data.len() != len {
+                return Err(Error::Shape(format!(
+                    "input {i} has {} values, the plan expects {len}",
+                    data.len()
+                )));
+            }
+            ctx.queue()
+                .write_buffer(&self.buffers[b], 0, bytemuck::cast_slice(data));
+        }
         let mut enc = ctx
             .device()
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {

@@ -7,7 +7,7 @@
 
 use super::graph::{Graph, Slice, TensorId};
 use super::ops::{self, Act, AttDims, ConvGeom, LstmIo, Src};
-use crate::model::params::{Branch3dW, ConvW};
+use crate::model::params::{AttentionW, Branch3dW, ConvW};
 use crate::model::Model;
 
 /// Ids of the pinned tensors of a built graph.
@@ -21,7 +21,7 @@ pub struct Io {
     pub mask: TensorId,
 }
 
-fn whole(t: TensorId, fs: usize) -> Slice {
+pub fn whole(t: TensorId, fs: usize) -> Slice {
     Slice {
         t,
         off: 0,
@@ -29,7 +29,7 @@ fn whole(t: TensorId, fs: usize) -> Slice {
     }
 }
 
-fn at(t: TensorId, off: usize, fs: usize) -> Slice {
+pub fn at(t: TensorId, off: usize, fs: usize) -> Slice {
     Slice {
         t,
         off: off as u32,
@@ -264,7 +264,7 @@ fn conv2d(
 /// The 3D branch: `E` `[B, M, C, h, w]` read as `[B, C, M, h, w]`; returns T3, whose
 /// `[B, C, M, h, w]` memory is read back as `[B*M, C, h, w]`.
 #[allow(clippy::too_many_arguments)]
-fn branch3d(
+pub fn branch3d(
     g: &mut Graph,
     br: &Branch3dW,
     e: TensorId,
@@ -450,25 +450,8 @@ fn level(g: &mut Graph, model: &Model, s: usize, lv: &Level, b: usize) -> Tensor
         chw,
     );
 
-    // Attention scratch: j, the spatial-gate planes, and one tensor for means, Mc, Ms
-    // and the context (the kernels address them by offset).
-    let mb = m * b;
-    let r = 2 * c / 8;
-    let j = g.tensor(mb * 2 * c * hw, format!("att{s}.j"));
-    let s1 = g.tensor(mb * r * hw, format!("att{s}.s1"));
-    let s2 = g.tensor(mb * r * hw, format!("att{s}.s2"));
-    let align = |x: usize| x.div_ceil(4) * 4;
-    let means_off = 0;
-    let mc_off = align(means_off + mb * 2 * c);
-    let ms_off = align(mc_off + mb * c);
-    let ctx_off = align(ms_off + mb * hw);
-    let scratch = g.tensor(ctx_off + b * chw, format!("att{s}.scratch"));
-    let dims = AttDims {
-        frames: mb,
-        batch: b,
-        c,
-        hw,
-    };
+    let scr = AttScratch::new(g, m, b, c, hw, &format!("att{s}"));
+    let (scratch, ctx_off) = (scr.scratch, scr.ctx_off);
 
     let out = g.tensor(b * n * chw, format!("dec{s}.out"));
     let ping = [
@@ -488,77 +471,7 @@ fn level(g: &mut Graph, model: &Model, s: usize, lv: &Level, b: usize) -> Tensor
         .collect();
     for k in 0..n {
         let g_off = ((k + m - 1) % m) * b * chw;
-        ops::att_proj(
-            g,
-            dims,
-            whole(window, chw),
-            g_off as u32,
-            whole(j, 2 * c * hw),
-            &att.w_l,
-            &att.w_g,
-        );
-        ops::plane_mean(
-            g,
-            whole(j, 2 * c * hw),
-            at(scratch, means_off, 0),
-            mb * 2 * c,
-            hw,
-        );
-        ops::att_chan_gate(
-            g,
-            dims,
-            scratch,
-            means_off as u32,
-            mc_off as u32,
-            &att.gate_c,
-        );
-        let one = |t: TensorId, ch: usize| src(whole(t, ch * hw), ch);
-        ops::conv(
-            g,
-            one(j, 2 * c),
-            None,
-            whole(s1, r * hw),
-            &att.s_reduce,
-            ConvGeom::same2d(mb, h, w, 0, false),
-            Act::None,
-        );
-        ops::instance_norm(g, whole(s1, 0), mb * r, hw, true);
-        let dil = ConvGeom {
-            frames: mb,
-            input: (1, h, w),
-            stride: (1, 1, 1),
-            pad: (0, 4, 4),
-            dil: (4, 4),
-            circular: false,
-        };
-        ops::conv(
-            g,
-            one(s1, r),
-            None,
-            whole(s2, r * hw),
-            &att.s_dil,
-            dil,
-            Act::None,
-        );
-        ops::instance_norm(g, whole(s2, 0), mb * r, hw, true);
-        ops::conv(
-            g,
-            one(s2, r),
-            None,
-            at(scratch, ms_off, hw),
-            &att.s_final,
-            ConvGeom::same2d(mb, h, w, 0, false),
-            Act::None,
-        );
-        ops::att_combine(
-            g,
-            dims,
-            whole(window, chw),
-            scratch,
-            ms_off as u32,
-            mc_off as u32,
-            ctx_off as u32,
-        );
+        attention(g, att, &scr, whole(window, chw), g_off, h, w);
 
         // Decoder stack, one time step: concat(ctx, g) -> layer 0 -> layer 1 -> layer 2.
         for (layer, cw) in dec.iter().enumerate() {
@@ -594,4 +507,78 @@ fn level(g: &mut Graph, model: &Model, s: usize, lv: &Level, b: usize) -> Tensor
         }
     }
     out
+}
+
+/// Scratch tensors of one attention block: `j` (`[M*B, 2C, hw]`), the two spatial-gate
+/// planes, and one tensor holding the channel means, Mc, Ms and the context, which the
+/// kernels address by offset.
+pub struct AttScratch {
+    /// `relu(concat(W_l l, W_g g))`.
+    pub j: TensorId,
+    /// First spatial-gate plane set.
+    pub s1: TensorId,
+    /// Second spatial-gate plane set.
+    pub s2: TensorId,
+    /// Means, Mc, Ms, context.
+    pub scratch: TensorId,
+    /// Offset of the per-channel means of `j`.
+    pub means_off: usize,
+    /// Offset of Mc `[M*B, C]`.
+    pub mc_off: usize,
+    /// Offset of Ms `[M*B, hw]`.
+    pub ms_off: usize,
+    /// Offset of the context `[B, C, hw]`.
+    pub ctx_off: usize,
+    dims: AttDims,
+}
+
+impl AttScratch {
+    /// Allocates the scratch for a window of `m` slots of `b` frames of `c x hw`.
+    pub fn new(g: &mut Graph, m: usize, b: usize, c: usize, hw: usize, name: &str) -> Self {
+        let mb = m * b;
+        let r = 2 * c / 8;
+        let align = |x: usize| x.div_ceil(4) * 4;
+        let means_off = 0;
+        let mc_off = align(means_off + mb * 2 * c);
+        let ms_off = align(mc_off + mb * c);
+        let ctx_off = align(ms_off + mb * hw);
+        Self {
+            j: g.tensor(mb * 2 * c * hw, format!("{name}.j")),
+            s1: g.tensor(mb * r * hw, format!("{name}.s1")),
+            s2: g.tensor(mb * r * hw, format!("{name}.s2")),
+            scratch: g.tensor(ctx_off + b * c * hw, format!("{name}.scratch")),
+            means_off,
+            mc_off,
+            ms_off,
+            ctx_off,
+            dims: AttDims { frames: mb, batch: b, c, hw },
+        }
+    }
+}
+
+/// The attention block: `context = sum over slots of l * sigmoid(Mc * Ms)` for the
+/// window `[M*B, C, h, w]` and the query at `g_off` (B frames) in the same tensor;
+/// the context lands in `scr.scratch` at `scr.ctx_off`.
+pub fn attention(g: &mut Graph, att: &AttentionW, scr: &AttScratch, window: Slice, g_off: usize, h: usize, w: usize) {
+    let d = scr.dims;
+    let (c, hw, mb) = (d.c, d.hw, d.frames);
+    let r = 2 * c / 8;
+    ops::att_proj(g, d, window, g_off as u32, whole(scr.j, 2 * c * hw), &att.w_l, &att.w_g);
+    ops::plane_mean(g, whole(scr.j, 2 * c * hw), at(scr.scratch, scr.means_off, 0), mb * 2 * c, hw);
+    ops::att_chan_gate(g, d, scr.scratch, scr.means_off as u32, scr.mc_off as u32, &att.gate_c);
+    let one = |t: TensorId, ch: usize| src(whole(t, ch * hw), ch);
+    ops::conv(g, one(scr.j, 2 * c), None, whole(scr.s1, r * hw), &att.s_reduce, ConvGeom::same2d(mb, h, w, 0, false), Act::None);
+    ops::instance_norm(g, whole(scr.s1, 0), mb * r, hw, true);
+    let dil = ConvGeom {
+        frames: mb,
+        input: (1, h, w),
+        stride: (1, 1, 1),
+        pad: (0, 4, 4),
+        dil: (4, 4),
+        circular: false,
+    };
+    ops::conv(g, one(scr.s1, r), None, whole(scr.s2, r * hw), &att.s_dil, dil, Act::None);
+    ops::instance_norm(g, whole(scr.s2, 0), mb * r, hw, true);
+    ops::conv(g, one(scr.s2, r), None, at(scr.scratch, scr.ms_off, hw), &att.s_final, ConvGeom::same2d(mb, h, w, 0, false), Act::None);
+    ops::att_combine(g, d, window, scr.scratch, scr.ms_off as u32, scr.mc_off as u32, scr.ctx_off as u32);
 }

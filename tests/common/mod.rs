@@ -65,3 +65,49 @@ pub fn mask_flips(got: &[f32], want: &[f32]) -> f64 {
 pub fn exists(p: &Path) -> bool {
     p.exists()
 }
+
+/// The golden weight generator of tests/golden/README.md: element i of a generated
+/// tensor is splitmix64(seed + i) -> top 24 bits -> [-1, 1) -> times scale, in f32.
+pub fn generated(seed: u64, scale: f32, n: usize) -> Vec<f32> {
+    (0..n as u64)
+        .map(|i| {
+            let mut z = seed.wrapping_add(i).wrapping_add(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            let u = (z >> 40) as f32;
+            (u * (1.0 / 8_388_608.0) - 1.0) * scale
+        })
+        .collect()
+}
+
+/// A golden weights file with its `generated` tensors filled in, as safetensors bytes
+/// (what a real checkpoint of that configuration would be).
+pub fn expand_weights(path: &Path) -> Vec<u8> {
+    use safetensors::tensor::TensorView;
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let mut meta = meta.metadata().clone().unwrap_or_default();
+    let gen: Vec<(String, Vec<usize>, Vec<f32>)> = match meta.remove("generated") {
+        None => Vec::new(),
+        Some(js) => {
+            let v: serde_json::Value = serde_json::from_str(&js).unwrap();
+            v.as_object()
+                .unwrap()
+                .iter()
+                .map(|(name, d)| {
+                    let shape: Vec<usize> = d["shape"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as usize).collect();
+                    let n = shape.iter().product();
+                    let data = generated(d["seed"].as_u64().unwrap(), d["scale"].as_f64().unwrap() as f32, n);
+                    (name.clone(), shape, data)
+                })
+                .collect()
+        }
+    };
+    let mut views: Vec<(String, TensorView<'_>)> = st.iter().map(|(n, v)| (n.to_string(), v)).collect();
+    for (n, s, d) in &gen {
+        views.push((n.clone(), TensorView::new(safetensors::Dtype::F32, s.clone(), bytemuck::cast_slice(d)).unwrap()));
+    }
+    safetensors::serialize(views, Some(meta)).unwrap()
+}
