@@ -1,0 +1,303 @@
+//! Per-kernel goldens (tests/golden/ops, from tools/reference/make_goldens.py) with
+//! awkward sizes: W not a multiple of 4, channel counts not multiples of 4, 1x1
+//! spatial. Each runs the engine's own op builder on a one-op (or one-block) graph.
+//! Tolerance 1e-4 absolute: these are single ops on O(1) data, where fp32 summation
+//! order moves results by ~1e-6.
+
+mod common;
+
+use atppnet::model::params::{AttentionW, Branch3dW, ConvW};
+use atppnet::plan::graph::Graph;
+use atppnet::plan::network::{self, at, whole, AttScratch};
+use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
+use atppnet::plan::Plan;
+use atppnet::tensors::{Tensor, TensorFile};
+
+const TOL: f32 = 1e-4;
+
+fn load(name: &str) -> TensorFile {
+    TensorFile::read(&common::root().join(format!("tests/golden/ops/{name}.safetensors"))).unwrap()
+}
+
+fn meta3(f: &TensorFile, key: &str, default: (usize, usize, usize)) -> (usize, usize, usize) {
+    match f.metadata(key) {
+        None => default,
+        Some(s) => {
+            let v: Vec<usize> = s.split(',').map(|x| x.trim().parse().unwrap()).collect();
+            if v.len() == 2 {
+                (default.0, v[0], v[1])
+            } else {
+                (v[0], v[1], v[2])
+            }
+        }
+    }
+}
+
+/// Packs weight tensors back to back (16-byte aligned) and returns their ConvW views.
+struct Pack {
+    data: Vec<f32>,
+}
+
+impl Pack {
+    fn push(&mut self, v: &[f32]) -> u32 {
+        while self.data.len() % 4 != 0 {
+            self.data.push(0.0);
+        }
+        let o = self.data.len() as u32;
+        self.data.extend_from_slice(v);
+        o
+    }
+    fn conv(&mut self, w: &Tensor, b: Option<&Tensor>, transposed: bool) -> ConvW {
+        let off = self.push(&w.data);
+        let bias = Some(match b {
+            Some(b) => self.push(&b.data),
+            None => self.push(&vec![0.0; if transposed { w.shape[1] } else { w.shape[0] }]),
+        });
+        let k = &w.shape[2..];
+        let (kt, kh, kw) = match k.len() {
+            1 => (1, 1, k[0]),
+            2 => (1, k[0], k[1]),
+            _ => (k[0], k[1], k[2]),
+        };
+        let (cout, cin) = if transposed { (w.shape[1], w.shape[0]) } else { (w.shape[0], w.shape[1]) };
+        ConvW { off, bias, cout, cin, kt, kh, kw }
+    }
+}
+
+fn run(g: &Graph, pack: &Pack, inputs: &[(usize, &[f32])], outputs: &[usize]) -> Vec<Vec<f32>> {
+    let ids: Vec<usize> = inputs.iter().map(|x| x.0).collect();
+    let data: Vec<&[f32]> = inputs.iter().map(|x| x.1).collect();
+    let plan = Plan::new(common::ctx(), g, &pack.data, &ids, outputs).unwrap();
+    plan.run(&data).unwrap()
+}
+
+fn check(name: &str, got: &[f32], want: &Tensor) {
+    let d = common::diff(got, &want.data);
+    eprintln!("{name}: {d:?}");
+    assert!(d.max_abs <= TOL, "{name}: max abs {}", d.max_abs);
+}
+
+fn conv_case(name: &str) {
+    let f = load(name);
+    let x = f.f32("x").unwrap();
+    let w = f.f32("weight").unwrap();
+    let b = f.contains("bias").then(|| f.f32("bias").unwrap());
+    let y = f.f32("y").unwrap();
+    let three_d = x.shape.len() == 5;
+    let (n, cin) = (x.shape[0], x.shape[1]);
+    let input = if three_d { (x.shape[2], x.shape[3], x.shape[4]) } else { (1, x.shape[2], x.shape[3]) };
+    let mut pack = Pack { data: Vec::new() };
+    let mut cw = pack.conv(&w, b.as_ref(), false);
+    if b.is_none() {
+        cw.bias = None;
+    }
+    let geom = ConvGeom {
+        frames: n,
+        input,
+        stride: meta3(&f, "stride", (1, 1, 1)),
+        pad: meta3(&f, "padding", (0, 0, 0)),
+        dil: {
+            let d = meta3(&f, "dilation", (1, 1, 1));
+            (d.1, d.2)
+        },
+        circular: f.metadata("circular") == Some("true"),
+    };
+    let act = if f.metadata("act") == Some("leaky_relu") { Act::Leaky } else { Act::None };
+    let mut g = Graph::default();
+    let xin = g.pinned(x.data.len(), "x");
+    let out = g.pinned(y.data.len(), "y");
+    let per = |v: usize| v / n;
+    ops::conv(&mut g, Src { s: whole(xin, per(x.data.len())), ch: cin, relu6: false }, None, whole(out, per(y.data.len())), &cw, geom, act);
+    let r = run(&g, &pack, &[(xin, &x.data)], &[out]);
+    check(name, &r[0], &y);
+}
+
+#[test]
+fn conv2d_circular_3x3() {
+    conv_case("conv2d_circ3x3");
+}
+
+#[test]
+fn conv2d_circular_3x3_on_1x1() {
+    conv_case("conv2d_circ3x3_1x1");
+}
+
+#[test]
+fn conv2d_dilated() {
+    conv_case("conv2d_dil4");
+}
+
+#[test]
+fn conv2d_strided_down() {
+    conv_case("conv2d_down");
+}
+
+#[test]
+fn conv2d_1x1_bias() {
+    conv_case("conv2d_1x1_bias");
+}
+
+#[test]
+fn conv3d_3x3x3_circular() {
+    conv_case("conv3d_3x3x3");
+}
+
+#[test]
+fn conv3d_temporal_down() {
+    conv_case("conv3d_down");
+}
+
+fn convt_case(name: &str) {
+    let f = load(name);
+    let x = f.f32("x").unwrap();
+    let w = f.f32("weight").unwrap();
+    let y = f.f32("y").unwrap();
+    let n = x.shape[0];
+    let input = if x.shape.len() == 5 { (x.shape[2], x.shape[3], x.shape[4]) } else { (1, x.shape[2], x.shape[3]) };
+    let mut pack = Pack { data: Vec::new() };
+    let cw = pack.conv(&w, None, true);
+    let mut g = Graph::default();
+    let xin = g.pinned(x.data.len(), "x");
+    let out = g.pinned(y.data.len(), "y");
+    ops::convt(&mut g, whole(xin, x.data.len() / n), whole(out, y.data.len() / n), &cw, n, input, Act::None);
+    let r = run(&g, &pack, &[(xin, &x.data)], &[out]);
+    check(name, &r[0], &y);
+}
+
+#[test]
+fn convt2d() {
+    convt_case("convt2d_basic");
+}
+
+#[test]
+fn convt3d_overlapping_time_taps() {
+    convt_case("convt3d_basic");
+}
+
+fn lstm_case(name: &str) {
+    let f = load(name);
+    let (x, h, c) = (f.f32("x").unwrap(), f.f32("h").unwrap(), f.f32("c").unwrap());
+    let (w, b) = (f.f32("weight").unwrap(), f.f32("bias").unwrap());
+    assert_eq!(f.metadata("relu6_input"), Some("true"));
+    let (n, cx, hh, ww) = (x.shape[0], x.shape[1], x.shape[2], x.shape[3]);
+    let hid = h.shape[1];
+    let mut pack = Pack { data: Vec::new() };
+    let cw = pack.conv(&w, Some(&b), false);
+    let mut g = Graph::default();
+    let tx = g.pinned(x.data.len(), "x");
+    let th = g.pinned(h.data.len(), "h");
+    let tc = g.pinned(c.data.len(), "c");
+    let to = g.pinned(h.data.len(), "h_out");
+    let chw = hid * hh * ww;
+    let io = LstmIo {
+        a: whole(tx, cx * hh * ww),
+        a_ch: cx,
+        b: None,
+        h: Some(whole(th, chw)),
+        c: whole(tc, chw),
+        has_c: true,
+        out: whole(to, chw),
+        out2: None,
+    };
+    ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
+    let r = run(&g, &pack, &[(tx, &x.data), (th, &h.data), (tc, &c.data)], &[to, tc]);
+    check(&format!("{name}.h"), &r[0], &f.f32("h_out").unwrap());
+    check(&format!("{name}.c"), &r[1], &f.f32("c_out").unwrap());
+}
+
+#[test]
+fn lstm_cell_c5() {
+    lstm_case("lstm_c5");
+}
+
+#[test]
+fn lstm_cell_1x1() {
+    lstm_case("lstm_1x1");
+}
+
+fn attention_case(name: &str) {
+    let f = load(name);
+    let l = f.f32("l").unwrap();
+    let q = f.f32("g").unwrap();
+    let want = f.f32("context").unwrap();
+    let (b, m, c, h, w) = (l.shape[0], l.shape[1], l.shape[2], l.shape[3], l.shape[4]);
+    let chw = c * h * w;
+    let mut pack = Pack { data: Vec::new() };
+    let t = |n: &str| f.f32(n).unwrap();
+    let cv = |p: &mut Pack, n: &str| p.conv(&t(&format!("{n}.weight")), Some(&t(&format!("{n}.bias"))), false);
+    let att = AttentionW {
+        w_l: cv(&mut pack, "W_l"),
+        w_g: cv(&mut pack, "W_g"),
+        gate_c: cv(&mut pack, "gate_c.gate_c_fc_reduce0"),
+        s_reduce: cv(&mut pack, "gate_s.gate_s_conv_reduce0"),
+        s_dil: cv(&mut pack, "gate_s.gate_s_conv_reduce_di_0"),
+        s_final: cv(&mut pack, "gate_s.gate_s_conv_final"),
+    };
+    // The engine's window is slot-major [M, B, C, h, w]; put the query in an extra slot.
+    let mut win = vec![0f32; (m + 1) * b * chw];
+    for bi in 0..b {
+        for s in 0..m {
+            let src = &l.data[(bi * m + s) * chw..][..chw];
+            win[(s * b + bi) * chw..][..chw].copy_from_slice(src);
+        }
+        win[(m * b + bi) * chw..][..chw].copy_from_slice(&q.data[bi * chw..][..chw]);
+    }
+    let mut g = Graph::default();
+    let tw = g.pinned(win.len(), "window");
+    let scr = AttScratch::new(&mut g, m, b, c, h * w, "att");
+    network::attention(&mut g, &att, &scr, whole(tw, chw), m * b * chw, h, w);
+    // Copy the context out through a 1x1 identity conv so it is a pinned output.
+    let out = g.pinned(b * chw, "context");
+    let mut eye = vec![0f32; c * c];
+    for i in 0..c {
+        eye[i * c + i] = 1.0;
+    }
+    let id = Tensor::new(vec![c, c, 1, 1], eye).unwrap();
+    let idw = pack.conv(&id, None, false);
+    ops::conv(&mut g, Src { s: at(scr.scratch, scr.ctx_off, chw), ch: c, relu6: false }, None, whole(out, chw), &idw, ConvGeom::same2d(b, h, w, 0, false), Act::None);
+    let r = run(&g, &pack, &[(tw, &win)], &[out]);
+    check(name, &r[0], &want);
+}
+
+#[test]
+fn attention_c8() {
+    attention_case("attention_c8");
+}
+
+#[test]
+fn attention_c24() {
+    attention_case("attention_c24");
+}
+
+#[test]
+fn attention_1x1_spatial() {
+    attention_case("attention_1x1");
+}
+
+#[test]
+fn branch3d_view_and_folded_convs() {
+    let f = load("view3d_basic");
+    let e = f.f32("e").unwrap();
+    let (b, m, c, h, w) = (e.shape[0], e.shape[1], e.shape[2], e.shape[3], e.shape[4]);
+    let (iw, ib, ow, ob) = (f.f32("in_w").unwrap(), f.f32("in_b").unwrap(), f.f32("out_w").unwrap(), f.f32("out_b").unwrap());
+    let d = iw.shape[0];
+    // Fold as the loader does: W = W_out W_in, b = W_out b_in + b_out.
+    let mut wf = vec![0f32; c * c];
+    let mut bf = ob.data.clone();
+    for o in 0..c {
+        for k in 0..d {
+            bf[o] += ow.data[o * d + k] * ib.data[k];
+            for i in 0..c {
+                wf[o * c + i] += ow.data[o * d + k] * iw.data[k * c + i];
+            }
+        }
+    }
+    let mut pack = Pack { data: Vec::new() };
+    let cw = pack.conv(&Tensor::new(vec![c, c, 1, 1], wf).unwrap(), Some(&Tensor::new(vec![c], bf).unwrap()), false);
+    let mut g = Graph::default();
+    let te = g.pinned(e.data.len(), "e");
+    let t3 = network::branch3d(&mut g, &Branch3dW::Folded(cw), te, b, m, c, h, w);
+    g.tensors[t3].pinned = true;
+    let r = run(&g, &pack, &[(te, &e.data)], &[t3]);
+    check("view3d_basic", &r[0], &f.f32("t3").unwrap());
+}
