@@ -1,5 +1,6 @@
 //! ATPPNet inference on wgpu.
 
+pub mod cli;
 pub mod config;
 pub mod error;
 pub mod gpu;

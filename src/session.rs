@@ -162,6 +162,12 @@ impl Session {
         Ok((self.wrap(outs), t))
     }
 
+    /// Per-stage host-side timing (one submission per stage); see [`Plan::profile_stages`].
+    pub fn profile_stages(&self, past: &[f32]) -> Result<Vec<(String, f64)>> {
+        self.check_input(past)?;
+        self.plan.profile_stages(&[past])
+    }
+
     /// Async [`Session::predict`]: awaits the GPU instead of blocking the thread.
     pub async fn predict_async(&mut self, past: &[f32]) -> Result<Prediction> {
         self.check_input(past)?;

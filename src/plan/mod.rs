@@ -264,6 +264,37 @@ impl Plan {
         self.dispatches.len()
     }
 
+    /// Host-side per-stage timing for adapters without timestamp queries: each stage is
+    /// submitted on its own and waited for, so the numbers include submission overhead
+    /// and are for profiling, not for latency (use [`Plan::run`] for that).
+    pub fn profile_stages(&self, inputs: &[&[f32]]) -> Result<Vec<(String, f64)>> {
+        let ctx = &self.ctx;
+        for (&(b, len), data) in self.inputs.iter().zip(inputs) {
+            if data.len() != len {
+                return Err(Error::Shape(format!("input has {} values, the plan expects {len}", data.len())));
+            }
+            ctx.queue().write_buffer(&self.buffers[b], 0, bytemuck::cast_slice(data));
+        }
+        ctx.wait()?;
+        let mut out = Vec::new();
+        for stage in &self.stages {
+            let t = std::time::Instant::now();
+            let mut enc = ctx.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(&stage.name) });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&stage.name), timestamp_writes: None });
+                for d in &self.dispatches[stage.range.clone()] {
+                    pass.set_pipeline(&d.pipeline);
+                    pass.set_bind_group(0, &d.bind_group, &[]);
+                    pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+                }
+            }
+            ctx.queue().submit(Some(enc.finish()));
+            ctx.wait()?;
+            out.push((stage.name.clone(), t.elapsed().as_secs_f64() * 1e3));
+        }
+        Ok(out)
+    }
+
     /// Runs the pass on `inputs` (one slice per input tensor, in plan order) and returns
     /// each output tensor's values.
     pub fn run(&self, inputs: &[&[f32]]) -> Result<Vec<Vec<f32>>> {

@@ -1,0 +1,132 @@
+//! The `atppnet` command line: a thin layer over the library. Every subcommand parses
+//! its flags, calls library functions and prints; errors come back as [`crate::Error`]
+//! and `main` prints them and exits non-zero.
+
+mod bench;
+mod info;
+mod predict;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::config::SensorConfig;
+use crate::error::Result;
+use crate::gpu::{Context, ContextOptions};
+
+/// ATPPNet LiDAR range-image prediction on any GPU (wgpu).
+#[derive(Parser, Debug)]
+#[command(name = "atppnet", version, about)]
+pub struct Cli {
+    /// Adapter name substring (overrides WGPU_ADAPTER_NAME).
+    #[arg(long, global = true)]
+    pub adapter: Option<String>,
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// Subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Predict the next N range images from M past ones.
+    Predict(predict::PredictArgs),
+    /// Print a checkpoint's architecture, parameter count and FLOPs per sample.
+    Info(info::InfoArgs),
+    /// Benchmark a forward pass (median/p95 latency, per-stage time, GFLOP/s).
+    Bench(bench::BenchArgs),
+}
+
+/// Sensor overrides shared by several subcommands (applied over the checkpoint's config).
+#[derive(Args, Debug, Clone, Default)]
+pub struct SensorArgs {
+    /// Start from a preset instead of the checkpoint's config: kitti or nuscenes.
+    #[arg(long)]
+    pub sensor: Option<String>,
+    /// Range image height.
+    #[arg(long)]
+    pub height: Option<usize>,
+    /// Range image width.
+    #[arg(long)]
+    pub width: Option<usize>,
+    /// Upper field of view, degrees.
+    #[arg(long, allow_hyphen_values = true)]
+    pub fov_up: Option<f32>,
+    /// Lower field of view, degrees (negative).
+    #[arg(long, allow_hyphen_values = true)]
+    pub fov_down: Option<f32>,
+    /// Minimum range of the rv head, metres.
+    #[arg(long)]
+    pub min_range: Option<f32>,
+    /// Maximum range (rv head and projection cut-off), metres.
+    #[arg(long)]
+    pub max_range: Option<f32>,
+    /// Mask threshold on sigmoid(mask_logits).
+    #[arg(long)]
+    pub mask_threshold: Option<f32>,
+}
+
+impl SensorArgs {
+    /// Whether any override is given.
+    pub fn any(&self) -> bool {
+        self.sensor.is_some()
+            || self.height.is_some()
+            || self.width.is_some()
+            || self.fov_up.is_some()
+            || self.fov_down.is_some()
+            || self.min_range.is_some()
+            || self.max_range.is_some()
+            || self.mask_threshold.is_some()
+    }
+
+    /// `base` (or the named preset) with the given fields replaced.
+    pub fn apply(&self, base: &SensorConfig) -> Result<SensorConfig> {
+        let mut s = match &self.sensor {
+            Some(name) => SensorConfig::preset(name)?,
+            None => base.clone(),
+        };
+        if let Some(v) = self.height {
+            s.height = v;
+        }
+        if let Some(v) = self.width {
+            s.width = v;
+        }
+        if let Some(v) = self.fov_up {
+            s.fov_up = v;
+        }
+        if let Some(v) = self.fov_down {
+            s.fov_down = v;
+        }
+        if let Some(v) = self.min_range {
+            s.min_range = v;
+        }
+        if let Some(v) = self.max_range {
+            s.max_range = v;
+        }
+        if let Some(v) = self.mask_threshold {
+            s.mask_threshold = v;
+        }
+        s.validate()?;
+        Ok(s)
+    }
+}
+
+/// Opens the GPU context the CLI runs on.
+pub fn context(adapter: &Option<String>) -> Result<Context> {
+    Context::with_options(&ContextOptions {
+        adapter_name: adapter.clone(),
+        backends: None,
+    })
+}
+
+/// Parses the process arguments and runs the chosen subcommand.
+pub fn run() -> Result<()> {
+    let cli = Cli::parse();
+    match &cli.command {
+        Some(Command::Predict(a)) => predict::run(&cli, a),
+        Some(Command::Info(a)) => info::run(a),
+        Some(Command::Bench(a)) => bench::run(&cli, a),
+        None => {
+            use clap::CommandFactory;
+            let _ = Cli::command().print_help();
+            Ok(())
+        }
+    }
+}
