@@ -6,7 +6,7 @@
 
 mod common;
 
-use atppnet::model::params::{AttentionW, Branch3dW, ConvW};
+use atppnet::model::params::{pack_lstm, AttentionW, Branch3dW, ConvW};
 use atppnet::plan::graph::Graph;
 use atppnet::plan::network::{self, at, whole, AttScratch};
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
@@ -182,7 +182,8 @@ fn lstm_case(name: &str) {
     let (n, cx, hh, ww) = (x.shape[0], x.shape[1], x.shape[2], x.shape[3]);
     let hid = h.shape[1];
     let mut pack = Pack { data: Vec::new() };
-    let cw = pack.conv(&w, Some(&b), false);
+    let cw = pack_lstm(&mut pack.data, &w.data, &b.data, hid, cx + hid);
+    assert!(cw.tiled.is_some(), "the tiled kernel is the one under test");
     let mut g = Graph::default();
     let tx = g.pinned(x.data.len(), "x");
     let th = g.pinned(h.data.len(), "h");

@@ -12,6 +12,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("conv.wgsl", include_str!("../../shaders/conv.wgsl")),
     ("convt.wgsl", include_str!("../../shaders/convt.wgsl")),
     ("lstm.wgsl", include_str!("../../shaders/lstm.wgsl")),
+    ("lstm_tiled.wgsl", include_str!("../../shaders/lstm_tiled.wgsl")),
     (
         "attention.wgsl",
         include_str!("../../shaders/attention.wgsl"),

@@ -34,6 +34,93 @@ impl ConvW {
     }
 }
 
+/// Floats in one uniform window (64 KiB, WebGPU's guaranteed minimum binding size).
+pub const UNIFORM_WINDOW_FLOATS: usize = 16384;
+
+/// Alignment of uniform windows in floats (256 bytes, the largest
+/// `min_uniform_buffer_offset_alignment` WebGPU allows).
+pub const UNIFORM_ALIGN_FLOATS: usize = 64;
+
+/// A Conv-LSTM cell's weights.
+#[derive(Clone, Debug)]
+pub struct LstmW {
+    /// Shape info (and, when `tiled` is `None`, the plain `[4C, cin, 3, 3]` weights).
+    pub conv: ConvW,
+    /// Tiled layout for `lstm_tiled.wgsl`: hidden channels per block and each block's
+    /// offset (floats, 64-aligned) in the packed data.
+    pub tiled: Option<(usize, Vec<u32>)>,
+}
+
+impl LstmW {
+    /// Floats of one tiled block (weights, then biases) for `hb` hidden channels.
+    pub fn block_floats(cin: usize, hb: usize) -> usize {
+        (cin * 9 * hb + hb) * 4
+    }
+}
+
+/// Largest hidden-channel block (<= 4, the kernel's accumulator count) whose weights fit
+/// one uniform window; `None` when even one channel does not fit.
+pub fn lstm_block(cin: usize) -> Option<usize> {
+    (1..=4).rev().find(|&hb| LstmW::block_floats(cin, hb) <= UNIFORM_WINDOW_FLOATS)
+}
+
+/// Packs a Conv-LSTM conv (`w` `[4C, cin, 3, 3]`, `b` `[4C]`, gates i, f, g, o) into
+/// `data`: blocks of `hb` hidden channels laid out `[cin][tap][hb] x (i, f, g, o)` then
+/// `hb` bias quadruples, each block 256-byte aligned; or plainly when no block fits.
+pub fn pack_lstm(data: &mut Vec<f32>, w: &[f32], b: &[f32], c: usize, cin: usize) -> LstmW {
+    let align = |data: &mut Vec<f32>, a: usize| {
+        while data.len() % a != 0 {
+            data.push(0.0);
+        }
+    };
+    let conv = |off: u32, bias: Option<u32>| ConvW {
+        off,
+        bias,
+        cout: 4 * c,
+        cin,
+        kt: 1,
+        kh: 3,
+        kw: 3,
+    };
+    let Some(hb) = lstm_block(cin) else {
+        align(data, 4);
+        let off = data.len() as u32;
+        data.extend_from_slice(w);
+        align(data, 4);
+        let bias = data.len() as u32;
+        data.extend_from_slice(b);
+        return LstmW {
+            conv: conv(off, Some(bias)),
+            tiled: None,
+        };
+    };
+    let mut offs = Vec::new();
+    for ch0 in (0..c).step_by(hb) {
+        align(data, UNIFORM_ALIGN_FLOATS);
+        offs.push(data.len() as u32);
+        for ci in 0..cin {
+            for tap in 0..9 {
+                for j in 0..hb {
+                    let ch = ch0 + j;
+                    for gate in 0..4 {
+                        data.push(if ch < c { w[((gate * c + ch) * cin + ci) * 9 + tap] } else { 0.0 });
+                    }
+                }
+            }
+        }
+        for j in 0..hb {
+            let ch = ch0 + j;
+            for gate in 0..4 {
+                data.push(if ch < c { b[gate * c + ch] } else { 0.0 });
+            }
+        }
+    }
+    LstmW {
+        conv: conv(0, None),
+        tiled: Some((hb, offs)),
+    }
+}
+
 /// A 2D down block: circ-conv 3x3 (+BN+LReLU), then the (2,4)-strided conv (+BN+LReLU).
 #[derive(Clone, Debug)]
 pub struct DownW {
@@ -125,9 +212,9 @@ pub struct Params {
     /// `CNN3D_block`.
     pub branch3d: Branch3dW,
     /// `encoder.s.cell_list.k`.
-    pub encoder: Vec<Vec<ConvW>>,
+    pub encoder: Vec<Vec<LstmW>>,
     /// `decoder.s.cell_list.k`.
-    pub decoder: Vec<Vec<ConvW>>,
+    pub decoder: Vec<Vec<LstmW>>,
     /// `attention.s`.
     pub attention: Vec<AttentionW>,
     /// `norm` as per-frame scale (M values) then shift (M values).
@@ -193,6 +280,14 @@ impl<'a> Packer<'a> {
         let off = self.push(&w);
         let bias = b.map(|b| self.push(&b));
         Ok(conv_w(off, bias, shape, false))
+    }
+
+    /// A Conv-LSTM cell's conv (`[4C, cin, 3, 3]` + bias), packed for the tiled kernel
+    /// when a block fits a 64 KiB uniform window, else in the plain layout.
+    fn lstm(&mut self, name: &str, c: usize, cin: usize) -> Result<LstmW> {
+        let w = self.tensor(&format!("{name}.weight"), &[4 * c, cin, 3, 3])?;
+        let b = self.tensor(&format!("{name}.bias"), &[4 * c])?;
+        Ok(pack_lstm(&mut self.data, &w, &b, c, cin))
     }
 
     /// A conv followed by an eval-mode BatchNorm, folded: `w' = w * s`, `b' = shift`.
@@ -313,17 +408,9 @@ impl Params {
             let mut enc = Vec::new();
             let mut dec = Vec::new();
             for k in 0..3 {
-                enc.push(p.conv(
-                    &format!("encoder.{s}.cell_list.{k}.conv"),
-                    &[4 * c, 2 * c, 3, 3],
-                    true,
-                )?);
+                enc.push(p.lstm(&format!("encoder.{s}.cell_list.{k}.conv"), c, 2 * c)?);
                 let cin = if k == 0 { 3 * c } else { 2 * c };
-                dec.push(p.conv(
-                    &format!("decoder.{s}.cell_list.{k}.conv"),
-                    &[4 * c, cin, 3, 3],
-                    true,
-                )?);
+                dec.push(p.lstm(&format!("decoder.{s}.cell_list.{k}.conv"), c, cin)?);
             }
             encoder.push(enc);
             decoder.push(dec);

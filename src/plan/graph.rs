@@ -13,6 +13,8 @@ pub enum Res {
     T(TensorId),
     /// The model's packed parameter buffer.
     Weights,
+    /// A 64 KiB uniform window of the parameter buffer starting at this float offset.
+    WeightsUniform(u32),
 }
 
 /// A tensor's size and the span of dispatches that use it.
@@ -50,6 +52,8 @@ pub struct OpDesc {
     pub stage: String,
     /// Floating-point operations (2 per multiply-add).
     pub flops: u64,
+    /// WGSL `override` constants the pipeline is specialised with.
+    pub constants: Vec<(&'static str, u64)>,
 }
 
 /// The whole forward pass.

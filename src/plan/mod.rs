@@ -17,6 +17,7 @@ use wgpu::util::DeviceExt;
 
 use crate::error::{Error, Result};
 use crate::gpu::Context;
+use crate::model::params::UNIFORM_WINDOW_FLOATS;
 use graph::{Graph, Res};
 
 struct Dispatch {
@@ -83,7 +84,7 @@ impl Plan {
                 });
             }
         }
-        let wbytes = weights.len() as u64 * 4;
+        let wbytes = (weights.len() + UNIFORM_WINDOW_FLOATS) as u64 * 4;
         if wbytes > max_binding {
             return Err(Error::Limit {
                 limit: "max_storage_buffer_binding_size",
@@ -108,14 +109,16 @@ impl Plan {
                 })
             })
             .collect();
+        // Zero padding at the end: a uniform window (64 KiB) may start at the last
+        // block, and 4-channel kernels read (and discard) weights up to 3 channels past
+        // a tensor's end.
+        let mut padded = Vec::with_capacity(weights.len() + UNIFORM_WINDOW_FLOATS);
+        padded.extend_from_slice(weights);
+        padded.resize(weights.len() + UNIFORM_WINDOW_FLOATS, 0.0);
         let weights_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("weights"),
-            contents: bytemuck::cast_slice(if weights.is_empty() {
-                &[0f32; 4]
-            } else {
-                weights
-            }),
-            usage: wgpu::BufferUsages::STORAGE,
+            contents: bytemuck::cast_slice(&padded),
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::UNIFORM,
         });
         // All uniform blocks in one buffer, each at an aligned offset.
         let align = limits.min_uniform_buffer_offset_alignment.max(16) as usize;
@@ -135,7 +138,7 @@ impl Plan {
         });
         let mut dispatches = Vec::with_capacity(graph.ops.len());
         for (i, op) in graph.ops.iter().enumerate() {
-            let pipeline = ctx.pipeline(op.file, op.entry, &[])?;
+            let pipeline = ctx.pipeline(op.file, op.entry, &op.constants)?;
             let layout = pipeline.get_bind_group_layout(0);
             let mut entries: Vec<wgpu::BindGroupEntry<'_>> = op
                 .bindings
@@ -145,6 +148,13 @@ impl Plan {
                     resource: match r {
                         Res::T(t) => buffers[assign[*t]].as_entire_binding(),
                         Res::Weights => weights_buf.as_entire_binding(),
+                        Res::WeightsUniform(off) => {
+                            wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                                buffer: &weights_buf,
+                                offset: *off as u64 * 4,
+                                size: wgpu::BufferSize::new(UNIFORM_WINDOW_FLOATS as u64 * 4),
+                            })
+                        }
                     },
                 })
                 .collect();

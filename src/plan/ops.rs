@@ -4,7 +4,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::graph::{Graph, OpDesc, Res, Slice};
-use crate::model::params::ConvW;
+use crate::model::params::{ConvW, LstmW};
 
 fn bytes<T: Pod>(v: &T) -> Vec<u8> {
     bytemuck::bytes_of(v).to_vec()
@@ -188,6 +188,7 @@ pub fn conv(
             geom.frames as u32,
         ],
         stage: String::new(),
+        constants: Vec::new(),
         flops: 2 * (geom.frames * w.cout * npix * w.macs_per_output()) as u64,
     });
 }
@@ -257,6 +258,7 @@ pub fn convt(
             frames as u32,
         ],
         stage: String::new(),
+        constants: Vec::new(),
         flops: 2 * (frames * w.cout * h * 2 * ww * 4 * tout * w.cin * w.kt.min(t)) as u64,
     });
 }
@@ -311,8 +313,10 @@ pub struct LstmIo {
     pub out2: Option<Slice>,
 }
 
-/// One Conv-LSTM cell step over `frames` frames of `hid` channels at `h x w`.
-pub fn lstm(g: &mut Graph, io: LstmIo, w: &ConvW, frames: usize, hid: usize, h: usize, ww: usize) {
+/// One Conv-LSTM cell step over `frames` frames of `hid` channels at `h x w`: the tiled
+/// kernel (one dispatch per hidden-channel block, weights in a uniform window) when the
+/// weights were packed for it, else the plain kernel.
+pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: usize, ww: usize) {
     let (b, b_ch) = io.b.unwrap_or((io.a, 0));
     let hs = io.h.unwrap_or(io.a);
     let o2 = io.out2.unwrap_or(io.out);
@@ -338,29 +342,58 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &ConvW, frames: usize, hid: usize, h: 
         o2_off: o2.off,
         o2_fs: o2.fs,
         has_o2: io.out2.is_some() as u32,
-        w_off: w.off,
-        bias_off: w.bias.unwrap_or(0),
+        w_off: w.conv.off,
+        bias_off: w.conv.bias.unwrap_or(0),
         _pad: 0,
     };
     let cin = io.a_ch + b_ch + if io.h.is_some() { hid } else { 0 };
-    g.push(OpDesc {
-        file: "lstm.wgsl",
-        entry: "lstm_cell",
-        bindings: vec![
-            (0, Res::T(io.a.t)),
-            (1, Res::T(b.t)),
-            (2, Res::T(hs.t)),
-            (3, Res::T(io.c.t)),
-            (4, Res::T(io.out.t)),
-            (5, Res::T(o2.t)),
-            (6, Res::Weights),
-        ],
-        uniform_binding: 7,
-        params: bytes(&p),
-        groups: [(h * ww).div_ceil(64) as u32, hid as u32, frames as u32],
-        stage: String::new(),
-        flops: 2 * (frames * 4 * hid * h * ww * cin * 9) as u64,
-    });
+    let storage = vec![
+        (0, Res::T(io.a.t)),
+        (1, Res::T(b.t)),
+        (2, Res::T(hs.t)),
+        (3, Res::T(io.c.t)),
+        (4, Res::T(io.out.t)),
+        (5, Res::T(o2.t)),
+    ];
+    match &w.tiled {
+        None => {
+            let mut bindings = storage;
+            bindings.push((6, Res::Weights));
+            g.push(OpDesc {
+                file: "lstm.wgsl",
+                entry: "lstm_cell",
+                bindings,
+                uniform_binding: 7,
+                params: bytes(&p),
+                groups: [(h * ww).div_ceil(64) as u32, hid as u32, frames as u32],
+                stage: String::new(),
+                constants: Vec::new(),
+                flops: 2 * (frames * 4 * hid * h * ww * cin * 9) as u64,
+            });
+        }
+        Some((hb, blocks)) => {
+            for (k, &off) in blocks.iter().enumerate() {
+                let mut q = p;
+                // The tiled kernel's struct ends with ch0 where the plain one has w_off.
+                q.w_off = (k * hb) as u32;
+                q.bias_off = 0;
+                let mut bindings = storage.clone();
+                bindings.push((6, Res::WeightsUniform(off)));
+                let n = (*hb).min(hid - k * hb);
+                g.push(OpDesc {
+                    file: "lstm_tiled.wgsl",
+                    entry: "lstm_tiled",
+                    bindings,
+                    uniform_binding: 7,
+                    params: bytes(&q),
+                    groups: [(h * ww).div_ceil(64) as u32, 1, frames as u32],
+                    stage: String::new(),
+                    constants: vec![("HB", *hb as u64)],
+                    flops: 2 * (frames * 4 * n * h * ww * cin * 9) as u64,
+                });
+            }
+        }
+    }
 }
 
 #[repr(C)]
@@ -397,6 +430,7 @@ pub fn instance_norm(g: &mut Graph, s: Slice, planes: usize, hw: usize, relu: bo
         params: bytes(&p),
         groups: plane_groups(planes),
         stage: String::new(),
+        constants: Vec::new(),
         flops: (5 * planes * hw) as u64,
     });
 }
@@ -419,6 +453,7 @@ pub fn plane_mean(g: &mut Graph, src: Slice, dst: Slice, planes: usize, hw: usiz
         params: bytes(&p),
         groups: plane_groups(planes),
         stage: String::new(),
+        constants: Vec::new(),
         flops: (planes * hw) as u64,
     });
 }
@@ -468,6 +503,7 @@ pub fn window_init(
             (m * batch) as u32,
         ],
         stage: String::new(),
+        constants: Vec::new(),
         flops: (2 * m * batch * chw) as u64,
     });
 }
@@ -557,6 +593,7 @@ pub fn att_proj(
             d.frames as u32,
         ],
         stage: String::new(),
+        constants: Vec::new(),
         flops: (2 * d.frames * 2 * d.c * d.c * d.hw) as u64,
     });
 }
@@ -583,6 +620,7 @@ pub fn att_chan_gate(
         params: bytes(&p),
         groups: [d.frames as u32, 1, 1],
         stage: String::new(),
+        constants: Vec::new(),
         flops: (2 * d.frames * 2 * d.c * d.c) as u64,
     });
 }
@@ -610,6 +648,7 @@ pub fn att_combine(
         params: bytes(&p),
         groups: [d.hw.div_ceil(64) as u32, d.c as u32, d.batch as u32],
         stage: String::new(),
+        constants: Vec::new(),
         flops: (4 * d.frames * d.c * d.hw) as u64,
     });
 }
@@ -667,6 +706,7 @@ pub fn heads(
             frames as u32,
         ],
         stage: String::new(),
+        constants: Vec::new(),
         flops: (2 * frames * 2 * w.cin * hw) as u64,
     });
 }

@@ -1,0 +1,117 @@
+//! Per-kernel throughput on the current adapter, printed as numbers (median of runs):
+//! the Conv-LSTM cell and the 3x3 circular conv at the KITTI level-0 sizes, and a
+//! whole forward at 16x128. `cargo bench --bench kernels`.
+
+use std::time::Instant;
+
+use atppnet::model::params::{pack_lstm, ConvW, LstmW};
+use atppnet::plan::graph::Graph;
+use atppnet::plan::network::whole;
+use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
+use atppnet::plan::Plan;
+use atppnet::Context;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// Process CPU seconds (all threads): on a software adapter this is the work done,
+/// less sensitive than wall time to other load on the machine.
+fn cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let f: Vec<&str> = s.rsplit(')').next().unwrap_or("").split_whitespace().collect();
+    let t = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (t(11) + t(12)) / 100.0
+}
+
+fn time(plan: &Plan, inputs: &[&[f32]], iters: usize) -> f64 {
+    let c0 = cpu_seconds();
+    let w0 = Instant::now();
+    let r = time_wall(plan, inputs, iters);
+    let cpu = cpu_seconds() - c0;
+    let wall = w0.elapsed().as_secs_f64();
+    eprintln!("    (cpu {:.2}s over wall {:.2}s for {} runs)", cpu, wall, iters + 1);
+    r
+}
+
+fn time_wall(plan: &Plan, inputs: &[&[f32]], iters: usize) -> f64 {
+    plan.run(inputs).unwrap();
+    median(
+        (0..iters)
+            .map(|_| {
+                let t = Instant::now();
+                plan.run(inputs).unwrap();
+                t.elapsed().as_secs_f64()
+            })
+            .collect(),
+    )
+}
+
+fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, plain: bool) {
+    let hw = h * w;
+    let mut g = Graph::default();
+    let x = g.pinned(cin * hw, "x");
+    let hs = g.pinned(c * hw, "h");
+    let cs = g.tensor(c * hw, "c");
+    let out = g.pinned(c * hw, "out");
+    let n_w = 4 * c * (cin + c) * 9;
+    let raw: Vec<f32> = (0..n_w + 4 * c).map(|i| ((i * 7919) % 1000) as f32 * 1e-4 - 0.05).collect();
+    let mut wts = Vec::new();
+    let mut cw = pack_lstm(&mut wts, &raw[..n_w], &raw[n_w..], c, cin + c);
+    if plain {
+        wts.clear();
+        cw = LstmW { conv: ConvW { off: 0, bias: Some(n_w as u32), cout: 4 * c, cin: cin + c, kt: 1, kh: 3, kw: 3 }, tiled: None };
+        wts.extend_from_slice(&raw);
+    }
+    for _ in 0..reps {
+        let io = LstmIo {
+            a: whole(x, cin * hw),
+            a_ch: cin,
+            b: None,
+            h: Some(whole(hs, c * hw)),
+            c: whole(cs, c * hw),
+            has_c: true,
+            out: whole(out, c * hw),
+            out2: None,
+        };
+        ops::lstm(&mut g, io, &cw, 1, c, h, w);
+    }
+    let flops = g.flops() as f64;
+    let plan = Plan::new(ctx, &g, &wts, &[x, hs], &[out]).unwrap();
+    let xv = vec![0.5f32; cin * hw];
+    let hv = vec![0.25f32; c * hw];
+    let t = time(&plan, &[&xv, &hv], 3);
+    let kind = if plain { "plain" } else { "tiled" };
+    println!("lstm {kind} C={c:<4} Cx={cin:<4} {h}x{w}: {:8.2} ms/cell  {:6.2} GFLOP/s", t * 1e3 / reps as f64, flops / t / 1e9);
+}
+
+fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize) {
+    let hw = h * w;
+    let mut g = Graph::default();
+    let x = g.pinned(frames * cin * hw, "x");
+    let y = g.pinned(frames * cout * hw, "y");
+    let n_w = cout * cin * 9;
+    let wts: Vec<f32> = (0..n_w + cout).map(|i| ((i * 7919) % 1000) as f32 * 1e-4 - 0.05).collect();
+    let cw = ConvW { off: 0, bias: Some(n_w as u32), cout, cin, kt: 1, kh: 3, kw: 3 };
+    ops::conv(&mut g, Src { s: whole(x, cin * hw), ch: cin, relu6: false }, None, whole(y, cout * hw), &cw, ConvGeom::same2d(frames, h, w, 1, true), Act::Leaky);
+    let flops = g.flops() as f64;
+    let plan = Plan::new(ctx, &g, &wts, &[x], &[y]).unwrap();
+    let xv = vec![0.5f32; frames * cin * hw];
+    let t = time(&plan, &[&xv], 3);
+    println!("conv3x3 {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s", t * 1e3, flops / t / 1e9);
+}
+
+fn main() {
+    let ctx = Context::new().expect("adapter");
+    println!("adapter: {} ({:?})", ctx.info().name, ctx.info().backend);
+    let quick = std::env::args().any(|a| a == "--quick");
+    let (h0, w0) = if quick { (16, 128) } else { (32, 512) };
+    for plain in [false, true] {
+        lstm(&ctx, 32, 32, h0, w0, 4, plain);
+        lstm(&ctx, 64, 64, h0 / 2, w0 / 4, 4, plain);
+        lstm(&ctx, 128, 128, h0 / 4, w0 / 16, 4, plain);
+    }
+    conv(&ctx, 32, 32, 5, h0, w0);
+    conv(&ctx, 16, 16, 5, h0 * 2, w0 * 4);
+}
