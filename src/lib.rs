@@ -3,6 +3,7 @@
 pub mod config;
 pub mod error;
 pub mod gpu;
+pub mod sim;
 
 pub use config::SensorConfig;
 pub use error::{Error, Result};
