@@ -306,7 +306,8 @@ impl Simulator {
     /// velodyne convention: x forward, y left, z up), ordered by column then beam.
     pub fn scan(&self, frame: usize) -> Result<Vec<[f32; 4]>> {
         let scene = self.scene(frame)?;
-        let noise_seed = rng::hash3(self.cfg.seed, 0x6e6f_6973_65, 0);
+        // "noise" in ASCII: keeps the noise stream apart from the scene streams.
+        let noise_seed = rng::hash3(self.cfg.seed, 0x006e_6f69_7365, 0);
         Ok(cast_scan(
             &self.cfg.sensor,
             &scene,

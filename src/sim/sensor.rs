@@ -92,11 +92,11 @@ impl SensorModel {
         if self.beams == 0 || self.columns == 0 || self.beams > 4096 || self.columns > 1 << 16 {
             return bad(format!("{} beams x {} columns", self.beams, self.columns));
         }
-        if !(self.fov_up_deg > self.fov_down_deg)
-            || self.fov_up_deg >= 90.0
-            || self.fov_down_deg <= -90.0
-            || !self.fov_down_deg.is_finite()
-        {
+        // Written so that NaN fails every check (a NaN comparison is false).
+        let fov_ok = self.fov_up_deg < 90.0
+            && self.fov_down_deg > -90.0
+            && self.fov_up_deg > self.fov_down_deg;
+        if !fov_ok {
             return bad(format!(
                 "field of view {}..{} deg",
                 self.fov_down_deg, self.fov_up_deg

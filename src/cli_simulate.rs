@@ -1,0 +1,125 @@
+//! `atppnet simulate`: writes a simulated KITTI-format sequence, so the rest of the
+//! tool chain (predict, eval, training) can run without a KITTI download.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use atppnet::sim::{write_sequence_with, Scenario, SensorModel, SimConfig, WriteOptions};
+
+/// The kind of street to drive through.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ScenarioArg {
+    /// Urban street with buildings, parked cars, poles, trees, pedestrians and traffic.
+    City,
+    /// Divided highway with barriers, guard rails, trucks and roadside trees.
+    Highway,
+    /// Empty flat ground (calibration).
+    Open,
+}
+
+impl From<ScenarioArg> for Scenario {
+    fn from(s: ScenarioArg) -> Self {
+        match s {
+            ScenarioArg::City => Scenario::City,
+            ScenarioArg::Highway => Scenario::Highway,
+            ScenarioArg::Open => Scenario::Open,
+        }
+    }
+}
+
+/// The simulated sensor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SensorArg {
+    /// Velodyne HDL-64E on the KITTI car: 64 x 2048, +3..-25 deg, 10 Hz.
+    Kitti,
+    /// Velodyne HDL-32E on the nuScenes car: 32 x 1024, +10..-30 deg, 20 Hz.
+    Nuscenes,
+}
+
+/// Arguments of `atppnet simulate`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct SimulateArgs {
+    /// Sequence directory to create (KITTI layout: velodyne/*.bin, poses.txt, times.txt,
+    /// calib.txt, sim.json). It must not exist or be empty, unless --force.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Seed of the road, the street, the traffic and the sensor noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Number of scans to write.
+    #[arg(long, default_value_t = 150)]
+    pub frames: usize,
+    /// Kind of street.
+    #[arg(long, value_enum, default_value_t = ScenarioArg::City)]
+    pub scenario: ScenarioArg,
+    /// Sensor model.
+    #[arg(long, value_enum, default_value_t = SensorArg::Kitti)]
+    pub sensor: SensorArg,
+    /// Threads per scan (0: all cores). The output does not depend on it.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Replace the output directory if it already holds files.
+    #[arg(long)]
+    pub force: bool,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+impl SimulateArgs {
+    /// The simulator configuration these arguments describe.
+    pub fn config(&self) -> SimConfig {
+        SimConfig {
+            seed: self.seed,
+            frames: self.frames,
+            scenario: self.scenario.into(),
+            sensor: match self.sensor {
+                SensorArg::Kitti => SensorModel::kitti(),
+                SensorArg::Nuscenes => SensorModel::nuscenes(),
+            },
+            threads: self.threads,
+        }
+    }
+}
+
+/// Runs `atppnet simulate`: simulates and writes the sequence, reporting progress on
+/// stderr and a one-line summary on stdout.
+pub fn run_simulate(args: &SimulateArgs) -> atppnet::Result<()> {
+    let cfg = args.config();
+    let start = Instant::now();
+    // Progress is a single rewritten line, which only makes sense on a terminal.
+    let live = !args.quiet && std::io::stderr().is_terminal();
+    let mut last_pct = usize::MAX;
+    let info = write_sequence_with(
+        &args.out,
+        &cfg,
+        &WriteOptions {
+            overwrite: args.force,
+        },
+        |done, total| {
+            let pct = done * 100 / total.max(1);
+            if live && (pct != last_pct || done == total) {
+                last_pct = pct;
+                eprint!("\rsimulating {done}/{total} scans");
+                if done == total {
+                    eprintln!();
+                }
+            }
+        },
+    )?;
+    if !args.quiet {
+        let n = info.points.len().max(1);
+        let mean = info.points.iter().sum::<usize>() / n;
+        println!(
+            "wrote {} scans ({} scenario, seed {}, {} points per scan on average) to {} in {:.1} s",
+            info.points.len(),
+            cfg.scenario,
+            cfg.seed,
+            mean,
+            info.dir.display(),
+            start.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
