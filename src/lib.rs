@@ -2,8 +2,8 @@
 
 pub mod config;
 pub mod error;
-pub mod gpu;
 pub mod sim;
+pub mod gpu;
 
 pub use config::SensorConfig;
 pub use error::{Error, Result};
