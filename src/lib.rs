@@ -1,8 +1,10 @@
 //! ATPPNet inference on wgpu.
 
+// The built-in LiDAR simulator: KITTI-like sequences without a dataset download.
+pub mod sim;
+
 pub mod config;
 pub mod error;
-pub mod sim;
 pub mod gpu;
 
 pub use config::SensorConfig;
