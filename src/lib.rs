@@ -1,6 +1,5 @@
 //! ATPPNet inference on wgpu.
-
-// The built-in LiDAR simulator: KITTI-like sequences without a dataset download.
+// The built-in LiDAR simulator (KITTI-like sequences without a dataset download).
 pub mod sim;
 
 pub mod config;
