@@ -155,6 +155,8 @@ pub struct LocalScene {
 
 /// Ground reflectivity (asphalt).
 const GROUND_ALBEDO: f64 = 0.3;
+/// Most worker threads one scan uses.
+const MAX_THREADS: usize = 64;
 /// Cell size of the per-scan 2D grid, metres.
 const CELL: f64 = 2.0;
 
@@ -449,7 +451,8 @@ pub fn cast_scan(
     } else {
         threads
     }
-    .clamp(1, model.columns);
+    // More workers than cores only costs spawns; the cap keeps absurd requests harmless.
+    .clamp(1, model.columns.min(MAX_THREADS));
     let ctx = Ctx {
         model,
         scene,
