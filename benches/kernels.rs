@@ -20,7 +20,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// less sensitive than wall time to other load on the machine.
 fn cpu_seconds() -> f64 {
     let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let f: Vec<&str> = s.rsplit(')').next().unwrap_or("").split_whitespace().collect();
+    let f: Vec<&str> = s
+        .rsplit(')')
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
     let t = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
     (t(11) + t(12)) / 100.0
 }
@@ -31,7 +36,12 @@ fn time(plan: &Plan, inputs: &[&[f32]], iters: usize) -> f64 {
     let r = time_wall(plan, inputs, iters);
     let cpu = cpu_seconds() - c0;
     let wall = w0.elapsed().as_secs_f64();
-    eprintln!("    (cpu {:.2}s over wall {:.2}s for {} runs)", cpu, wall, iters + 1);
+    eprintln!(
+        "    (cpu {:.2}s over wall {:.2}s for {} runs)",
+        cpu,
+        wall,
+        iters + 1
+    );
     r
 }
 
@@ -56,12 +66,25 @@ fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, pl
     let cs = g.tensor(c * hw, "c");
     let out = g.pinned(c * hw, "out");
     let n_w = 4 * c * (cin + c) * 9;
-    let raw: Vec<f32> = (0..n_w + 4 * c).map(|i| ((i * 7919) % 1000) as f32 * 1e-4 - 0.05).collect();
+    let raw: Vec<f32> = (0..n_w + 4 * c)
+        .map(|i| ((i * 7919) % 1000) as f32 * 1e-4 - 0.05)
+        .collect();
     let mut wts = Vec::new();
     let mut cw = pack_lstm(&mut wts, &raw[..n_w], &raw[n_w..], c, cin + c);
     if plain {
         wts.clear();
-        cw = LstmW { conv: ConvW { off: 0, bias: Some(n_w as u32), cout: 4 * c, cin: cin + c, kt: 1, kh: 3, kw: 3 }, tiled: None };
+        cw = LstmW {
+            conv: ConvW {
+                off: 0,
+                bias: Some(n_w as u32),
+                cout: 4 * c,
+                cin: cin + c,
+                kt: 1,
+                kh: 3,
+                kw: 3,
+            },
+            tiled: None,
+        };
         wts.extend_from_slice(&raw);
     }
     for _ in 0..reps {
@@ -83,7 +106,11 @@ fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, pl
     let hv = vec![0.25f32; c * hw];
     let t = time(&plan, &[&xv, &hv], 3);
     let kind = if plain { "plain" } else { "tiled" };
-    println!("lstm {kind} C={c:<4} Cx={cin:<4} {h}x{w}: {:8.2} ms/cell  {:6.2} GFLOP/s", t * 1e3 / reps as f64, flops / t / 1e9);
+    println!(
+        "lstm {kind} C={c:<4} Cx={cin:<4} {h}x{w}: {:8.2} ms/cell  {:6.2} GFLOP/s",
+        t * 1e3 / reps as f64,
+        flops / t / 1e9
+    );
 }
 
 fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize) {
@@ -92,14 +119,40 @@ fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usiz
     let x = g.pinned(frames * cin * hw, "x");
     let y = g.pinned(frames * cout * hw, "y");
     let n_w = cout * cin * 9;
-    let wts: Vec<f32> = (0..n_w + cout).map(|i| ((i * 7919) % 1000) as f32 * 1e-4 - 0.05).collect();
-    let cw = ConvW { off: 0, bias: Some(n_w as u32), cout, cin, kt: 1, kh: 3, kw: 3 };
-    ops::conv(&mut g, Src { s: whole(x, cin * hw), ch: cin, relu6: false }, None, whole(y, cout * hw), &cw, ConvGeom::same2d(frames, h, w, 1, true), Act::Leaky);
+    let wts: Vec<f32> = (0..n_w + cout)
+        .map(|i| ((i * 7919) % 1000) as f32 * 1e-4 - 0.05)
+        .collect();
+    let cw = ConvW {
+        off: 0,
+        bias: Some(n_w as u32),
+        cout,
+        cin,
+        kt: 1,
+        kh: 3,
+        kw: 3,
+    };
+    ops::conv(
+        &mut g,
+        Src {
+            s: whole(x, cin * hw),
+            ch: cin,
+            relu6: false,
+        },
+        None,
+        whole(y, cout * hw),
+        &cw,
+        ConvGeom::same2d(frames, h, w, 1, true),
+        Act::Leaky,
+    );
     let flops = g.flops() as f64;
     let plan = Plan::new(ctx, &g, &wts, &[x], &[y]).unwrap();
     let xv = vec![0.5f32; frames * cin * hw];
     let t = time(&plan, &[&xv], 3);
-    println!("conv3x3 {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s", t * 1e3, flops / t / 1e9);
+    println!(
+        "conv3x3 {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
+        t * 1e3,
+        flops / t / 1e9
+    );
 }
 
 fn main() {

@@ -113,19 +113,24 @@ impl SensorConfig {
                 self.height, self.width
             )));
         }
-        if !(self.fov_rad() > 0.0) || !self.fov_up.is_finite() || !self.fov_down.is_finite() {
+        if self.fov_rad().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+            || !self.fov_up.is_finite()
+            || !self.fov_down.is_finite()
+        {
             return Err(Error::Config(format!(
                 "field of view {}..{} deg is empty",
                 self.fov_down, self.fov_up
             )));
         }
-        if !(self.max_range > self.min_range) || !self.min_range.is_finite() {
+        if self.max_range.partial_cmp(&self.min_range) != Some(std::cmp::Ordering::Greater)
+            || !self.min_range.is_finite()
+        {
             return Err(Error::Config(format!(
                 "range {}..{} m is empty",
                 self.min_range, self.max_range
             )));
         }
-        if !(self.mask_threshold > 0.0 && self.mask_threshold < 1.0) {
+        if !(0.0 < self.mask_threshold && self.mask_threshold < 1.0) {
             return Err(Error::Config(format!(
                 "MASK_THRESHOLD {} is not in (0, 1)",
                 self.mask_threshold

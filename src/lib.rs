@@ -7,6 +7,7 @@ pub mod gpu;
 pub mod model;
 pub mod plan;
 pub mod session;
+pub mod sim;
 pub mod tensors;
 
 pub use config::SensorConfig;

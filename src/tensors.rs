@@ -44,11 +44,14 @@ pub enum StoredType {
     Other,
 }
 
+/// A tensor as stored: type, shape, and its values when floating point.
+type Stored = (StoredType, Vec<usize>, Option<Vec<f32>>);
+
 /// All tensors of one safetensors file, parsed and validated up front.
 #[derive(Clone, Debug)]
 pub struct TensorFile {
     path: PathBuf,
-    tensors: HashMap<String, (StoredType, Vec<usize>, Option<Vec<f32>>)>,
+    tensors: HashMap<String, Stored>,
     metadata: HashMap<String, String>,
 }
 

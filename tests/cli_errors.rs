@@ -47,7 +47,10 @@ fn expect_failure(w: &Path, inp: &Path, needle: &str) {
     let out = inp.with_file_name("out.safetensors");
     let (ok, err) = predict(w, inp, &out);
     assert!(!ok, "expected failure mentioning `{needle}`");
-    assert!(err.contains(needle), "message `{err}` does not mention `{needle}`");
+    assert!(
+        err.contains(needle),
+        "message `{err}` does not mention `{needle}`"
+    );
     assert!(!out.exists(), "output left behind");
 }
 
@@ -64,7 +67,10 @@ fn rewrite(src: &Path, dst: &Path, f: impl Fn(&mut Vec<(String, Vec<usize>, Vec<
         })
         .collect();
     f(&mut v);
-    let views: Vec<(&str, &[usize], &[f32])> = v.iter().map(|(n, s, d)| (n.as_str(), s.as_slice(), d.as_slice())).collect();
+    let views: Vec<(&str, &[usize], &[f32])> = v
+        .iter()
+        .map(|(n, s, d)| (n.as_str(), s.as_slice(), d.as_slice()))
+        .collect();
     write_f32(dst, &views, tf.metadata_map()).unwrap();
 }
 
@@ -98,7 +104,9 @@ fn bad_weights_files() {
     expect_failure(&absurd, &inp, "absurd.safetensors");
     expect_failure(&d.join("missing.safetensors"), &inp, "missing.safetensors");
     let missing = d.join("missing_tensor.safetensors");
-    rewrite(&w, &missing, |v| v.retain(|(n, _, _)| n != "attention.1.W_g.weight"));
+    rewrite(&w, &missing, |v| {
+        v.retain(|(n, _, _)| n != "attention.1.W_g.weight")
+    });
     expect_failure(&missing, &inp, "attention.1.W_g.weight");
     let renamed = d.join("renamed.safetensors");
     rewrite(&w, &renamed, |v| {
@@ -138,12 +146,32 @@ fn bad_inputs() {
     // W not divisible by 4^3.
     let w_bad = s[4] - 4;
     let n: usize = s[..4].iter().product::<usize>() * w_bad;
-    expect_failure(&w, &write("width.safetensors", &[s[0], s[1], s[2], s[3], w_bad], &vec![1.0; n]), "multiple of");
+    expect_failure(
+        &w,
+        &write(
+            "width.safetensors",
+            &[s[0], s[1], s[2], s[3], w_bad],
+            &vec![1.0; n],
+        ),
+        "multiple of",
+    );
     // M different from the model's.
     let n: usize = s[0] * (s[1] + 1) * s[2] * s[3] * s[4];
-    expect_failure(&w, &write("m.safetensors", &[s[0], s[1] + 1, s[2], s[3], s[4]], &vec![1.0; n]), "past frames");
+    expect_failure(
+        &w,
+        &write(
+            "m.safetensors",
+            &[s[0], s[1] + 1, s[2], s[3], s[4]],
+            &vec![1.0; n],
+        ),
+        "past frames",
+    );
     // Wrong rank and wrong tensor name.
-    expect_failure(&w, &write("rank.safetensors", &[past.data.len()], &past.data), "[B, M, C, H, W]");
+    expect_failure(
+        &w,
+        &write("rank.safetensors", &[past.data.len()], &past.data),
+        "[B, M, C, H, W]",
+    );
     let other = d.join("other.safetensors");
     write_f32(&other, &[("pasts", &s, &past.data)], &HashMap::new()).unwrap();
     expect_failure(&w, &other, "past");

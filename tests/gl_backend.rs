@@ -18,7 +18,11 @@ fn kitti_16x128_on_gl() {
     let dir = common::root().join("tests/golden/net");
     let wpath = dir.join("kitti_16x128.weights.safetensors");
     let bytes = common::expand_weights(&wpath);
-    let model = Model::from_file(&TensorFile::from_bytes(&bytes, &wpath).unwrap(), &ModelOptions::default()).unwrap();
+    let model = Model::from_file(
+        &TensorFile::from_bytes(&bytes, &wpath).unwrap(),
+        &ModelOptions::default(),
+    )
+    .unwrap();
     let io = TensorFile::read(&dir.join("kitti_16x128.io.safetensors")).unwrap();
     let past = io.f32("past").unwrap();
     let s = &past.shape;

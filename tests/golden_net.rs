@@ -32,7 +32,11 @@ fn run_case(name: &str) {
     let flips = common::mask_flips(&pred.mask_logits, &ml.data);
     eprintln!("{name}: rv {d_rv:?} mask {d_m:?} flips {flips:.5}");
     assert!(d_rv.max_abs <= 0.05, "{name}: rv max abs {}", d_rv.max_abs);
-    assert!(d_rv.mean_abs <= 2e-3, "{name}: rv mean abs {}", d_rv.mean_abs);
+    assert!(
+        d_rv.mean_abs <= 2e-3,
+        "{name}: rv mean abs {}",
+        d_rv.mean_abs
+    );
     assert!(d_m.max_abs <= 0.02, "{name}: mask max abs {}", d_m.max_abs);
     assert!(flips <= 1e-3, "{name}: mask decision flips {flips}");
 }
@@ -80,9 +84,17 @@ fn f16_weights() {
 #[test]
 fn generator_matches_reference() {
     let js: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/generator_check.json")).unwrap(),
+        &std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/generator_check.json"),
+        )
+        .unwrap(),
     )
     .unwrap();
-    let want: Vec<f32> = js["values"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap() as f32).collect();
+    let want: Vec<f32> = js["values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap() as f32)
+        .collect();
     assert_eq!(common::generated(1, 1.0, 4), want);
 }

@@ -59,8 +59,20 @@ impl Pack {
             2 => (1, k[0], k[1]),
             _ => (k[0], k[1], k[2]),
         };
-        let (cout, cin) = if transposed { (w.shape[1], w.shape[0]) } else { (w.shape[0], w.shape[1]) };
-        ConvW { off, bias, cout, cin, kt, kh, kw }
+        let (cout, cin) = if transposed {
+            (w.shape[1], w.shape[0])
+        } else {
+            (w.shape[0], w.shape[1])
+        };
+        ConvW {
+            off,
+            bias,
+            cout,
+            cin,
+            kt,
+            kh,
+            kw,
+        }
     }
 }
 
@@ -85,7 +97,11 @@ fn conv_case(name: &str) {
     let y = f.f32("y").unwrap();
     let three_d = x.shape.len() == 5;
     let (n, cin) = (x.shape[0], x.shape[1]);
-    let input = if three_d { (x.shape[2], x.shape[3], x.shape[4]) } else { (1, x.shape[2], x.shape[3]) };
+    let input = if three_d {
+        (x.shape[2], x.shape[3], x.shape[4])
+    } else {
+        (1, x.shape[2], x.shape[3])
+    };
     let mut pack = Pack { data: Vec::new() };
     let mut cw = pack.conv(&w, b.as_ref(), false);
     if b.is_none() {
@@ -102,12 +118,28 @@ fn conv_case(name: &str) {
         },
         circular: f.metadata("circular") == Some("true"),
     };
-    let act = if f.metadata("act") == Some("leaky_relu") { Act::Leaky } else { Act::None };
+    let act = if f.metadata("act") == Some("leaky_relu") {
+        Act::Leaky
+    } else {
+        Act::None
+    };
     let mut g = Graph::default();
     let xin = g.pinned(x.data.len(), "x");
     let out = g.pinned(y.data.len(), "y");
     let per = |v: usize| v / n;
-    ops::conv(&mut g, Src { s: whole(xin, per(x.data.len())), ch: cin, relu6: false }, None, whole(out, per(y.data.len())), &cw, geom, act);
+    ops::conv(
+        &mut g,
+        Src {
+            s: whole(xin, per(x.data.len())),
+            ch: cin,
+            relu6: false,
+        },
+        None,
+        whole(out, per(y.data.len())),
+        &cw,
+        geom,
+        act,
+    );
     let r = run(&g, &pack, &[(xin, &x.data)], &[out]);
     check(name, &r[0], &y);
 }
@@ -153,13 +185,25 @@ fn convt_case(name: &str) {
     let w = f.f32("weight").unwrap();
     let y = f.f32("y").unwrap();
     let n = x.shape[0];
-    let input = if x.shape.len() == 5 { (x.shape[2], x.shape[3], x.shape[4]) } else { (1, x.shape[2], x.shape[3]) };
+    let input = if x.shape.len() == 5 {
+        (x.shape[2], x.shape[3], x.shape[4])
+    } else {
+        (1, x.shape[2], x.shape[3])
+    };
     let mut pack = Pack { data: Vec::new() };
     let cw = pack.conv(&w, None, true);
     let mut g = Graph::default();
     let xin = g.pinned(x.data.len(), "x");
     let out = g.pinned(y.data.len(), "y");
-    ops::convt(&mut g, whole(xin, x.data.len() / n), whole(out, y.data.len() / n), &cw, n, input, Act::None);
+    ops::convt(
+        &mut g,
+        whole(xin, x.data.len() / n),
+        whole(out, y.data.len() / n),
+        &cw,
+        n,
+        input,
+        Act::None,
+    );
     let r = run(&g, &pack, &[(xin, &x.data)], &[out]);
     check(name, &r[0], &y);
 }
@@ -176,7 +220,11 @@ fn convt3d_overlapping_time_taps() {
 
 fn lstm_case(name: &str) {
     let f = load(name);
-    let (x, h, c) = (f.f32("x").unwrap(), f.f32("h").unwrap(), f.f32("c").unwrap());
+    let (x, h, c) = (
+        f.f32("x").unwrap(),
+        f.f32("h").unwrap(),
+        f.f32("c").unwrap(),
+    );
     let (w, b) = (f.f32("weight").unwrap(), f.f32("bias").unwrap());
     assert_eq!(f.metadata("relu6_input"), Some("true"));
     let (n, cx, hh, ww) = (x.shape[0], x.shape[1], x.shape[2], x.shape[3]);
@@ -201,7 +249,12 @@ fn lstm_case(name: &str) {
         out2: None,
     };
     ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
-    let r = run(&g, &pack, &[(tx, &x.data), (th, &h.data), (tc, &c.data)], &[to, tc]);
+    let r = run(
+        &g,
+        &pack,
+        &[(tx, &x.data), (th, &h.data), (tc, &c.data)],
+        &[to, tc],
+    );
     check(&format!("{name}.h"), &r[0], &f.f32("h_out").unwrap());
     check(&format!("{name}.c"), &r[1], &f.f32("c_out").unwrap());
 }
@@ -225,7 +278,13 @@ fn attention_case(name: &str) {
     let chw = c * h * w;
     let mut pack = Pack { data: Vec::new() };
     let t = |n: &str| f.f32(n).unwrap();
-    let cv = |p: &mut Pack, n: &str| p.conv(&t(&format!("{n}.weight")), Some(&t(&format!("{n}.bias"))), false);
+    let cv = |p: &mut Pack, n: &str| {
+        p.conv(
+            &t(&format!("{n}.weight")),
+            Some(&t(&format!("{n}.bias"))),
+            false,
+        )
+    };
     let att = AttentionW {
         w_l: cv(&mut pack, "W_l"),
         w_g: cv(&mut pack, "W_g"),
@@ -255,7 +314,19 @@ fn attention_case(name: &str) {
     }
     let id = Tensor::new(vec![c, c, 1, 1], eye).unwrap();
     let idw = pack.conv(&id, None, false);
-    ops::conv(&mut g, Src { s: at(scr.scratch, scr.ctx_off, chw), ch: c, relu6: false }, None, whole(out, chw), &idw, ConvGeom::same2d(b, h, w, 0, false), Act::None);
+    ops::conv(
+        &mut g,
+        Src {
+            s: at(scr.scratch, scr.ctx_off, chw),
+            ch: c,
+            relu6: false,
+        },
+        None,
+        whole(out, chw),
+        &idw,
+        ConvGeom::same2d(b, h, w, 0, false),
+        Act::None,
+    );
     let r = run(&g, &pack, &[(tw, &win)], &[out]);
     check(name, &r[0], &want);
 }
@@ -280,7 +351,12 @@ fn branch3d_view_and_folded_convs() {
     let f = load("view3d_basic");
     let e = f.f32("e").unwrap();
     let (b, m, c, h, w) = (e.shape[0], e.shape[1], e.shape[2], e.shape[3], e.shape[4]);
-    let (iw, ib, ow, ob) = (f.f32("in_w").unwrap(), f.f32("in_b").unwrap(), f.f32("out_w").unwrap(), f.f32("out_b").unwrap());
+    let (iw, ib, ow, ob) = (
+        f.f32("in_w").unwrap(),
+        f.f32("in_b").unwrap(),
+        f.f32("out_w").unwrap(),
+        f.f32("out_b").unwrap(),
+    );
     let d = iw.shape[0];
     // Fold as the loader does: W = W_out W_in, b = W_out b_in + b_out.
     let mut wf = vec![0f32; c * c];
@@ -294,7 +370,11 @@ fn branch3d_view_and_folded_convs() {
         }
     }
     let mut pack = Pack { data: Vec::new() };
-    let cw = pack.conv(&Tensor::new(vec![c, c, 1, 1], wf).unwrap(), Some(&Tensor::new(vec![c], bf).unwrap()), false);
+    let cw = pack.conv(
+        &Tensor::new(vec![c, c, 1, 1], wf).unwrap(),
+        Some(&Tensor::new(vec![c], bf).unwrap()),
+        false,
+    );
     let mut g = Graph::default();
     let te = g.pinned(e.data.len(), "e");
     let t3 = network::branch3d(&mut g, &Branch3dW::Folded(cw), te, b, m, c, h, w);

@@ -64,7 +64,12 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
         return Err(Error::Config("--iters must be at least 1".into()));
     }
     let model = match &a.weights {
-        Some(p) => Model::load_with(p, &ModelOptions { sensor: Some(sensor.clone()) })?,
+        Some(p) => Model::load_with(
+            p,
+            &ModelOptions {
+                sensor: Some(sensor.clone()),
+            },
+        )?,
         None => {
             let bytes = random_checkpoint(&ArchSpec::kitti(), &sensor, 7)?;
             let f = TensorFile::from_bytes(&bytes, std::path::Path::new("<random KITTI weights>"))?;
@@ -124,8 +129,10 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
     let gflops = flops / 1e9 / (median / 1e3);
     let info = ctx.info();
     if a.json {
-        let st: serde_json::Map<String, serde_json::Value> =
-            stages.iter().map(|(k, v)| (k.clone(), serde_json::json!(v))).collect();
+        let st: serde_json::Map<String, serde_json::Value> = stages
+            .iter()
+            .map(|(k, v)| (k.clone(), serde_json::json!(v)))
+            .collect();
         let js = serde_json::json!({
             "adapter": info.name,
             "backend": format!("{:?}", info.backend),
@@ -147,12 +154,29 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
         });
         println!("{js}");
     } else {
-        println!("adapter        {} ({:?}, {:?})", info.name, info.backend, info.device_type);
+        println!(
+            "adapter        {} ({:?}, {:?})",
+            info.name, info.backend, info.device_type
+        );
         println!("preset         {} {}x{}, batch {}", a.preset, h, w, a.batch);
-        println!("latency        median {median:.1} ms, p95 {p95:.1} ms over {} runs", a.iters);
+        println!(
+            "latency        median {median:.1} ms, p95 {p95:.1} ms over {} runs",
+            a.iters
+        );
         println!("work           {gflop_per_sample:.2} GFLOP/sample, {gflops:.2} GFLOP/s");
-        println!("GPU memory     {:.1} MiB, {} dispatches", sess.gpu_bytes() as f64 / 1048576.0, sess.dispatch_count());
-        println!("stages ({})", if gpu_ts { "GPU timestamps" } else { "host timing, one submission per stage" });
+        println!(
+            "GPU memory     {:.1} MiB, {} dispatches",
+            sess.gpu_bytes() as f64 / 1048576.0,
+            sess.dispatch_count()
+        );
+        println!(
+            "stages ({})",
+            if gpu_ts {
+                "GPU timestamps"
+            } else {
+                "host timing, one submission per stage"
+            }
+        );
         for (k, v) in &stages {
             println!("  {k:<12} {v:>10.1} ms");
         }

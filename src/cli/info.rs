@@ -29,9 +29,14 @@ pub fn run(a: &InfoArgs) -> Result<()> {
         .map(|i| format!("{} ch", arch.level_channels(i)))
         .collect();
     println!("levels          {}", lv.join(", "));
-    let d3: Vec<usize> = std::iter::once(arch.d3_first).chain(arch.blocks3d.iter().map(|b| b.cout)).collect();
+    let d3: Vec<usize> = std::iter::once(arch.d3_first)
+        .chain(arch.blocks3d.iter().map(|b| b.cout))
+        .collect();
     println!("3D channels     {d3:?}");
-    println!("frames          M = {} past, N = {} future", arch.n_past, arch.n_future);
+    println!(
+        "frames          M = {} past, N = {} future",
+        arch.n_past, arch.n_future
+    );
     println!("parameters      {}", model.parameter_count());
     println!(
         "sensor          {}x{}, FOV {} / {} deg, range {}..{} m, mask threshold {}",
@@ -42,7 +47,12 @@ pub fn run(a: &InfoArgs) -> Result<()> {
             let (g, _) = network::build(&model, 1, arch.in_channels, s.height, s.width);
             let (_, sizes) = crate::plan::graph::assign_buffers(&g);
             let act: u64 = sizes.iter().map(|&n| n as u64 * 4).sum();
-            println!("FLOPs/sample    {:.2} GFLOP at {}x{}", g.flops() as f64 / 1e9, s.height, s.width);
+            println!(
+                "FLOPs/sample    {:.2} GFLOP at {}x{}",
+                g.flops() as f64 / 1e9,
+                s.height,
+                s.width
+            );
             println!("dispatches      {}", g.ops.len());
             println!(
                 "GPU memory      {:.1} MiB activations + {:.1} MiB weights (batch 1)",

@@ -5,6 +5,7 @@
 mod bench;
 mod info;
 mod predict;
+mod simulate;
 
 use clap::{Args, Parser, Subcommand};
 
@@ -32,6 +33,8 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Benchmark a forward pass (median/p95 latency, per-stage time, GFLOP/s).
     Bench(bench::BenchArgs),
+    /// Write a simulated KITTI-format sequence (velodyne/*.bin, poses.txt).
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Sensor overrides shared by several subcommands (applied over the checkpoint's config).
@@ -123,6 +126,7 @@ pub fn run() -> Result<()> {
         Some(Command::Predict(a)) => predict::run(&cli, a),
         Some(Command::Info(a)) => info::run(a),
         Some(Command::Bench(a)) => bench::run(&cli, a),
+        Some(Command::Simulate(a)) => simulate::run_simulate(a),
         None => {
             use clap::CommandFactory;
             let _ = Cli::command().print_help();

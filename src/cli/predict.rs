@@ -45,13 +45,26 @@ pub fn run(cli: &Cli, a: &PredictArgs) -> Result<()> {
     if past.shape.len() != 5 {
         return Err(Error::tensor(
             "past",
-            format!("in {} has shape {:?}, expected [B, M, C, H, W]", a.input.display(), past.shape),
+            format!(
+                "in {} has shape {:?}, expected [B, M, C, H, W]",
+                a.input.display(),
+                past.shape
+            ),
         ));
     }
     let s = &past.shape;
-    model.check_shape(s[0], s[1], s[2], s[3], s[4]).map_err(|e| Error::tensor("past", format!("in {}: {e}", a.input.display())))?;
+    model
+        .check_shape(s[0], s[1], s[2], s[3], s[4])
+        .map_err(|e| Error::tensor("past", format!("in {}: {e}", a.input.display())))?;
     if let Some(i) = past.data.iter().position(|v| !v.is_finite()) {
-        return Err(Error::tensor("past", format!("in {} holds {} at flat index {i}", a.input.display(), past.data[i])));
+        return Err(Error::tensor(
+            "past",
+            format!(
+                "in {} holds {} at flat index {i}",
+                a.input.display(),
+                past.data[i]
+            ),
+        ));
     }
     let ctx = super::context(&cli.adapter)?;
     let mut sess = Session::with_channels(&ctx, &model, s[0], s[2], s[3], s[4])?;
@@ -71,10 +84,16 @@ pub fn run(cli: &Cli, a: &PredictArgs) -> Result<()> {
             sn.fov_up, sn.fov_down, sn.min_range, sn.max_range, sn.mask_threshold
         ),
     );
-    meta.insert("adapter".to_string(), format!("{} ({:?})", ctx.info().name, ctx.info().backend));
+    meta.insert(
+        "adapter".to_string(),
+        format!("{} ({:?})", ctx.info().name, ctx.info().backend),
+    );
     write_f32(
         &a.output,
-        &[("rv", &shape, &pred.rv), ("mask_logits", &shape, &pred.mask_logits)],
+        &[
+            ("rv", &shape, &pred.rv),
+            ("mask_logits", &shape, &pred.mask_logits),
+        ],
         &meta,
     )?;
     eprintln!(

@@ -61,7 +61,9 @@ impl LstmW {
 /// Largest hidden-channel block (<= 4, the kernel's accumulator count) whose weights fit
 /// one uniform window; `None` when even one channel does not fit.
 pub fn lstm_block(cin: usize) -> Option<usize> {
-    (1..=4).rev().find(|&hb| LstmW::block_floats(cin, hb) <= UNIFORM_WINDOW_FLOATS)
+    (1..=4)
+        .rev()
+        .find(|&hb| LstmW::block_floats(cin, hb) <= UNIFORM_WINDOW_FLOATS)
 }
 
 /// Packs a Conv-LSTM conv (`w` `[4C, cin, 3, 3]`, `b` `[4C]`, gates i, f, g, o) into
@@ -103,7 +105,11 @@ pub fn pack_lstm(data: &mut Vec<f32>, w: &[f32], b: &[f32], c: usize, cin: usize
                 for j in 0..hb {
                     let ch = ch0 + j;
                     for gate in 0..4 {
-                        data.push(if ch < c { w[((gate * c + ch) * cin + ci) * 9 + tap] } else { 0.0 });
+                        data.push(if ch < c {
+                            w[((gate * c + ch) * cin + ci) * 9 + tap]
+                        } else {
+                            0.0
+                        });
                     }
                 }
             }

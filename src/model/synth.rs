@@ -46,9 +46,15 @@ impl ArchSpec {
         v.push(("input_layer.conv.weight".into(), vec![ch[0], 1, 1, 1]));
         v.push(("input_layer.conv.bias".into(), vec![ch[0]]));
         for i in 0..ch.len() - 1 {
-            v.push((format!("DownLayers.{i}.conv0.conv.weight"), vec![ch[i], ch[i], 3, 3]));
+            v.push((
+                format!("DownLayers.{i}.conv0.conv.weight"),
+                vec![ch[i], ch[i], 3, 3],
+            ));
             bn(&mut v, format!("DownLayers.{i}.norm0.norm"), ch[i]);
-            v.push((format!("DownLayers.{i}.conv1.conv.weight"), vec![ch[i + 1], ch[i], 2, 4]));
+            v.push((
+                format!("DownLayers.{i}.conv1.conv.weight"),
+                vec![ch[i + 1], ch[i], 2, 4],
+            ));
             bn(&mut v, format!("DownLayers.{i}.norm1.norm"), ch[i + 1]);
         }
         let n_down = ch.len() - 1;
@@ -56,12 +62,18 @@ impl ArchSpec {
             let i = n_down - 1 - j;
             let c = ch[i + 1];
             if self.skips.contains(&c) && i + 1 < n_down {
-                v.push((format!("UpLayers.{j}.conv_skip.conv.weight"), vec![c, 2 * c, 3, 3]));
+                v.push((
+                    format!("UpLayers.{j}.conv_skip.conv.weight"),
+                    vec![c, 2 * c, 3, 3],
+                ));
                 bn(&mut v, format!("UpLayers.{j}.norm_skip.norm"), c);
             }
             v.push((format!("UpLayers.{j}.conv0.weight"), vec![c, c, 2, 4]));
             bn(&mut v, format!("UpLayers.{j}.norm0.norm"), c);
-            v.push((format!("UpLayers.{j}.conv1.conv.weight"), vec![ch[i], c, 3, 3]));
+            v.push((
+                format!("UpLayers.{j}.conv1.conv.weight"),
+                vec![ch[i], c, 3, 3],
+            ));
             bn(&mut v, format!("UpLayers.{j}.norm1.norm"), ch[i]);
         }
         let cl = ch[n_down];
@@ -69,26 +81,41 @@ impl ArchSpec {
         v.push(("output_layer.conv.weight".into(), vec![2, ch[0], 1, 1]));
         v.push(("output_layer.conv.bias".into(), vec![2]));
         let d = &self.channels_3d;
-        v.push(("CNN3D_block.input_layer.conv.weight".into(), vec![d[0], cl, 1, 1, 1]));
+        v.push((
+            "CNN3D_block.input_layer.conv.weight".into(),
+            vec![d[0], cl, 1, 1, 1],
+        ));
         v.push(("CNN3D_block.input_layer.conv.bias".into(), vec![d[0]]));
         for k in 0..d.len() - 1 {
             let t = self.temporal_kernels.get(k).copied().unwrap_or(2);
             let p = format!("CNN3D_block.DownLayers.{k}");
             v.push((format!("{p}.conv0.conv.weight"), vec![d[k], d[k], 3, 3, 3]));
             bn(&mut v, format!("{p}.norm0.norm"), d[k]);
-            v.push((format!("{p}.conv1.conv.weight"), vec![d[k + 1], d[k], t, 2, 4]));
+            v.push((
+                format!("{p}.conv1.conv.weight"),
+                vec![d[k + 1], d[k], t, 2, 4],
+            ));
             bn(&mut v, format!("{p}.norm1.norm"), d[k + 1]);
         }
         for j in 0..d.len() - 1 {
             let k = d.len() - 2 - j;
             let t = self.temporal_kernels.get(k).copied().unwrap_or(2);
             let p = format!("CNN3D_block.UpLayers.{j}");
-            v.push((format!("{p}.conv0.weight"), vec![d[k + 1], d[k + 1], t, 2, 4]));
+            v.push((
+                format!("{p}.conv0.weight"),
+                vec![d[k + 1], d[k + 1], t, 2, 4],
+            ));
             bn(&mut v, format!("{p}.norm0.norm"), d[k + 1]);
-            v.push((format!("{p}.conv1.conv.weight"), vec![d[k], d[k + 1], 3, 3, 3]));
+            v.push((
+                format!("{p}.conv1.conv.weight"),
+                vec![d[k], d[k + 1], 3, 3, 3],
+            ));
             bn(&mut v, format!("{p}.norm1.norm"), d[k]);
         }
-        v.push(("CNN3D_block.output_layer.conv.weight".into(), vec![cl, d[0], 1, 1, 1]));
+        v.push((
+            "CNN3D_block.output_layer.conv.weight".into(),
+            vec![cl, d[0], 1, 1, 1],
+        ));
         v.push(("CNN3D_block.output_layer.conv.bias".into(), vec![cl]));
         let levels: Vec<usize> = (0..n_down)
             .filter(|&i| i + 1 == n_down || self.skips.contains(&ch[i + 1]))
@@ -96,10 +123,16 @@ impl ArchSpec {
             .collect();
         for (s, &c) in levels.iter().enumerate() {
             for k in 0..3 {
-                v.push((format!("encoder.{s}.cell_list.{k}.conv.weight"), vec![4 * c, 2 * c, 3, 3]));
+                v.push((
+                    format!("encoder.{s}.cell_list.{k}.conv.weight"),
+                    vec![4 * c, 2 * c, 3, 3],
+                ));
                 v.push((format!("encoder.{s}.cell_list.{k}.conv.bias"), vec![4 * c]));
                 let cin = if k == 0 { 3 * c } else { 2 * c };
-                v.push((format!("decoder.{s}.cell_list.{k}.conv.weight"), vec![4 * c, cin, 3, 3]));
+                v.push((
+                    format!("decoder.{s}.cell_list.{k}.conv.weight"),
+                    vec![4 * c, cin, 3, 3],
+                ));
                 v.push((format!("decoder.{s}.cell_list.{k}.conv.bias"), vec![4 * c]));
             }
             let a = format!("attention.{s}");
@@ -159,16 +192,24 @@ pub fn splitmix64(state: &mut u64) -> u64 {
 
 /// A safetensors file (bytes) with seeded random weights for `spec`, config metadata
 /// for `sensor`.
-pub fn random_checkpoint(spec: &ArchSpec, sensor: &crate::SensorConfig, seed: u64) -> Result<Vec<u8>> {
+pub fn random_checkpoint(
+    spec: &ArchSpec,
+    sensor: &crate::SensorConfig,
+    seed: u64,
+) -> Result<Vec<u8>> {
     let mut state = seed;
     let shapes = spec.tensor_shapes();
     let mut data: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::new();
     for (name, shape) in shapes {
         let n: usize = shape.iter().product();
         let fan_in: usize = shape.iter().skip(1).product::<usize>().max(1);
-        let vals: Vec<f32> = if name.ends_with("running_var") || (name.contains("norm") && name.ends_with(".weight")) {
+        let vals: Vec<f32> = if name.ends_with("running_var")
+            || (name.contains("norm") && name.ends_with(".weight"))
+        {
             vec![1.0; n]
-        } else if name.ends_with("running_mean") || (name.contains("norm") && name.ends_with(".bias")) {
+        } else if name.ends_with("running_mean")
+            || (name.contains("norm") && name.ends_with(".bias"))
+        {
             vec![0.0; n]
         } else {
             let scale = 1.0 / (fan_in as f32).sqrt();
@@ -184,12 +225,17 @@ pub fn random_checkpoint(spec: &ArchSpec, sensor: &crate::SensorConfig, seed: u6
     let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = data
         .iter()
         .map(|(n, s, v)| {
-            safetensors::tensor::TensorView::new(safetensors::Dtype::F32, s.clone(), bytemuck::cast_slice(v))
-                .map(|t| (n.clone(), t))
-                .map_err(|e| Error::tensor(n.as_str(), e.to_string()))
+            safetensors::tensor::TensorView::new(
+                safetensors::Dtype::F32,
+                s.clone(),
+                bytemuck::cast_slice(v),
+            )
+            .map(|t| (n.clone(), t))
+            .map_err(|e| Error::tensor(n.as_str(), e.to_string()))
         })
         .collect::<Result<_>>()?;
     let mut meta = HashMap::new();
     meta.insert("config".to_string(), spec.yaml(sensor));
-    safetensors::serialize(views, Some(meta)).map_err(|e| Error::Config(format!("serialising: {e}")))
+    safetensors::serialize(views, Some(meta))
+        .map_err(|e| Error::Config(format!("serialising: {e}")))
 }

@@ -71,7 +71,7 @@ impl Plan {
         let device = ctx.device();
         let limits = ctx.limits();
         let (assign, sizes) = graph::assign_buffers(graph);
-        let max_binding = limits.max_storage_buffer_binding_size as u64;
+        let max_binding = limits.max_storage_buffer_binding_size;
         let max_buffer = limits.max_buffer_size;
         for (t, info) in graph.tensors.iter().enumerate() {
             let bytes = info.len as u64 * 4;
@@ -252,7 +252,10 @@ impl Plan {
             _uniforms: uniforms,
             staging,
             outputs,
-            inputs: inputs.iter().map(|&t| (assign[t], graph.tensors[t].len)).collect(),
+            inputs: inputs
+                .iter()
+                .map(|&t| (assign[t], graph.tensors[t].len))
+                .collect(),
             gpu_bytes,
             flops: graph.flops(),
             timestamps,
@@ -281,17 +284,28 @@ impl Plan {
         let ctx = &self.ctx;
         for (&(b, len), data) in self.inputs.iter().zip(inputs) {
             if data.len() != len {
-                return Err(Error::Shape(format!("input has {} values, the plan expects {len}", data.len())));
+                return Err(Error::Shape(format!(
+                    "input has {} values, the plan expects {len}",
+                    data.len()
+                )));
             }
-            ctx.queue().write_buffer(&self.buffers[b], 0, bytemuck::cast_slice(data));
+            ctx.queue()
+                .write_buffer(&self.buffers[b], 0, bytemuck::cast_slice(data));
         }
         ctx.wait()?;
         let mut out = Vec::new();
         for stage in &self.stages {
             let t = std::time::Instant::now();
-            let mut enc = ctx.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(&stage.name) });
+            let mut enc = ctx
+                .device()
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some(&stage.name),
+                });
             {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&stage.name), timestamp_writes: None });
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some(&stage.name),
+                    timestamp_writes: None,
+                });
                 for d in &self.dispatches[stage.range.clone()] {
                     pass.set_pipeline(&d.pipeline);
                     pass.set_bind_group(0, &d.bind_group, &[]);

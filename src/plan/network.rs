@@ -551,7 +551,12 @@ impl AttScratch {
             mc_off,
             ms_off,
             ctx_off,
-            dims: AttDims { frames: mb, batch: b, c, hw },
+            dims: AttDims {
+                frames: mb,
+                batch: b,
+                c,
+                hw,
+            },
         }
     }
 }
@@ -559,15 +564,52 @@ impl AttScratch {
 /// The attention block: `context = sum over slots of l * sigmoid(Mc * Ms)` for the
 /// window `[M*B, C, h, w]` and the query at `g_off` (B frames) in the same tensor;
 /// the context lands in `scr.scratch` at `scr.ctx_off`.
-pub fn attention(g: &mut Graph, att: &AttentionW, scr: &AttScratch, window: Slice, g_off: usize, h: usize, w: usize) {
+pub fn attention(
+    g: &mut Graph,
+    att: &AttentionW,
+    scr: &AttScratch,
+    window: Slice,
+    g_off: usize,
+    h: usize,
+    w: usize,
+) {
     let d = scr.dims;
     let (c, hw, mb) = (d.c, d.hw, d.frames);
     let r = 2 * c / 8;
-    ops::att_proj(g, d, window, g_off as u32, whole(scr.j, 2 * c * hw), &att.w_l, &att.w_g);
-    ops::plane_mean(g, whole(scr.j, 2 * c * hw), at(scr.scratch, scr.means_off, 0), mb * 2 * c, hw);
-    ops::att_chan_gate(g, d, scr.scratch, scr.means_off as u32, scr.mc_off as u32, &att.gate_c);
+    ops::att_proj(
+        g,
+        d,
+        window,
+        g_off as u32,
+        whole(scr.j, 2 * c * hw),
+        &att.w_l,
+        &att.w_g,
+    );
+    ops::plane_mean(
+        g,
+        whole(scr.j, 2 * c * hw),
+        at(scr.scratch, scr.means_off, 0),
+        mb * 2 * c,
+        hw,
+    );
+    ops::att_chan_gate(
+        g,
+        d,
+        scr.scratch,
+        scr.means_off as u32,
+        scr.mc_off as u32,
+        &att.gate_c,
+    );
     let one = |t: TensorId, ch: usize| src(whole(t, ch * hw), ch);
-    ops::conv(g, one(scr.j, 2 * c), None, whole(scr.s1, r * hw), &att.s_reduce, ConvGeom::same2d(mb, h, w, 0, false), Act::None);
+    ops::conv(
+        g,
+        one(scr.j, 2 * c),
+        None,
+        whole(scr.s1, r * hw),
+        &att.s_reduce,
+        ConvGeom::same2d(mb, h, w, 0, false),
+        Act::None,
+    );
     ops::instance_norm(g, whole(scr.s1, 0), mb * r, hw, true);
     let dil = ConvGeom {
         frames: mb,
@@ -577,8 +619,32 @@ pub fn attention(g: &mut Graph, att: &AttentionW, scr: &AttScratch, window: Slic
         dil: (4, 4),
         circular: false,
     };
-    ops::conv(g, one(scr.s1, r), None, whole(scr.s2, r * hw), &att.s_dil, dil, Act::None);
+    ops::conv(
+        g,
+        one(scr.s1, r),
+        None,
+        whole(scr.s2, r * hw),
+        &att.s_dil,
+        dil,
+        Act::None,
+    );
     ops::instance_norm(g, whole(scr.s2, 0), mb * r, hw, true);
-    ops::conv(g, one(scr.s2, r), None, at(scr.scratch, scr.ms_off, hw), &att.s_final, ConvGeom::same2d(mb, h, w, 0, false), Act::None);
-    ops::att_combine(g, d, window, scr.scratch, scr.ms_off as u32, scr.mc_off as u32, scr.ctx_off as u32);
+    ops::conv(
+        g,
+        one(scr.s2, r),
+        None,
+        at(scr.scratch, scr.ms_off, hw),
+        &att.s_final,
+        ConvGeom::same2d(mb, h, w, 0, false),
+        Act::None,
+    );
+    ops::att_combine(
+        g,
+        d,
+        window,
+        scr.scratch,
+        scr.ms_off as u32,
+        scr.mc_off as u32,
+        scr.ctx_off as u32,
+    );
 }

@@ -667,6 +667,7 @@ struct HeadsP {
 }
 
 /// `output_layer` fused with the rv and mask heads.
+#[allow(clippy::too_many_arguments)]
 pub fn heads(
     g: &mut Graph,
     src: Slice,

@@ -97,17 +97,30 @@ pub fn expand_weights(path: &Path) -> Vec<u8> {
                 .unwrap()
                 .iter()
                 .map(|(name, d)| {
-                    let shape: Vec<usize> = d["shape"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as usize).collect();
+                    let shape: Vec<usize> = d["shape"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|x| x.as_u64().unwrap() as usize)
+                        .collect();
                     let n = shape.iter().product();
-                    let data = generated(d["seed"].as_u64().unwrap(), d["scale"].as_f64().unwrap() as f32, n);
+                    let data = generated(
+                        d["seed"].as_u64().unwrap(),
+                        d["scale"].as_f64().unwrap() as f32,
+                        n,
+                    );
                     (name.clone(), shape, data)
                 })
                 .collect()
         }
     };
-    let mut views: Vec<(String, TensorView<'_>)> = st.iter().map(|(n, v)| (n.to_string(), v)).collect();
+    let mut views: Vec<(String, TensorView<'_>)> =
+        st.iter().map(|(n, v)| (n.to_string(), v)).collect();
     for (n, s, d) in &gen {
-        views.push((n.clone(), TensorView::new(safetensors::Dtype::F32, s.clone(), bytemuck::cast_slice(d)).unwrap()));
+        views.push((
+            n.clone(),
+            TensorView::new(safetensors::Dtype::F32, s.clone(), bytemuck::cast_slice(d)).unwrap(),
+        ));
     }
     safetensors::serialize(views, Some(meta)).unwrap()
 }
