@@ -1,0 +1,24 @@
+//! The data side of evaluation: reading LiDAR scans and the reference's preprocessed
+//! range images, projecting scans into range images exactly like the reference
+//! preprocessing, re-projecting predicted range images into points, and walking a
+//! sequence into (past, future) windows like the reference dataset.
+//!
+//! Conventions shared by the whole module (they are the reference's):
+//! - a range image is row-major `[H, W]`, `-1.0` marks an empty pixel;
+//! - the stored vertex image is `[H, W, 4]` holding `(x, y, z, 1)`, `-1` where empty;
+//! - a window of sample `s` in a sequence of sorted scans is `past = s .. s+M`,
+//!   `future = s+M .. s+M+N` (file indices).
+
+mod atomic;
+mod npy;
+mod projection;
+mod scan;
+mod sequence;
+
+pub use atomic::{atomic_write, atomic_write_with};
+pub use npy::{read_npy_f32, write_npy_f32, NpyArray};
+pub use projection::{
+    masked_range, project, project_with, reproject, target_points, Precision, RangeImage,
+};
+pub use scan::{nuscenes_to_reference_axes, read_kitti_bin, read_nuscenes_bin, read_scan, Scan, ScanFormat};
+pub use sequence::{Frame, Sequence, SequenceLayout, Window};

@@ -1,0 +1,502 @@
+//! Exact Chamfer distance on the GPU.
+//!
+//! Each cloud is sorted along a Morton curve on the GPU (radix sort), cut into buckets of
+//! [`LEAF`] consecutive points, and covered by a complete binary tree of bounding boxes
+//! built bottom-up on the GPU. Every point of the other cloud then runs a nearest-first
+//! depth-first search that prunes boxes farther than its best distance so far, so the
+//! result is the exact nearest neighbour, not an approximation. The queries are the
+//! other cloud's own sorted points, so neighbouring invocations walk the same part of
+//! the tree (software adapters run invocations in SIMD lanes, where divergence costs).
+//!
+//! Squared distances are computed in f32 from the f32 coordinates (as the reference's
+//! CUDA kernel does); the per-point values are read back and summed in f64 on the host,
+//! so the means carry ~1e-7 relative error regardless of the cloud size.
+
+use wgpu::util::DeviceExt;
+
+use crate::error::{Error, Result};
+use crate::gpu::{read_f32, Context};
+
+/// Points per tree leaf (the `LEAF` override of `chamfer_query.wgsl`). 32 keeps leaves
+/// tight on LiDAR density while keeping the tree shallow.
+pub const LEAF: u32 = 32;
+
+/// The Chamfer distance between clouds `a` and `b`.
+///
+/// Empty clouds: both empty gives all zeros (two empty clouds are identical); exactly
+/// one empty gives `total = +inf`, the empty side's mean `0` (no terms) and the other
+/// side's mean `+inf` (no neighbour exists).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ChamferResult {
+    /// `mean_{p in a} min_{q in b} |p - q|^2`.
+    pub a_to_b_mean: f64,
+    /// `mean_{q in b} min_{p in a} |q - p|^2`.
+    pub b_to_a_mean: f64,
+    /// `a_to_b_mean + b_to_a_mean` (squared metres, no 1/2, as the reference reports).
+    pub total: f64,
+    /// Points of `a` used.
+    pub a_points: usize,
+    /// Points of `b` used.
+    pub b_points: usize,
+}
+
+impl ChamferResult {
+    fn from_sums(sa: f64, na: usize, sb: f64, nb: usize) -> Self {
+        let a = sa / na as f64;
+        let b = sb / nb as f64;
+        Self {
+            a_to_b_mean: a,
+            b_to_a_mean: b,
+            total: a + b,
+            a_points: na,
+            b_points: nb,
+        }
+    }
+
+    fn empty_case(na: usize, nb: usize) -> Option<Self> {
+        let (a, b) = match (na == 0, nb == 0) {
+            (true, true) => (0.0, 0.0),
+            (true, false) => (0.0, f64::INFINITY),
+            (false, true) => (f64::INFINITY, 0.0),
+            (false, false) => return None,
+        };
+        Some(Self {
+            a_to_b_mean: a,
+            b_to_a_mean: b,
+            total: a + b,
+            a_points: na,
+            b_points: nb,
+        })
+    }
+}
+
+/// Coordinates beyond this would overflow f32 squared distances.
+const MAX_COORD: f32 = 1.0e15;
+
+fn check_points(points: &[[f32; 3]], which: &str) -> Result<()> {
+    if let Some(i) = points
+        .iter()
+        .position(|p| !p.iter().all(|c| c.is_finite() && c.abs() <= MAX_COORD))
+    {
+        return Err(Error::Input(format!(
+            "Chamfer cloud {which}: point {i} is {:?} (coordinates must be finite and within ±{MAX_COORD:e} m)",
+            points[i]
+        )));
+    }
+    if points.len() > u32::MAX as usize / 2 {
+        return Err(Error::Input(format!(
+            "Chamfer cloud {which}: {} points is more than this kernel indexes",
+            points.len()
+        )));
+    }
+    Ok(())
+}
+
+/// Exact Chamfer distance between `a` and `b` on the GPU (see the module docs).
+/// Coordinates must be finite (else [`Error::Input`]).
+pub fn chamfer(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<ChamferResult> {
+    check_points(a, "a")?;
+    check_points(b, "b")?;
+    if let Some(r) = ChamferResult::empty_case(a.len(), b.len()) {
+        return Ok(r);
+    }
+    let (da, db) = nearest_both(ctx, a, b)?;
+    Ok(ChamferResult::from_sums(sum_f64(&da), a.len(), sum_f64(&db), b.len()))
+}
+
+/// The reference's sampled Chamfer distance: `k = min(samples, |a|, |b|)` points drawn
+/// uniformly without replacement from each cloud (independent draws, reproducible from
+/// `seed`), then the exact Chamfer distance of the two samples.
+pub fn chamfer_sampled(
+    ctx: &Context,
+    a: &[[f32; 3]],
+    b: &[[f32; 3]],
+    samples: usize,
+    seed: u64,
+) -> Result<ChamferResult> {
+    let k = samples.min(a.len()).min(b.len());
+    let mut rng = super::sample::SplitMix64::new(seed);
+    let ia = super::sample::sample_indices(&mut rng, a.len(), k);
+    let ib = super::sample::sample_indices(&mut rng, b.len(), k);
+    let sa: Vec<[f32; 3]> = ia.iter().map(|&i| a[i]).collect();
+    let sb: Vec<[f32; 3]> = ib.iter().map(|&i| b[i]).collect();
+    chamfer(ctx, &sa, &sb)
+}
+
+/// The Chamfer distance by the all-pairs GPU kernel: the oracle for tests (O(|a| |b|)).
+pub fn chamfer_brute(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<ChamferResult> {
+    check_points(a, "a")?;
+    check_points(b, "b")?;
+    if let Some(r) = ChamferResult::empty_case(a.len(), b.len()) {
+        return Ok(r);
+    }
+    let da = brute_nearest(ctx, a, b)?;
+    let db = brute_nearest(ctx, b, a)?;
+    Ok(ChamferResult::from_sums(sum_f64(&da), a.len(), sum_f64(&db), b.len()))
+}
+
+/// For every point of `queries`, the squared distance to its nearest point of
+/// `targets` (tree search), in the order of `queries`. `targets` must not be empty.
+pub fn nearest_sq_distances(
+    ctx: &Context,
+    queries: &[[f32; 3]],
+    targets: &[[f32; 3]],
+) -> Result<Vec<f32>> {
+    check_points(queries, "queries")?;
+    check_points(targets, "targets")?;
+    if targets.is_empty() {
+        return Err(Error::Input("nearest neighbours in an empty cloud".into()));
+    }
+    if queries.is_empty() {
+        return Ok(Vec::new());
+    }
+    let g = Gpu::new(ctx)?;
+    let mut enc = ctx.device().create_command_encoder(&Default::default());
+    let tq = g.build(&mut enc, queries)?;
+    let tt = g.build(&mut enc, targets)?;
+    let dist = g.storage(queries.len() as u64 * 4, "chamfer dist")?;
+    g.query(&mut enc, &tq, &tt, &dist, 0)?;
+    ctx.queue().submit(Some(enc.finish()));
+    let out = read_f32(ctx, &dist, 0, queries.len())?;
+    ctx.take_error()?;
+    Ok(out)
+}
+
+fn sum_f64(v: &[f32]) -> f64 {
+    v.iter().map(|&x| x as f64).sum()
+}
+
+/// Nearest squared distances both ways, in one submission.
+fn nearest_both(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<(Vec<f32>, Vec<f32>)> {
+    let g = Gpu::new(ctx)?;
+    let mut enc = ctx.device().create_command_encoder(&Default::default());
+    let ta = g.build(&mut enc, a)?;
+    let tb = g.build(&mut enc, b)?;
+    // One output buffer, b's part at a storage-offset-aligned position, so one readback.
+    let align = ctx.limits().min_storage_buffer_offset_alignment.max(4) as u64;
+    let off_b = (a.len() as u64 * 4).div_ceil(align) * align;
+    let dist = g.storage(off_b + b.len() as u64 * 4, "chamfer dist")?;
+    g.query(&mut enc, &ta, &tb, &dist, 0)?;
+    g.query(&mut enc, &tb, &ta, &dist, off_b)?;
+    ctx.queue().submit(Some(enc.finish()));
+    let all = read_f32(ctx, &dist, 0, (off_b / 4) as usize + b.len())?;
+    ctx.take_error()?;
+    let da = all[..a.len()].to_vec();
+    let db = all[(off_b / 4) as usize..].to_vec();
+    Ok((da, db))
+}
+
+/// A cloud sorted along the Morton curve with its box tree, on the GPU.
+struct Tree {
+    n: u32,
+    leaves: u32,
+    /// Sorted points, `vec4` (w unused).
+    pts: wgpu::Buffer,
+    /// `order[i]`: index in the input of sorted point `i`.
+    order: wgpu::Buffer,
+    /// `2 * 2 * leaves` vec4: min and max corner of each heap node.
+    nodes: wgpu::Buffer,
+}
+
+struct Gpu<'a> {
+    ctx: &'a Context,
+    morton: std::sync::Arc<wgpu::ComputePipeline>,
+    hist: std::sync::Arc<wgpu::ComputePipeline>,
+    scan: std::sync::Arc<wgpu::ComputePipeline>,
+    scatter: std::sync::Arc<wgpu::ComputePipeline>,
+    gather: std::sync::Arc<wgpu::ComputePipeline>,
+    leaf: std::sync::Arc<wgpu::ComputePipeline>,
+    internal: std::sync::Arc<wgpu::ComputePipeline>,
+    nearest: std::sync::Arc<wgpu::ComputePipeline>,
+}
+
+fn entry(binding: u32, buf: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buf.as_entire_binding(),
+    }
+}
+
+/// Workgroup grid for `groups` workgroups: at most `max` wide, then rows.
+fn grid(groups: u32, max: u32, what: &str) -> Result<(u32, u32)> {
+    let groups = groups.max(1);
+    let x = groups.min(max);
+    let y = groups.div_ceil(x);
+    if y > max {
+        return Err(Error::Limit {
+            limit: "max_compute_workgroups_per_dimension",
+            have: max as u64,
+            need: y as u64,
+            what: what.to_string(),
+        });
+    }
+    Ok((x, y))
+}
+
+impl<'a> Gpu<'a> {
+    fn new(ctx: &'a Context) -> Result<Self> {
+        let leaf = [("LEAF", LEAF as u64)];
+        Ok(Self {
+            ctx,
+            morton: ctx.pipeline("chamfer_sort.wgsl", "morton", &[])?,
+            hist: ctx.pipeline("chamfer_sort.wgsl", "radix_hist", &[])?,
+            scan: ctx.pipeline("chamfer_sort.wgsl", "radix_scan", &[])?,
+            scatter: ctx.pipeline("chamfer_sort.wgsl", "radix_scatter", &[])?,
+            gather: ctx.pipeline("chamfer_sort.wgsl", "gather", &[])?,
+            leaf: ctx.pipeline("chamfer_query.wgsl", "leaf_bounds", &leaf)?,
+            internal: ctx.pipeline("chamfer_query.wgsl", "internal_bounds", &leaf)?,
+            nearest: ctx.pipeline("chamfer_query.wgsl", "nearest", &leaf)?,
+        })
+    }
+
+    fn storage(&self, size: u64, label: &str) -> Result<wgpu::Buffer> {
+        let max = self.ctx.limits().max_storage_buffer_binding_size as u64;
+        if size > max {
+            return Err(Error::Limit {
+                limit: "max_storage_buffer_binding_size",
+                have: max,
+                need: size,
+                what: label.to_string(),
+            });
+        }
+        Ok(self.ctx.device().create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: size.max(16),
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        }))
+    }
+
+    fn uniform(&self, bytes: &[u8]) -> wgpu::Buffer {
+        self.ctx
+            .device()
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("chamfer params"),
+                contents: bytes,
+                usage: wgpu::BufferUsages::UNIFORM,
+            })
+    }
+
+    fn max_groups(&self) -> u32 {
+        self.ctx.limits().max_compute_workgroups_per_dimension
+    }
+
+    fn dispatch(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        pipeline: &wgpu::ComputePipeline,
+        entries: &[wgpu::BindGroupEntry<'_>],
+        groups: (u32, u32),
+    ) {
+        let bg = self.ctx.device().create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &pipeline.get_bind_group_layout(0),
+            entries,
+        });
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, &bg, &[]);
+        pass.dispatch_workgroups(groups.0, groups.1, 1);
+    }
+
+    /// Uploads `points`, sorts them along the Morton curve and builds the box tree.
+    fn build(&self, enc: &mut wgpu::CommandEncoder, points: &[[f32; 3]]) -> Result<Tree> {
+        let n = points.len() as u32;
+        let data: Vec<[f32; 4]> = points.iter().map(|p| [p[0], p[1], p[2], 0.0]).collect();
+        let bytes = n as u64 * 16;
+        let input = self.storage(bytes, "chamfer points")?;
+        self.ctx
+            .queue()
+            .write_buffer(&input, 0, bytemuck::cast_slice(&data));
+        let tiles = n.div_ceil(256);
+        let (gx, gy) = grid(tiles, self.max_groups(), "Chamfer sort")?;
+        let (lo, scale) = quantisation_box(points);
+        let keys = [
+            self.storage(n as u64 * 4, "keys0")?,
+            self.storage(n as u64 * 4, "keys1")?,
+        ];
+        let vals = [
+            self.storage(n as u64 * 4, "vals0")?,
+            self.storage(n as u64 * 4, "vals1")?,
+        ];
+        let hist = self.storage(16 * tiles as u64 * 4, "radix hist")?;
+        let sorted = self.storage(bytes, "sorted points")?;
+        let params = |shift: u32| {
+            let mut w = [0u32; 12];
+            w[0] = n;
+            w[1] = shift;
+            w[2] = tiles;
+            w[3] = gx;
+            for k in 0..3 {
+                w[4 + k] = lo[k].to_bits();
+                w[8 + k] = scale.to_bits();
+            }
+            self.uniform(bytemuck::cast_slice(&w))
+        };
+        let p0 = params(0);
+        self.dispatch(
+            enc,
+            &self.morton,
+            &[entry(0, &p0), entry(1, &input), entry(2, &keys[0]), entry(3, &vals[0])],
+            (gx, gy),
+        );
+        for pass in 0..8u32 {
+            let (src, dst) = ((pass % 2) as usize, ((pass + 1) % 2) as usize);
+            let p = params(4 * pass);
+            self.dispatch(
+                enc,
+                &self.hist,
+                &[entry(0, &p), entry(4, &keys[src]), entry(6, &hist)],
+                (gx, gy),
+            );
+            self.dispatch(enc, &self.scan, &[entry(0, &p), entry(6, &hist)], (1, 1));
+            self.dispatch(
+                enc,
+                &self.scatter,
+                &[
+                    entry(0, &p),
+                    entry(4, &keys[src]),
+                    entry(5, &vals[src]),
+                    entry(6, &hist),
+                    entry(2, &keys[dst]),
+                    entry(3, &vals[dst]),
+                ],
+                (gx, gy),
+            );
+        }
+        // 8 passes: the sorted order is back in keys[0] / vals[0].
+        self.dispatch(
+            enc,
+            &self.gather,
+            &[entry(0, &p0), entry(1, &input), entry(5, &vals[0]), entry(7, &sorted)],
+            (gx, gy),
+        );
+        let [order, _] = vals;
+
+        let leaves = n.div_ceil(LEAF).next_power_of_two();
+        let nodes = self.storage(leaves as u64 * 2 * 2 * 16, "tree nodes")?;
+        let tparams = |level_start: u32, groups_x: u32| {
+            let w = [n, leaves, level_start, groups_x, 0, 0, 0, 0];
+            self.uniform(bytemuck::cast_slice(&w))
+        };
+        let (lx, ly) = grid(leaves.div_ceil(64), self.max_groups(), "Chamfer tree")?;
+        let tp = tparams(0, lx);
+        self.dispatch(
+            enc,
+            &self.leaf,
+            &[entry(0, &tp), entry(1, &sorted), entry(2, &nodes)],
+            (lx, ly),
+        );
+        let mut level = leaves / 2;
+        while level >= 1 {
+            let (ix, iy) = grid(level.div_ceil(64), self.max_groups(), "Chamfer tree")?;
+            let tp = tparams(level, ix);
+            self.dispatch(enc, &self.internal, &[entry(0, &tp), entry(2, &nodes)], (ix, iy));
+            level /= 2;
+        }
+        Ok(Tree {
+            n,
+            leaves,
+            pts: sorted,
+            order,
+            nodes,
+        })
+    }
+
+    /// For every point of `q`, the nearest squared distance in `t`, written to
+    /// `dist[offset/4 + original index]`.
+    fn query(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        q: &Tree,
+        t: &Tree,
+        dist: &wgpu::Buffer,
+        offset: u64,
+    ) -> Result<()> {
+        let (gx, gy) = grid(q.n.div_ceil(64), self.max_groups(), "Chamfer query")?;
+        let w = [t.n, t.leaves, 0, gx, q.n, 0, 0, 0];
+        let tp = self.uniform(bytemuck::cast_slice(&w));
+        let out = wgpu::BindGroupEntry {
+            binding: 4,
+            resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                buffer: dist,
+                offset,
+                size: wgpu::BufferSize::new(q.n as u64 * 4),
+            }),
+        };
+        self.dispatch(
+            enc,
+            &self.nearest,
+            &[
+                entry(0, &tp),
+                entry(1, &t.pts),
+                entry(2, &t.nodes),
+                entry(3, &q.pts),
+                out,
+                entry(5, &q.order),
+            ],
+            (gx, gy),
+        );
+        Ok(())
+    }
+}
+
+/// The Morton quantisation cube: origin and cells per metre (1024 cells on its side).
+///
+/// The cube spans the 0.1..99.9 percentile of each axis of a strided sample, so a few
+/// far outliers cannot stretch the cells until all real points share one code; the
+/// outliers are clamped into border cells. This only affects how tight the tree's
+/// boxes are (speed), never which neighbour is found.
+fn quantisation_box(points: &[[f32; 3]]) -> ([f32; 3], f32) {
+    let n = points.len();
+    let step = (n / 4096).max(1);
+    let mut lo = [0f32; 3];
+    let mut side = 0f32;
+    for (k, l) in lo.iter_mut().enumerate() {
+        let mut s: Vec<f32> = points.iter().step_by(step).map(|p| p[k]).collect();
+        s.sort_by(f32::total_cmp);
+        let m = s.len();
+        let a = s[(m - 1) / 1000];
+        let b = s[m - 1 - (m - 1) / 1000];
+        *l = a;
+        side = side.max(b - a);
+    }
+    // A little margin so the upper percentile itself falls inside the last cell.
+    let side = side * 1.001;
+    let scale = if side > 0.0 && side.is_finite() {
+        1024.0 / side
+    } else {
+        0.0
+    };
+    (lo, scale)
+}
+
+fn brute_nearest(ctx: &Context, queries: &[[f32; 3]], targets: &[[f32; 3]]) -> Result<Vec<f32>> {
+    let g = Gpu::new(ctx)?;
+    let pipeline = ctx.pipeline("chamfer_brute.wgsl", "brute_nearest", &[])?;
+    let up = |pts: &[[f32; 3]], label: &str| -> Result<wgpu::Buffer> {
+        let data: Vec<[f32; 4]> = pts.iter().map(|p| [p[0], p[1], p[2], 0.0]).collect();
+        let b = g.storage(pts.len() as u64 * 16, label)?;
+        ctx.queue().write_buffer(&b, 0, bytemuck::cast_slice(&data));
+        Ok(b)
+    };
+    let qb = up(queries, "brute queries")?;
+    let tb = up(targets, "brute targets")?;
+    let dist = g.storage(queries.len() as u64 * 4, "brute dist")?;
+    let nq = queries.len() as u32;
+    let (gx, gy) = grid(nq.div_ceil(256), g.max_groups(), "Chamfer brute force")?;
+    let params = g.uniform(bytemuck::cast_slice(&[nq, targets.len() as u32, gx, 0]));
+    let mut enc = ctx.device().create_command_encoder(&Default::default());
+    g.dispatch(
+        &mut enc,
+        &pipeline,
+        &[entry(0, &params), entry(1, &qb), entry(2, &tb), entry(3, &dist)],
+        (gx, gy),
+    );
+    ctx.queue().submit(Some(enc.finish()));
+    let out = read_f32(ctx, &dist, 0, queries.len())?;
+    ctx.take_error()?;
+    Ok(out)
+}
