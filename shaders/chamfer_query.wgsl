@@ -19,9 +19,11 @@ struct TreeParams {
     level_start: u32, // internal_bounds: first node of the level being built
     groups_x: u32,
     nq: u32,          // query points
-    _p0: u32,
+    window: u32,      // nearest: sorted neighbours scanned around the query's Morton position
     _p1: u32,
     _p2: u32,
+    lo: vec4<f32>,    // the target's Morton quantisation box (see chamfer_sort.wgsl)
+    scale: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> tp: TreeParams;
@@ -30,6 +32,7 @@ struct TreeParams {
 @group(0) @binding(3) var<storage, read> queries: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> dist: array<f32>;
 @group(0) @binding(5) var<storage, read> qidx: array<u32>;
+@group(0) @binding(6) var<storage, read> tkeys: array<u32>;
 
 const BIG: f32 = 3.0e38;
 
@@ -77,6 +80,20 @@ fn box_d2(q: vec3<f32>, node: u32) -> f32 {
     return d.x * d.x + d.y * d.y + d.z * d.z;
 }
 
+fn spread10(v: u32) -> u32 {
+    var x = v & 0x3ffu;
+    x = (x | (x << 16u)) & 0x030000ffu;
+    x = (x | (x << 8u)) & 0x0300f00fu;
+    x = (x | (x << 4u)) & 0x030c30c3u;
+    x = (x | (x << 2u)) & 0x09249249u;
+    return x;
+}
+
+fn sq_dist_to(q: vec3<f32>, i: u32) -> f32 {
+    let d = q - tpts[i].xyz;
+    return d.x * d.x + d.y * d.y + d.z * d.z;
+}
+
 @compute @workgroup_size(64)
 fn nearest(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let qi = linear_id(wid, lid, 64u);
@@ -85,31 +102,56 @@ fn nearest(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_inde
     }
     let q = queries[qi].xyz;
     let p2 = tp.leaves;
+
+    // A good first bound makes the search prune from the start: the target points next
+    // to the query's own position on the target's Morton curve (binary search in the
+    // sorted keys). Without it the first leaves reached are often far from the answer,
+    // because sibling boxes overlap and "nearest box first" cannot tell them apart.
+    let c = vec3<u32>(clamp(floor((q - tp.lo.xyz) * tp.scale.xyz), vec3<f32>(0.0), vec3<f32>(1023.0)));
+    let key = spread10(c.x) | (spread10(c.y) << 1u) | (spread10(c.z) << 2u);
+    var lo = 0u;
+    var hi = tp.n;
+    while (lo < hi) {
+        let mid = (lo + hi) >> 1u;
+        if (tkeys[mid] < key) {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
+    }
     var best = BIG;
+    let w0 = select(0u, lo - tp.window, lo > tp.window);
+    let w1 = min(lo + tp.window, tp.n);
+    for (var i = w0; i < w1; i++) {
+        best = min(best, sq_dist_to(q, i));
+    }
+
+    // Nearest-first depth-first search. The inner loop walks the tree until this
+    // invocation stands on a leaf (or is done); the leaf is scanned after it, so the
+    // SIMD lanes of a software adapter scan their leaves together instead of each lane
+    // dragging the others through its own leaf loop ("while-while" traversal).
     var node = 1u;
     var depth = 0u;
     var pending = 0u;
     var descend = true;
+    // An exact duplicate cannot be beaten: skip the search.
+    var done = best == 0.0;
     loop {
-        if (descend) {
-            if (node >= p2) {
-                let start = (node - p2) * LEAF;
-                let end = min(start + LEAF, tp.n);
-                for (var i = start; i < end; i++) {
-                    let d = q - tpts[i].xyz;
-                    best = min(best, d.x * d.x + d.y * d.y + d.z * d.z);
+        loop {
+            if (done) {
+                break;
+            }
+            if (descend) {
+                if (node >= p2) {
+                    break;
                 }
-                descend = false;
-            } else {
                 let l = 2u * node;
                 let dl = box_d2(q, l);
                 let dr = box_d2(q, l + 1u);
                 let near = select(l, l + 1u, dr < dl);
-                let dnear = min(dl, dr);
-                let dfar = max(dl, dr);
-                if (dnear < best) {
+                if (min(dl, dr) < best) {
                     depth += 1u;
-                    if (dfar < best) {
+                    if (max(dl, dr) < best) {
                         pending |= 1u << depth;
                     }
                     node = near;
@@ -117,19 +159,29 @@ fn nearest(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_inde
                 }
                 descend = false;
             }
+            if (depth == 0u) {
+                done = true;
+                break;
+            }
+            let bit = 1u << depth;
+            if ((pending & bit) != 0u) {
+                pending &= ~bit;
+                node ^= 1u;
+                descend = box_d2(q, node) < best;
+                continue;
+            }
+            node >>= 1u;
+            depth -= 1u;
         }
-        if (depth == 0u) {
+        if (done) {
             break;
         }
-        let bit = 1u << depth;
-        if ((pending & bit) != 0u) {
-            pending &= ~bit;
-            node ^= 1u;
-            descend = box_d2(q, node) < best;
-            continue;
+        let start = (node - p2) * LEAF;
+        let end = min(start + LEAF, tp.n);
+        for (var i = start; i < end; i++) {
+            best = min(best, sq_dist_to(q, i));
         }
-        node >>= 1u;
-        depth -= 1u;
+        descend = false;
     }
     dist[qidx[qi]] = best;
 }

@@ -17,9 +17,14 @@ use wgpu::util::DeviceExt;
 use crate::error::{Error, Result};
 use crate::gpu::{read_f32, Context};
 
-/// Points per tree leaf (the `LEAF` override of `chamfer_query.wgsl`). 32 keeps leaves
-/// tight on LiDAR density while keeping the tree shallow.
-pub const LEAF: u32 = 32;
+/// Points per tree leaf (the `LEAF` override of `chamfer_query.wgsl`). Measured on a
+/// simulated 120k-point KITTI pair on lavapipe: 8 beats 4 (deeper tree, more box tests)
+/// and 16/32 (more points scanned per leaf).
+pub const LEAF: u32 = 8;
+
+/// Sorted target points scanned on each side of a query's Morton position for the
+/// search's first bound (see `chamfer_query.wgsl`).
+const WINDOW: u32 = 16;
 
 /// The Chamfer distance between clouds `a` and `b`.
 ///
@@ -196,6 +201,11 @@ struct Tree {
     order: wgpu::Buffer,
     /// `2 * 2 * leaves` vec4: min and max corner of each heap node.
     nodes: wgpu::Buffer,
+    /// Sorted Morton keys.
+    keys: wgpu::Buffer,
+    /// The Morton quantisation box: origin and cells per metre.
+    lo: [f32; 3],
+    scale: f32,
 }
 
 struct Gpu<'a> {
@@ -374,11 +384,12 @@ impl<'a> Gpu<'a> {
             (gx, gy),
         );
         let [order, _] = vals;
+        let [keys, _] = keys;
 
         let leaves = n.div_ceil(LEAF).next_power_of_two();
         let nodes = self.storage(leaves as u64 * 2 * 2 * 16, "tree nodes")?;
         let tparams = |level_start: u32, groups_x: u32| {
-            let w = [n, leaves, level_start, groups_x, 0, 0, 0, 0];
+            let w = [n, leaves, level_start, groups_x, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0];
             self.uniform(bytemuck::cast_slice(&w))
         };
         let (lx, ly) = grid(leaves.div_ceil(64), self.max_groups(), "Chamfer tree")?;
@@ -402,6 +413,9 @@ impl<'a> Gpu<'a> {
             pts: sorted,
             order,
             nodes,
+            keys,
+            lo,
+            scale,
         })
     }
 
@@ -416,7 +430,11 @@ impl<'a> Gpu<'a> {
         offset: u64,
     ) -> Result<()> {
         let (gx, gy) = grid(q.n.div_ceil(64), self.max_groups(), "Chamfer query")?;
-        let w = [t.n, t.leaves, 0, gx, q.n, 0, 0, 0];
+        let mut w = [t.n, t.leaves, 0, gx, q.n, WINDOW, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0];
+        for k in 0..3 {
+            w[8 + k] = t.lo[k].to_bits();
+            w[12 + k] = t.scale.to_bits();
+        }
         let tp = self.uniform(bytemuck::cast_slice(&w));
         let out = wgpu::BindGroupEntry {
             binding: 4,
@@ -436,6 +454,7 @@ impl<'a> Gpu<'a> {
                 entry(3, &q.pts),
                 out,
                 entry(5, &q.order),
+                entry(6, &t.keys),
             ],
             (gx, gy),
         );
