@@ -102,7 +102,7 @@ def main():
     l1 = ref.range_l1_per_step(rv, tr)
     bce = ref.mask_bce(logits, tr)
     per_sample_l1 = np.stack([ref.range_l1_per_step(rv[b : b + 1], tr[b : b + 1]) for b in range(B)])
-    q = ref.quartiles(cd, axis=0).T  # [N, 3]
+    q = np.ascontiguousarray(ref.quartiles(cd, axis=0).T)  # [N, 3]
     pred_pts = ref.reproject(ref.masked_rv(rv[0, 0], logits[0, 0]), 3.0, -25.0)
     tensors = {
         "future": future,
