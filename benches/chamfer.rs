@@ -35,7 +35,10 @@ fn full_scale(c: &mut Criterion) {
     if std::fs::create_dir_all(&dir).is_ok() {
         let _ = atppnet::cloud::write_kitti_bin(&dir.join("a.bin"), &a, None);
         let _ = atppnet::cloud::write_kitti_bin(&dir.join("b.bin"), &b, None);
-        println!("clouds written to {} (compare: tools/bench_chamfer_scipy.py)", dir.display());
+        println!(
+            "clouds written to {} (compare: tools/bench_chamfer_scipy.py)",
+            dir.display()
+        );
     }
     let mut g = c.benchmark_group("chamfer");
     g.sample_size(10);

@@ -150,7 +150,9 @@ fn positive_int(v: f64, key: &str) -> Result<usize> {
     if v >= 1.0 && v.fract() == 0.0 && v < 1e9 {
         Ok(v as usize)
     } else {
-        Err(Error::Config(format!("`{key}` must be a positive integer, got {v}")))
+        Err(Error::Config(format!(
+            "`{key}` must be a positive integer, got {v}"
+        )))
     }
 }
 
@@ -164,7 +166,10 @@ mod tests {
             "DATA_CONFIG:\n  HEIGHT: 16\n  WIDTH: 128\n  FOV_UP: 10.0\n  FOV_DOWN: -30.0\n  MAX_RANGE: 70.0\nMODEL:\n  MASK_THRESHOLD: 0.5\n",
         )
         .unwrap();
-        assert_eq!((s.height, s.width, s.fov_up, s.fov_down), (16, 128, 10.0, -30.0));
+        assert_eq!(
+            (s.height, s.width, s.fov_up, s.fov_down),
+            (16, 128, 10.0, -30.0)
+        );
         assert_eq!((s.min_range, s.max_range), (1.0, 70.0));
     }
 

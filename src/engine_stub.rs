@@ -10,7 +10,9 @@ use crate::error::{Error, Result};
 use crate::gpu::Context;
 
 fn unavailable() -> Error {
-    Error::Config("the network engine is not part of this build (engine_stub.rs placeholder)".into())
+    Error::Config(
+        "the network engine is not part of this build (engine_stub.rs placeholder)".into(),
+    )
 }
 
 /// A loaded checkpoint (placeholder).
@@ -48,7 +50,13 @@ pub struct Session;
 
 impl Session {
     /// Plans a session (placeholder: always an error).
-    pub fn new(ctx: &Context, model: &Model, batch: usize, height: usize, width: usize) -> Result<Session> {
+    pub fn new(
+        ctx: &Context,
+        model: &Model,
+        batch: usize,
+        height: usize,
+        width: usize,
+    ) -> Result<Session> {
         let _ = (ctx, model, batch, height, width);
         Err(unavailable())
     }

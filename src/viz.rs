@@ -46,9 +46,18 @@ fn color(map: colorous::Gradient, t: f32) -> [u8; 3] {
 }
 
 impl Canvas {
-    fn push_image(&mut self, values: &[f32], height: usize, repeat: usize, pix: impl Fn(f32) -> [u8; 3]) {
+    fn push_image(
+        &mut self,
+        values: &[f32],
+        height: usize,
+        repeat: usize,
+        pix: impl Fn(f32) -> [u8; 3],
+    ) {
         for h in 0..height {
-            let row: Vec<[u8; 3]> = values[h * self.width..(h + 1) * self.width].iter().map(|&v| pix(v)).collect();
+            let row: Vec<[u8; 3]> = values[h * self.width..(h + 1) * self.width]
+                .iter()
+                .map(|&v| pix(v))
+                .collect();
             for _ in 0..repeat {
                 self.rows.extend_from_slice(&row);
             }
@@ -56,7 +65,8 @@ impl Canvas {
     }
 
     fn push_gap(&mut self, rows: usize) {
-        self.rows.extend(std::iter::repeat_n([255u8, 255, 255], rows * self.width));
+        self.rows
+            .extend(std::iter::repeat_n([255u8, 255, 255], rows * self.width));
     }
 }
 
@@ -100,7 +110,10 @@ pub fn write_range_comparison_png(
             [0, 0, 0]
         }
     };
-    let mut c = Canvas { width, rows: Vec::new() };
+    let mut c = Canvas {
+        width,
+        rows: Vec::new(),
+    };
     let hw = height * width;
     let rep = scale.row_repeat.max(1);
     for s in 0..steps {
@@ -109,7 +122,13 @@ pub fn write_range_comparison_png(
         let err: Vec<f32> = t
             .iter()
             .zip(p)
-            .map(|(&a, &b)| if a > 0.0 && b > 0.0 { (a - b).abs() } else { -1.0 })
+            .map(|(&a, &b)| {
+                if a > 0.0 && b > 0.0 {
+                    (a - b).abs()
+                } else {
+                    -1.0
+                }
+            })
             .collect();
         if s > 0 {
             c.push_gap(2 * rep);
@@ -127,7 +146,9 @@ pub fn write_range_comparison_png(
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         let mut writer = enc.write_header().map_err(std::io::Error::other)?;
-        writer.write_image_data(&data).map_err(std::io::Error::other)?;
+        writer
+            .write_image_data(&data)
+            .map_err(std::io::Error::other)?;
         writer.finish().map_err(std::io::Error::other)
     })
 }

@@ -11,17 +11,23 @@
 use std::path::{Path, PathBuf};
 
 use atppnet::data::{
-    project, project_with, read_kitti_bin, read_npy_f32, read_nuscenes_bin, read_scan,
-    nuscenes_to_reference_axes, write_npy_f32, Precision, ScanFormat, Sequence,
+    nuscenes_to_reference_axes, project, project_with, read_kitti_bin, read_npy_f32,
+    read_nuscenes_bin, read_scan, write_npy_f32, Precision, ScanFormat, Sequence,
 };
 use atppnet::{Error, SensorConfig};
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
 }
 
 fn cfg(h: usize, w: usize, kitti: bool) -> SensorConfig {
-    let mut c = if kitti { SensorConfig::kitti() } else { SensorConfig::nuscenes() };
+    let mut c = if kitti {
+        SensorConfig::kitti()
+    } else {
+        SensorConfig::nuscenes()
+    };
     c.height = h;
     c.width = w;
     c
@@ -29,9 +35,17 @@ fn cfg(h: usize, w: usize, kitti: bool) -> SensorConfig {
 
 fn agreement(got: &[f32], want: &[f32], what: &str) -> f64 {
     assert_eq!(got.len(), want.len(), "{what}: sizes");
-    let same = got.iter().zip(want).filter(|(a, b)| a.to_bits() == b.to_bits()).count();
+    let same = got
+        .iter()
+        .zip(want)
+        .filter(|(a, b)| a.to_bits() == b.to_bits())
+        .count();
     let frac = same as f64 / got.len() as f64;
-    eprintln!("{what}: {same}/{} identical ({:.4}%)", got.len(), 100.0 * frac);
+    eprintln!(
+        "{what}: {same}/{} identical ({:.4}%)",
+        got.len(),
+        100.0 * frac
+    );
     frac
 }
 
@@ -75,7 +89,7 @@ fn projection_rules() {
         [0.0, 0.0, 0.0, 1.0],
         [f32::NAN, 0.0, 0.0, 1.0],
         [10.0, 0.0, -1.0, 0.25],
-        [20.0, 0.0, -2.0, 0.5], // same pixel, farther: loses
+        [20.0, 0.0, -2.0, 0.5],  // same pixel, farther: loses
         [10.0, 0.0, -1.0, 0.75], // exact tie with the first: the later wins
     ];
     let img = project(&pts, &c);
@@ -98,7 +112,10 @@ fn reader_errors_name_the_file() {
     std::fs::write(&bad, [0u8; 18]).unwrap();
     let e = read_kitti_bin(&bad).unwrap_err();
     assert!(matches!(e, Error::Format { .. }), "{e}");
-    assert!(e.to_string().contains("bad.bin") && e.to_string().contains("18 bytes"), "{e}");
+    assert!(
+        e.to_string().contains("bad.bin") && e.to_string().contains("18 bytes"),
+        "{e}"
+    );
     // 20 bytes is one nuScenes point but not a whole number of KITTI points.
     std::fs::write(&bad, [0u8; 20]).unwrap();
     assert!(read_kitti_bin(&bad).is_err());
@@ -107,7 +124,10 @@ fn reader_errors_name_the_file() {
     std::fs::write(&empty, []).unwrap();
     assert!(read_kitti_bin(&empty).unwrap().is_empty());
     let e = read_kitti_bin(&dir.join("missing.bin")).unwrap_err();
-    assert!(matches!(e, Error::Io { .. }) && e.to_string().contains("missing.bin"), "{e}");
+    assert!(
+        matches!(e, Error::Io { .. }) && e.to_string().contains("missing.bin"),
+        "{e}"
+    );
     let e = read_npy_f32(&bad).unwrap_err();
     assert!(e.to_string().contains("bad.bin"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
@@ -125,7 +145,10 @@ fn npy_round_trip_and_no_partial_files() {
     assert_eq!(back.data, data);
     // A shape mismatch is refused before anything is written.
     assert!(write_npy_f32(&dir.join("b.npy"), &[5], &data).is_err());
-    let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(names.len(), 1, "{names:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -140,8 +163,18 @@ fn sequence_of_processed_frames() {
     let range = read_npy_f32(&fixture("kitti_16x128_range.npy")).unwrap();
     let xyz = read_npy_f32(&fixture("kitti_16x128_xyz.npy")).unwrap();
     for i in 0..4 {
-        write_npy_f32(&proc_dir.join(format!("range/{i:06}.npy")), &range.shape, &range.data).unwrap();
-        write_npy_f32(&proc_dir.join(format!("xyz/{i:06}.npy")), &xyz.shape, &xyz.data).unwrap();
+        write_npy_f32(
+            &proc_dir.join(format!("range/{i:06}.npy")),
+            &range.shape,
+            &range.data,
+        )
+        .unwrap();
+        write_npy_f32(
+            &proc_dir.join(format!("xyz/{i:06}.npy")),
+            &xyz.shape,
+            &xyz.data,
+        )
+        .unwrap();
     }
     let seq = Sequence::open(&dir).unwrap();
     assert_eq!(seq.len(), 4);

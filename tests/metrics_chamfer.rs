@@ -27,7 +27,13 @@ fn uniform(rng: &mut SplitMix64) -> f32 {
 fn random_cloud(n: usize, seed: u64, scale: f32) -> Vec<[f32; 3]> {
     let mut r = SplitMix64::new(seed);
     (0..n)
-        .map(|_| [(uniform(&mut r) - 0.5) * scale, (uniform(&mut r) - 0.5) * scale, (uniform(&mut r) - 0.5) * scale * 0.1])
+        .map(|_| {
+            [
+                (uniform(&mut r) - 0.5) * scale,
+                (uniform(&mut r) - 0.5) * scale,
+                (uniform(&mut r) - 0.5) * scale * 0.1,
+            ]
+        })
         .collect()
 }
 
@@ -35,7 +41,11 @@ fn cpu_nearest(q: &[[f32; 3]], t: &[[f32; 3]]) -> Vec<f64> {
     q.iter()
         .map(|p| {
             t.iter()
-                .map(|s| (0..3).map(|k| (p[k] as f64 - s[k] as f64).powi(2)).sum::<f64>())
+                .map(|s| {
+                    (0..3)
+                        .map(|k| (p[k] as f64 - s[k] as f64).powi(2))
+                        .sum::<f64>()
+                })
                 .fold(f64::INFINITY, f64::min)
         })
         .collect()
@@ -45,14 +55,21 @@ fn kiddo_mean(q: &[[f32; 3]], t: &[[f32; 3]]) -> f64 {
     let pts: Vec<[f64; 3]> = t.iter().map(|p| p.map(|c| c as f64)).collect();
     let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&pts);
     q.iter()
-        .map(|p| tree.nearest_one::<SquaredEuclidean>(&p.map(|c| c as f64)).distance)
+        .map(|p| {
+            tree.nearest_one::<SquaredEuclidean>(&p.map(|c| c as f64))
+                .distance
+        })
         .sum::<f64>()
         / q.len() as f64
 }
 
 fn assert_close(got: f64, want: f64, what: &str) {
     let tol = 1e-6 * want.abs() + 1e-9;
-    assert!((got - want).abs() <= tol, "{what}: got {got}, want {want} (|diff| {} > {tol})", (got - want).abs());
+    assert!(
+        (got - want).abs() <= tol,
+        "{what}: got {got}, want {want} (|diff| {} > {tol})",
+        (got - want).abs()
+    );
 }
 
 fn check_against_cpu(a: &[[f32; 3]], b: &[[f32; 3]], what: &str) {
@@ -85,7 +102,10 @@ fn per_point_distances_equal_the_all_pairs_oracle() {
     let d = nearest_sq_distances(ctx(), &a, &b).unwrap();
     let want = cpu_nearest(&a, &b);
     for (i, (&g, &w)) in d.iter().zip(&want).enumerate() {
-        assert!((g as f64 - w).abs() <= 1e-6 * w + 1e-9, "point {i}: {g} vs {w}");
+        assert!(
+            (g as f64 - w).abs() <= 1e-6 * w + 1e-9,
+            "point {i}: {g} vs {w}"
+        );
     }
 }
 
@@ -106,7 +126,11 @@ fn degenerate_clouds() {
     check_against_cpu(&cloud, &one, "cloud vs one point");
     check_against_cpu(&one, &one, "one vs one");
     // Duplicates: every point repeated many times, and a cloud of one repeated point.
-    let mut dup: Vec<[f32; 3]> = cloud.iter().take(50).flat_map(|p| std::iter::repeat_n(*p, 40)).collect();
+    let mut dup: Vec<[f32; 3]> = cloud
+        .iter()
+        .take(50)
+        .flat_map(|p| std::iter::repeat_n(*p, 40))
+        .collect();
     dup.extend(std::iter::repeat_n([0.5f32, 0.5, 0.5], 300));
     check_against_cpu(&dup, &cloud, "duplicates");
     check_against_cpu(&vec![[0.25f32, -1.0, 2.0]; 999], &cloud, "all identical");

@@ -10,7 +10,9 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use atppnet::data::{masked_range, reproject};
-use atppnet::metrics::{evaluate_batch, mask_bce, range_l1_per_step, summarize, ChamferOptions, Dims};
+use atppnet::metrics::{
+    evaluate_batch, mask_bce, range_l1_per_step, summarize, ChamferOptions, Dims,
+};
 use atppnet::{Context, SensorConfig};
 use safetensors::SafeTensors;
 
@@ -22,13 +24,22 @@ fn ctx() -> &'static Context {
 fn f32s(st: &SafeTensors, name: &str) -> (Vec<usize>, Vec<f32>) {
     let t = st.tensor(name).unwrap();
     assert_eq!(t.dtype(), safetensors::Dtype::F32, "{name}");
-    (t.shape().to_vec(), t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    (
+        t.shape().to_vec(),
+        t.data()
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect(),
+    )
 }
 
 fn f64s(st: &SafeTensors, name: &str) -> Vec<f64> {
     let t = st.tensor(name).unwrap();
     assert_eq!(t.dtype(), safetensors::Dtype::F64, "{name}");
-    t.data().chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect()
+    t.data()
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect()
 }
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -46,7 +57,11 @@ struct Case {
 fn load(path: &Path) -> (Vec<u8>, String) {
     let bytes = std::fs::read(path).unwrap();
     let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap();
-    let config = meta.metadata().as_ref().and_then(|m| m.get("config").cloned()).unwrap();
+    let config = meta
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get("config").cloned())
+        .unwrap();
     (bytes, config)
 }
 
@@ -55,18 +70,33 @@ fn case(bytes: &[u8], config: &str) -> Case {
     let (shape, future) = f32s(&st, "future");
     let (_, rv) = f32s(&st, "rv");
     let (_, logits) = f32s(&st, "mask_logits");
-    let dims = Dims { batch: shape[0], steps: shape[1], height: shape[3], width: shape[4] };
-    Case { dims, future, rv, logits, cfg: SensorConfig::from_yaml(config).unwrap() }
+    let dims = Dims {
+        batch: shape[0],
+        steps: shape[1],
+        height: shape[3],
+        width: shape[4],
+    };
+    Case {
+        dims,
+        future,
+        rv,
+        logits,
+        cfg: SensorConfig::from_yaml(config).unwrap(),
+    }
 }
 
 fn target_range(c: &Case) -> Vec<f32> {
     let hw = c.dims.pixels();
-    c.future.chunks_exact(4 * hw).flat_map(|f| f[..hw].to_vec()).collect()
+    c.future
+        .chunks_exact(4 * hw)
+        .flat_map(|f| f[..hw].to_vec())
+        .collect()
 }
 
 #[test]
 fn metrics_match_numpy_reference() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/metrics_16x64.safetensors");
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/metrics_16x64.safetensors");
     let (bytes, config) = load(&path);
     let c = case(&bytes, &config);
     let st = SafeTensors::deserialize(&bytes).unwrap();
@@ -76,24 +106,50 @@ fn metrics_match_numpy_reference() {
         assert!(rel(*g, w) < 1e-9, "range L1 {g} vs {w}");
     }
     let bce = mask_bce(&c.logits, &tr).unwrap();
-    assert!(rel(bce, f64s(&st, "expected_mask_bce")[0]) < 1e-9, "BCE {bce}");
+    assert!(
+        rel(bce, f64s(&st, "expected_mask_bce")[0]) < 1e-9,
+        "BCE {bce}"
+    );
 
     // Re-projection of the masked prediction, sample 0 step 0, point for point.
     let hw = c.dims.pixels();
     let masked = masked_range(&c.rv[..hw], &c.logits[..hw], c.cfg.mask_threshold);
     let pts = reproject(&masked, c.dims.height, c.dims.width, &c.cfg);
     let (shape, want) = f32s(&st, "expected_reprojection_b0s0");
-    assert_eq!(pts.len(), shape[0], "re-projected point count (includes the -3e-8 logits)");
-    let max_err = pts.iter().flatten().zip(&want).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    assert_eq!(
+        pts.len(),
+        shape[0],
+        "re-projected point count (includes the -3e-8 logits)"
+    );
+    let max_err = pts
+        .iter()
+        .flatten()
+        .zip(&want)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
     assert!(max_err < 1e-4, "re-projection differs by {max_err} m");
 
-    let samples = evaluate_batch(ctx(), &c.rv, &c.logits, &c.future, c.dims, &c.cfg, &ChamferOptions::default(), 0).unwrap();
+    let samples = evaluate_batch(
+        ctx(),
+        &c.rv,
+        &c.logits,
+        &c.future,
+        c.dims,
+        &c.cfg,
+        &ChamferOptions::default(),
+        0,
+    )
+    .unwrap();
     let cd = f64s(&st, "expected_chamfer");
     let l1s = f64s(&st, "expected_range_l1_per_sample");
     for (b, m) in samples.iter().enumerate() {
         for s in 0..c.dims.steps {
             let w = cd[b * c.dims.steps + s];
-            assert!(rel(m.chamfer[s], w) < 1e-6, "CD b{b} s{s}: {} vs {w}", m.chamfer[s]);
+            assert!(
+                rel(m.chamfer[s], w) < 1e-6,
+                "CD b{b} s{s}: {} vs {w}",
+                m.chamfer[s]
+            );
             assert!(rel(m.range_l1[s], l1s[b * c.dims.steps + s]) < 1e-9);
         }
     }
@@ -101,13 +157,21 @@ fn metrics_match_numpy_reference() {
     // The std is a difference of nearly equal CDs: its error scales with the CDs
     // themselves (1e-6 relative of each), not with the std.
     let cd_scale = cd.iter().fold(0f64, |m, v| m.max(v.abs()));
-    for (s, (g, w)) in sum.chamfer_std.iter().zip(f64s(&st, "expected_chamfer_std")).enumerate() {
+    for (s, (g, w)) in sum
+        .chamfer_std
+        .iter()
+        .zip(f64s(&st, "expected_chamfer_std"))
+        .enumerate()
+    {
         assert!((g - w).abs() < 2e-6 * cd_scale, "std step {s}: {g} vs {w}");
     }
     let q = f64s(&st, "expected_chamfer_quartiles");
     for s in 0..c.dims.steps {
         for k in 0..3 {
-            assert!(rel(sum.chamfer_quartiles[s][k], q[3 * s + k]) < 1e-6, "quartile {s},{k}");
+            assert!(
+                rel(sum.chamfer_quartiles[s][k], q[3 * s + k]) < 1e-6,
+                "quartile {s},{k}"
+            );
         }
     }
     assert!(rel(sum.mask_bce, bce) < 1e-12);
@@ -120,7 +184,10 @@ fn shared_golden() -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!("NOTICE: {} is absent; the shared-golden metrics check is skipped", p.display());
+        eprintln!(
+            "NOTICE: {} is absent; the shared-golden metrics check is skipped",
+            p.display()
+        );
         None
     }
 }
@@ -142,7 +209,17 @@ fn metrics_match_the_authors_loss_module() {
         worst[0] = worst[0].max(rel(*g, *w as f64));
     }
     let sum = summarize(
-        &evaluate_batch(ctx(), &c.rv, &c.logits, &c.future, c.dims, &c.cfg, &ChamferOptions::default(), 0).unwrap(),
+        &evaluate_batch(
+            ctx(),
+            &c.rv,
+            &c.logits,
+            &c.future,
+            c.dims,
+            &c.cfg,
+            &ChamferOptions::default(),
+            0,
+        )
+        .unwrap(),
         None,
     )
     .unwrap();
@@ -155,5 +232,8 @@ fn metrics_match_the_authors_loss_module() {
         "golden relative errors: range L1 {:.2e}, mask BCE {:.2e}, Chamfer {:.2e}",
         worst[0], worst[1], worst[2]
     );
-    assert!(worst[0] <= 1e-4 && worst[1] <= 1e-4 && worst[2] <= 2e-4, "{worst:?}");
+    assert!(
+        worst[0] <= 1e-4 && worst[1] <= 1e-4 && worst[2] <= 2e-4,
+        "{worst:?}"
+    );
 }

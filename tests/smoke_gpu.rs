@@ -27,8 +27,14 @@ fn fill_kernel_round_trips() {
         label: None,
         layout: &p.get_bind_group_layout(0),
         entries: &[
-            wgpu::BindGroupEntry { binding: 0, resource: buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 1, resource: ubuf.as_entire_binding() },
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: buf.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: ubuf.as_entire_binding(),
+            },
         ],
     });
     let mut enc = ctx.device().create_command_encoder(&Default::default());

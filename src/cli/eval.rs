@@ -74,17 +74,38 @@ enum Predictor {
 
 impl Predictor {
     /// `past` is `[B, M, C, H, W]`; returns `rv`, `mask_logits` `[B, N, H, W]`.
-    fn predict(&mut self, past: &[f32], dims: Dims, m: usize, c: usize) -> Result<(Vec<f32>, Vec<f32>)> {
+    fn predict(
+        &mut self,
+        past: &[f32],
+        dims: Dims,
+        m: usize,
+        c: usize,
+    ) -> Result<(Vec<f32>, Vec<f32>)> {
         match self {
-            Predictor::Model { session, n_future, channels } => {
+            Predictor::Model {
+                session,
+                n_future,
+                channels,
+            } => {
                 if c != *channels {
-                    return Err(Error::Shape(format!("past has {c} channels, the session {channels}")));
+                    return Err(Error::Shape(format!(
+                        "past has {c} channels, the session {channels}"
+                    )));
                 }
                 let p = session.predict(past, c)?;
-                if (p.batch, p.steps, p.height, p.width) != (dims.batch, *n_future, dims.height, dims.width) {
+                if (p.batch, p.steps, p.height, p.width)
+                    != (dims.batch, *n_future, dims.height, dims.width)
+                {
                     return Err(Error::Shape(format!(
                         "prediction is [{}, {}, {}, {}], expected [{}, {}, {}, {}]",
-                        p.batch, p.steps, p.height, p.width, dims.batch, n_future, dims.height, dims.width
+                        p.batch,
+                        p.steps,
+                        p.height,
+                        p.width,
+                        dims.batch,
+                        n_future,
+                        dims.height,
+                        dims.width
                     )));
                 }
                 Ok((p.rv, p.mask_logits))
@@ -106,23 +127,48 @@ impl Predictor {
     }
 }
 
-fn make_predictor(a: &EvalArgs, ctx: &Context, batch: usize, h: usize, w: usize) -> Result<(Predictor, Option<SensorConfig>, usize, usize)> {
+fn make_predictor(
+    a: &EvalArgs,
+    ctx: &Context,
+    batch: usize,
+    h: usize,
+    w: usize,
+) -> Result<(Predictor, Option<SensorConfig>, usize, usize)> {
     if let Some(wp) = &a.weights {
         let model = crate::Model::load(wp)?;
         let session = crate::Session::new(ctx, &model, batch, h, w)?;
         let (m, n) = (model.n_past(), model.n_future());
         let cfg = model.sensor().clone();
-        return Ok((Predictor::Model { session, n_future: n, channels: 4 }, Some(cfg), m, n));
+        return Ok((
+            Predictor::Model {
+                session,
+                n_future: n,
+                channels: 4,
+            },
+            Some(cfg),
+            m,
+            n,
+        ));
     }
     if a.baseline.is_some() {
-        return Ok((Predictor::LastFrame { n_future: a.steps }, None, a.steps, a.steps));
+        return Ok((
+            Predictor::LastFrame { n_future: a.steps },
+            None,
+            a.steps,
+            a.steps,
+        ));
     }
-    Err(Error::Config("give --predictions, --weights or --baseline".into()))
+    Err(Error::Config(
+        "give --predictions, --weights or --baseline".into(),
+    ))
 }
 
 /// Runs `atppnet eval`.
 pub fn run(a: &EvalArgs) -> Result<()> {
-    let cd = ChamferOptions { samples: a.cd_samples, seed: a.seed };
+    let cd = ChamferOptions {
+        samples: a.cd_samples,
+        seed: a.seed,
+    };
     if a.cd_samples == Some(0) {
         return Err(Error::Config("--cd-samples must be positive".into()));
     }
@@ -132,10 +178,13 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     } else if let Some(data) = &a.data {
         eval_files(a, &ctx, data, &cd)?
     } else {
-        return Err(Error::Config("give --data (with --predictions, --weights or --baseline) or --sequence".into()));
+        return Err(Error::Config(
+            "give --data (with --predictions, --weights or --baseline) or --sequence".into(),
+        ));
     };
     if a.json {
-        let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::Input(format!("JSON: {e}")))?;
+        let text = serde_json::to_string_pretty(&summary)
+            .map_err(|e| Error::Input(format!("JSON: {e}")))?;
         println!("{text}");
     } else {
         print!("{}", table(&summary));
@@ -147,7 +196,13 @@ fn eval_files(a: &EvalArgs, ctx: &Context, data: &Path, cd: &ChamferOptions) -> 
     let df = TensorFile::open(data)?;
     let (fshape, future) = df.f32("future", 5)?;
     if fshape[2] != 4 {
-        return Err(Error::tensor("future", format!("{}: shape {fshape:?}, expected [B, N, 4, H, W]", data.display())));
+        return Err(Error::tensor(
+            "future",
+            format!(
+                "{}: shape {fshape:?}, expected [B, N, 4, H, W]",
+                data.display()
+            ),
+        ));
     }
     let (b, n, h, w) = (fshape[0], fshape[1], fshape[3], fshape[4]);
     let (rv, ml, meta_cfg) = if let Some(pp) = &a.predictions {
@@ -166,12 +221,22 @@ fn eval_files(a: &EvalArgs, ctx: &Context, data: &Path, cd: &ChamferOptions) -> 
         let (pshape, past) = df.f32("past", 5)?;
         let (m, c) = (pshape[1], pshape[2]);
         if pshape[0] != b || pshape[3] != h || pshape[4] != w {
-            return Err(Error::Shape(format!("{}: past {pshape:?} does not match future {fshape:?}", data.display())));
+            return Err(Error::Shape(format!(
+                "{}: past {pshape:?} does not match future {fshape:?}",
+                data.display()
+            )));
         }
         let (mut pred, model_cfg, _, nf) = make_predictor(a, ctx, b, h, w)?;
-        let pred_dims = Dims { batch: b, steps: n, height: h, width: w };
+        let pred_dims = Dims {
+            batch: b,
+            steps: n,
+            height: h,
+            width: w,
+        };
         if nf != n {
-            return Err(Error::Shape(format!("the predictor gives {nf} future steps, `future` has {n}")));
+            return Err(Error::Shape(format!(
+                "the predictor gives {nf} future steps, `future` has {n}"
+            )));
         }
         let (rv, ml) = pred.predict(&past, pred_dims, m, c)?;
         (rv, ml, model_cfg.or(df.config()?))
@@ -180,7 +245,12 @@ fn eval_files(a: &EvalArgs, ctx: &Context, data: &Path, cd: &ChamferOptions) -> 
     // The tensors decide the image size; the config gives the angles and ranges.
     cfg.height = h;
     cfg.width = w;
-    let dims = Dims { batch: b, steps: n, height: h, width: w };
+    let dims = Dims {
+        batch: b,
+        steps: n,
+        height: h,
+        width: w,
+    };
     let samples = evaluate_batch(ctx, &rv, &ml, &future, dims, &cfg, cd, 0)?;
     if let Some(dir) = &a.save {
         save_batch(dir, 0, &rv, &ml, &future, dims, &cfg)?;
@@ -210,8 +280,10 @@ fn eval_sequence(a: &EvalArgs, ctx: &Context, root: &Path, cd: &ChamferOptions) 
     }
     let bar = indicatif::ProgressBar::new(windows.len() as u64);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} windows [{elapsed_precise} < {eta}] {msg}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} windows [{elapsed_precise} < {eta}] {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let hw = h * w;
     // Frames are shared by up to M+N overlapping windows: keep the recent ones.
@@ -221,17 +293,31 @@ fn eval_sequence(a: &EvalArgs, ctx: &Context, root: &Path, cd: &ChamferOptions) 
         let mut past = Vec::with_capacity(chunk.len() * m * 4 * hw);
         let mut future = Vec::with_capacity(chunk.len() * n * 4 * hw);
         for win in chunk {
-            for (&i, dst) in win.past.iter().map(|i| (i, 0)).chain(win.future.iter().map(|i| (i, 1))) {
-                if !cache.contains_key(&i) {
-                    cache.insert(i, seq.frame(i, &cfg)?.channels);
+            for (&i, dst) in win
+                .past
+                .iter()
+                .map(|i| (i, 0))
+                .chain(win.future.iter().map(|i| (i, 1)))
+            {
+                if let std::collections::hash_map::Entry::Vacant(e) = cache.entry(i) {
+                    e.insert(seq.frame(i, &cfg)?.channels);
                 }
                 let f = &cache[&i];
-                if dst == 0 { past.extend_from_slice(f) } else { future.extend_from_slice(f) }
+                if dst == 0 {
+                    past.extend_from_slice(f)
+                } else {
+                    future.extend_from_slice(f)
+                }
             }
         }
         let first = chunk[0].sample;
         cache.retain(|&k, _| k >= first + chunk.len());
-        let dims = Dims { batch: chunk.len(), steps: n, height: h, width: w };
+        let dims = Dims {
+            batch: chunk.len(),
+            steps: n,
+            height: h,
+            width: w,
+        };
         // A model session is planned for a fixed batch: pad the last chunk.
         let (rv, ml) = if chunk.len() < batch && matches!(pred, Predictor::Model { .. }) {
             let per = m * 4 * hw;
@@ -253,7 +339,10 @@ fn eval_sequence(a: &EvalArgs, ctx: &Context, root: &Path, cd: &ChamferOptions) 
         all.extend(res);
         bar.inc(chunk.len() as u64);
         if let Some(last) = all.last() {
-            bar.set_message(format!("last CD {:.3}", last.chamfer.iter().sum::<f64>() / n as f64));
+            bar.set_message(format!(
+                "last CD {:.3}",
+                last.chamfer.iter().sum::<f64>() / n as f64
+            ));
         }
     }
     bar.finish_and_clear();
@@ -262,7 +351,15 @@ fn eval_sequence(a: &EvalArgs, ctx: &Context, root: &Path, cd: &ChamferOptions) 
 
 /// Writes, per sample, `pred_<step>.ply`, `true_<step>.ply` and `range.png`
 /// (truth / prediction / |error| per step) under `dir/sample_NNNNNN/`.
-fn save_batch(dir: &Path, first: usize, rv: &[f32], ml: &[f32], future: &[f32], dims: Dims, cfg: &SensorConfig) -> Result<()> {
+fn save_batch(
+    dir: &Path,
+    first: usize,
+    rv: &[f32],
+    ml: &[f32],
+    future: &[f32],
+    dims: Dims,
+    cfg: &SensorConfig,
+) -> Result<()> {
     let hw = dims.pixels();
     for b in 0..dims.batch {
         let sdir = dir.join(format!("sample_{:06}", first + b));
@@ -273,13 +370,29 @@ fn save_batch(dir: &Path, first: usize, rv: &[f32], ml: &[f32], future: &[f32], 
             let off = (b * dims.steps + s) * hw;
             let fr = &future[(b * dims.steps + s) * 4 * hw..][..4 * hw];
             let masked = masked_range(&rv[off..off + hw], &ml[off..off + hw], cfg.mask_threshold);
-            write_ply(&sdir.join(format!("pred_{s}.ply")), &reproject(&masked, dims.height, dims.width, cfg), None)?;
-            write_ply(&sdir.join(format!("true_{s}.ply")), &target_points(fr, dims.height, dims.width), None)?;
+            write_ply(
+                &sdir.join(format!("pred_{s}.ply")),
+                &reproject(&masked, dims.height, dims.width, cfg),
+                None,
+            )?;
+            write_ply(
+                &sdir.join(format!("true_{s}.ply")),
+                &target_points(fr, dims.height, dims.width),
+                None,
+            )?;
             truth.extend_from_slice(&fr[..hw]);
             pred.extend_from_slice(&masked);
         }
         let scale = RangeScale::new(cfg.min_range, cfg.max_range, dims.height, dims.width);
-        write_range_comparison_png(&sdir.join("range.png"), &truth, &pred, dims.steps, dims.height, dims.width, &scale)?;
+        write_range_comparison_png(
+            &sdir.join("range.png"),
+            &truth,
+            &pred,
+            dims.steps,
+            dims.height,
+            dims.width,
+            &scale,
+        )?;
     }
     Ok(())
 }
@@ -291,7 +404,11 @@ fn table(s: &Summary) -> String {
         Some(k) => format!("sampled, {k} points per cloud"),
         None => "all points".to_string(),
     };
-    let _ = writeln!(t, "ATPPNet evaluation: {} samples, {} future steps (Chamfer distance: {cd_kind})", s.samples, s.steps);
+    let _ = writeln!(
+        t,
+        "ATPPNet evaluation: {} samples, {} future steps (Chamfer distance: {cd_kind})",
+        s.samples, s.steps
+    );
     let _ = writeln!(
         t,
         "{:>5} {:>12} {:>10} {:>10} {:>10} {:>10} {:>12} {:>10}",

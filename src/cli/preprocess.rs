@@ -33,8 +33,16 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
         .as_deref()
         .ok_or_else(|| Error::Config("--sensor kitti|nuscenes is required".into()))?;
     let cfg = a.sensor.resolve(None)?;
-    let format = if preset == "nuscenes" { ScanFormat::NuScenes } else { ScanFormat::Kitti };
-    let dir = if a.scans.join("velodyne").is_dir() { a.scans.join("velodyne") } else { a.scans.clone() };
+    let format = if preset == "nuscenes" {
+        ScanFormat::NuScenes
+    } else {
+        ScanFormat::Kitti
+    };
+    let dir = if a.scans.join("velodyne").is_dir() {
+        a.scans.join("velodyne")
+    } else {
+        a.scans.clone()
+    };
     let rd = std::fs::read_dir(&dir).map_err(|e| Error::io(&dir, e))?;
     let mut files = Vec::new();
     for e in rd {
@@ -50,7 +58,10 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
     }
     files.sort();
     if files.is_empty() {
-        return Err(Error::format(&dir, format!("no {format:?} scans in this folder")));
+        return Err(Error::format(
+            &dir,
+            format!("no {format:?} scans in this folder"),
+        ));
     }
     for sub in ["range", "xyz", "intensity"] {
         let d = a.out.join(sub);
@@ -74,14 +85,22 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
         let name = format!("{i:06}.npy");
         write_npy_f32(&a.out.join("range").join(&name), &[h, w], &img.range)?;
         write_npy_f32(&a.out.join("xyz").join(&name), &[h, w, 4], &img.xyz)?;
-        write_npy_f32(&a.out.join("intensity").join(&name), &[h, w], &img.intensity)?;
+        write_npy_f32(
+            &a.out.join("intensity").join(&name),
+            &[h, w],
+            &img.intensity,
+        )?;
     }
     eprintln!(
         "preprocessed {} scans into {} ({h}x{w}, {:.1}% pixels filled on average{})",
         files.len(),
         a.out.display(),
         100.0 * pixels as f64 / (files.len() * h * w) as f64,
-        if dropped > 0 { format!(", {dropped} non-finite points dropped") } else { String::new() }
+        if dropped > 0 {
+            format!(", {dropped} non-finite points dropped")
+        } else {
+            String::new()
+        }
     );
     Ok(())
 }

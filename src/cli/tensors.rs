@@ -19,7 +19,10 @@ impl TensorFile {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
         SafeTensors::deserialize(&bytes)
             .map_err(|e| Error::format(path, format!("not a safetensors file: {e}")))?;
-        Ok(Self { path: path.to_path_buf(), bytes })
+        Ok(Self {
+            path: path.to_path_buf(),
+            bytes,
+        })
     }
 
     fn st(&self) -> Result<SafeTensors<'_>> {
@@ -43,29 +46,46 @@ impl TensorFile {
     /// must have `rank` dimensions.
     pub fn f32(&self, name: &str, rank: usize) -> Result<(Vec<usize>, Vec<f32>)> {
         let st = self.st()?;
-        let t = st.tensor(name).map_err(|_| {
-            Error::tensor(name, format!("not found in {}", self.path.display()))
-        })?;
+        let t = st
+            .tensor(name)
+            .map_err(|_| Error::tensor(name, format!("not found in {}", self.path.display())))?;
         let shape = t.shape().to_vec();
         if shape.len() != rank {
             return Err(Error::tensor(
                 name,
-                format!("{}: shape {shape:?}, expected {rank} dimensions", self.path.display()),
+                format!(
+                    "{}: shape {shape:?}, expected {rank} dimensions",
+                    self.path.display()
+                ),
             ));
         }
         let d = t.data();
         let v: Vec<f32> = match t.dtype() {
-            Dtype::F32 => d.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+            Dtype::F32 => d
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect(),
             Dtype::F64 => d
                 .chunks_exact(8)
-                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
+                .map(|c| {
+                    f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32
+                })
                 .collect(),
-            Dtype::F16 => d.chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect(),
-            Dtype::BF16 => d.chunks_exact(2).map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32()).collect(),
+            Dtype::F16 => d
+                .chunks_exact(2)
+                .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
+                .collect(),
+            Dtype::BF16 => d
+                .chunks_exact(2)
+                .map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32())
+                .collect(),
             other => {
                 return Err(Error::tensor(
                     name,
-                    format!("{}: dtype {other:?} is not a float type", self.path.display()),
+                    format!(
+                        "{}: dtype {other:?} is not a float type",
+                        self.path.display()
+                    ),
                 ))
             }
         };

@@ -10,11 +10,7 @@ use crate::error::Result;
 /// Writes `points` as a binary little-endian PLY with float `x, y, z` and, when
 /// `scalar` is given (one value per point), a float property named `scalar_name`
 /// (CloudCompare shows it as a scalar field, Open3D ignores it).
-pub fn write_ply(
-    path: &Path,
-    points: &[[f32; 3]],
-    scalar: Option<(&str, &[f32])>,
-) -> Result<()> {
+pub fn write_ply(path: &Path, points: &[[f32; 3]], scalar: Option<(&str, &[f32])>) -> Result<()> {
     if let Some((name, values)) = scalar {
         if values.len() != points.len() {
             return Err(crate::Error::Shape(format!(

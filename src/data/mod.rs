@@ -20,5 +20,7 @@ pub use npy::{read_npy_f32, write_npy_f32, NpyArray};
 pub use projection::{
     masked_range, project, project_with, reproject, target_points, Precision, RangeImage,
 };
-pub use scan::{nuscenes_to_reference_axes, read_kitti_bin, read_nuscenes_bin, read_scan, Scan, ScanFormat};
+pub use scan::{
+    nuscenes_to_reference_axes, read_kitti_bin, read_nuscenes_bin, read_scan, Scan, ScanFormat,
+};
 pub use sequence::{Frame, Sequence, SequenceLayout, Window};

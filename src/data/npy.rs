@@ -50,7 +50,10 @@ pub fn read_npy_f32(path: &Path) -> Result<NpyArray> {
     if data.len() != expected {
         return Err(Error::format(
             path,
-            format!("shape {shape:?} needs {expected} values, file has {}", data.len()),
+            format!(
+                "shape {shape:?} needs {expected} values, file has {}",
+                data.len()
+            ),
         ));
     }
     let data = if order == npyz::Order::Fortran && shape.len() > 1 {
@@ -100,9 +103,11 @@ pub fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
     let shape64: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
     atomic_write_with(path, |w| {
         let mut writer = npyz::WriteOptions::new()
-            .dtype(npyz::DType::Plain("<f4".parse().map_err(|e| {
-                std::io::Error::other(format!("dtype: {e}"))
-            })?))
+            .dtype(npyz::DType::Plain(
+                "<f4"
+                    .parse()
+                    .map_err(|e| std::io::Error::other(format!("dtype: {e}")))?,
+            ))
             .shape(&shape64)
             .writer(w)
             .begin_nd()?;

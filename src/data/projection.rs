@@ -134,13 +134,13 @@ pub fn project_with(points: &[[f32; 4]], cfg: &SensorConfig, precision: Precisio
             img.index[pix] = i as i64;
         }
     }
-    for pix in 0..h * w {
+    for (pix, &depth) in best.iter().enumerate() {
         let idx = img.index[pix];
         if idx < 0 {
             continue;
         }
         let p = points[idx as usize];
-        img.range[pix] = best[pix] as f32;
+        img.range[pix] = depth as f32;
         img.xyz[4 * pix..4 * pix + 4].copy_from_slice(&[p[0], p[1], p[2], 1.0]);
         img.intensity[pix] = p[3];
     }

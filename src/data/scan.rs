@@ -76,7 +76,8 @@ pub fn read_scan(path: &Path, format: ScanFormat) -> Result<Scan> {
     let points = bytes
         .chunks_exact(point_bytes)
         .map(|c| {
-            let f = |i: usize| f32::from_le_bytes([c[4 * i], c[4 * i + 1], c[4 * i + 2], c[4 * i + 3]]);
+            let f =
+                |i: usize| f32::from_le_bytes([c[4 * i], c[4 * i + 1], c[4 * i + 2], c[4 * i + 3]]);
             [f(0), f(1), f(2), f(3)]
         })
         .collect();

@@ -127,7 +127,10 @@ impl Sequence {
         let (files, format) = if !nus.is_empty() {
             (nus, ScanFormat::NuScenes)
         } else {
-            (sorted_files(&scan_dir, |n| n.ends_with(".bin"))?, ScanFormat::Kitti)
+            (
+                sorted_files(&scan_dir, |n| n.ends_with(".bin"))?,
+                ScanFormat::Kitti,
+            )
         };
         if files.is_empty() {
             return Err(Error::format(
@@ -162,10 +165,9 @@ impl Sequence {
     /// reference's axis swap and float64 arithmetic), or reads the processed images and
     /// checks they are `cfg.height x cfg.width`.
     pub fn frame(&self, i: usize, cfg: &SensorConfig) -> Result<Frame> {
-        let path = self
-            .files
-            .get(i)
-            .ok_or_else(|| Error::Input(format!("frame {i} is past the end ({} frames)", self.len())))?;
+        let path = self.files.get(i).ok_or_else(|| {
+            Error::Input(format!("frame {i} is past the end ({} frames)", self.len()))
+        })?;
         match &self.layout {
             SequenceLayout::Raw(format) => {
                 let mut scan = read_scan(path, *format)?;

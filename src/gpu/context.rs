@@ -265,22 +265,25 @@ impl Context {
         }
         let module = self.module(file)?;
         let consts: Vec<(&str, f64)> = constants.iter().map(|(k, v)| (*k, *v as f64)).collect();
-        let scope = self.inner.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let pipeline = self
+        let scope = self
             .inner
             .device
-            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: None,
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &consts,
-                    // Kernels initialise the workgroup memory they read.
-                    zero_initialize_workgroup_memory: false,
-                },
-                cache: None,
-            });
+            .push_error_scope(wgpu::ErrorFilter::Validation);
+        let pipeline =
+            self.inner
+                .device
+                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(entry),
+                    layout: None,
+                    module: &module,
+                    entry_point: Some(entry),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &consts,
+                        // Kernels initialise the workgroup memory they read.
+                        zero_initialize_workgroup_memory: false,
+                    },
+                    cache: None,
+                });
         if let Some(err) = pollster::block_on(scope.pop()) {
             return Err(Error::Shader {
                 file: format!("shaders/{file}"),

@@ -35,11 +35,9 @@ fn read_bytes(ctx: &Context, src: &wgpu::Buffer, offset: u64, size: u64) -> Resu
 /// Maps a `MAP_READ` buffer, waits, and copies its contents out.
 pub(crate) fn map_and_copy(ctx: &Context, staging: &wgpu::Buffer) -> Result<Vec<u8>> {
     let (tx, rx) = std::sync::mpsc::channel();
-    staging
-        .slice(..)
-        .map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
+    staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
     ctx.wait()?;
     rx.recv()
         .map_err(|_| Error::Gpu("buffer map callback never ran".into()))?

@@ -9,9 +9,18 @@ use crate::error::{Error, Result};
 /// `(file name under shaders/, WGSL source)` for every kernel family.
 pub const ALL: &[(&str, &str)] = &[
     ("util.wgsl", include_str!("../../shaders/util.wgsl")),
-    ("chamfer_sort.wgsl", include_str!("../../shaders/chamfer_sort.wgsl")),
-    ("chamfer_query.wgsl", include_str!("../../shaders/chamfer_query.wgsl")),
-    ("chamfer_brute.wgsl", include_str!("../../shaders/chamfer_brute.wgsl")),
+    (
+        "chamfer_sort.wgsl",
+        include_str!("../../shaders/chamfer_sort.wgsl"),
+    ),
+    (
+        "chamfer_query.wgsl",
+        include_str!("../../shaders/chamfer_query.wgsl"),
+    ),
+    (
+        "chamfer_brute.wgsl",
+        include_str!("../../shaders/chamfer_brute.wgsl"),
+    ),
 ];
 
 /// The source of `shaders/<file>`.

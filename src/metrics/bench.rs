@@ -74,7 +74,8 @@ struct Scene {
 }
 
 fn street(rng: &mut SplitMix64, car_shift: f64) -> Scene {
-    let mut u = |lo: f64, hi: f64| lo + (hi - lo) * (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+    let mut u =
+        |lo: f64, hi: f64| lo + (hi - lo) * (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
     let ground_z = -1.73;
     let mut boxes = Vec::new();
     // Building rows on both sides, with gaps between buildings.
@@ -84,27 +85,51 @@ fn street(rng: &mut SplitMix64, car_shift: f64) -> Scene {
             let len = u(8.0, 25.0);
             let setback = u(9.0, 14.0);
             let height = u(4.0, 15.0);
-            let (y0, y1) = if side > 0.0 { (setback, setback + 10.0) } else { (-setback - 10.0, -setback) };
-            boxes.push(Aabb { lo: [x, y0, ground_z], hi: [x + len, y1, ground_z + height] });
+            let (y0, y1) = if side > 0.0 {
+                (setback, setback + 10.0)
+            } else {
+                (-setback - 10.0, -setback)
+            };
+            boxes.push(Aabb {
+                lo: [x, y0, ground_z],
+                hi: [x + len, y1, ground_z + height],
+            });
             x += len + u(1.0, 6.0);
         }
     }
     let mut rng2 = SplitMix64::new(99);
-    let mut u2 = |lo: f64, hi: f64| lo + (hi - lo) * (rng2.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+    let mut u2 =
+        |lo: f64, hi: f64| lo + (hi - lo) * (rng2.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
     // Parked and moving cars (the moving ones shift between the two scans).
     for i in 0..40 {
         let x = u2(-70.0, 70.0) + if i % 3 == 0 { car_shift } else { 0.0 };
-        let y = if i % 2 == 0 { u2(4.0, 6.5) } else { -u2(4.0, 6.5) };
+        let y = if i % 2 == 0 {
+            u2(4.0, 6.5)
+        } else {
+            -u2(4.0, 6.5)
+        };
         let (l, w, h) = (u2(3.8, 4.8), u2(1.6, 1.9), u2(1.4, 1.7));
-        boxes.push(Aabb { lo: [x, y, ground_z], hi: [x + l, y + w, ground_z + h] });
+        boxes.push(Aabb {
+            lo: [x, y, ground_z],
+            hi: [x + l, y + w, ground_z + h],
+        });
     }
     let poles = (0..30)
         .map(|i| {
             let y = if i % 2 == 0 { 7.5 } else { -7.5 };
-            [u2(-80.0, 80.0), y + u2(-0.3, 0.3), u2(0.1, 0.4), ground_z + u2(3.0, 7.0)]
+            [
+                u2(-80.0, 80.0),
+                y + u2(-0.3, 0.3),
+                u2(0.1, 0.4),
+                ground_z + u2(3.0, 7.0),
+            ]
         })
         .collect();
-    Scene { boxes, poles, ground_z }
+    Scene {
+        boxes,
+        poles,
+        ground_z,
+    }
 }
 
 fn hit_box(o: [f64; 3], d: [f64; 3], b: &Aabb) -> Option<f64> {
@@ -143,7 +168,11 @@ fn cast(scene: &Scene, origin: [f64; 3], columns: usize, rng: &mut SplitMix64) -
         let pitch = (3.0 - 28.0 * beam as f64 / 63.0).to_radians();
         for col in 0..columns {
             let yaw = std::f64::consts::TAU * col as f64 / columns as f64;
-            let d = [pitch.cos() * yaw.cos(), pitch.cos() * yaw.sin(), pitch.sin()];
+            let d = [
+                pitch.cos() * yaw.cos(),
+                pitch.cos() * yaw.sin(),
+                pitch.sin(),
+            ];
             let mut t = f64::INFINITY;
             if d[2] < 0.0 {
                 t = (scene.ground_z - origin[2]) / d[2];

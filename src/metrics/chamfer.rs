@@ -106,7 +106,12 @@ pub fn chamfer(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<ChamferR
         return Ok(r);
     }
     let (da, db) = nearest_both(ctx, a, b)?;
-    Ok(ChamferResult::from_sums(sum_f64(&da), a.len(), sum_f64(&db), b.len()))
+    Ok(ChamferResult::from_sums(
+        sum_f64(&da),
+        a.len(),
+        sum_f64(&db),
+        b.len(),
+    ))
 }
 
 /// The reference's sampled Chamfer distance: `k = min(samples, |a|, |b|)` points drawn
@@ -137,7 +142,12 @@ pub fn chamfer_brute(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<Ch
     }
     let da = brute_nearest(ctx, a, b)?;
     let db = brute_nearest(ctx, b, a)?;
-    Ok(ChamferResult::from_sums(sum_f64(&da), a.len(), sum_f64(&db), b.len()))
+    Ok(ChamferResult::from_sums(
+        sum_f64(&da),
+        a.len(),
+        sum_f64(&db),
+        b.len(),
+    ))
 }
 
 /// For every point of `queries`, the squared distance to its nearest point of
@@ -260,7 +270,7 @@ impl<'a> Gpu<'a> {
     }
 
     fn storage(&self, size: u64, label: &str) -> Result<wgpu::Buffer> {
-        let max = self.ctx.limits().max_storage_buffer_binding_size as u64;
+        let max = self.ctx.limits().max_storage_buffer_binding_size;
         if size > max {
             return Err(Error::Limit {
                 limit: "max_storage_buffer_binding_size",
@@ -300,11 +310,14 @@ impl<'a> Gpu<'a> {
         entries: &[wgpu::BindGroupEntry<'_>],
         groups: (u32, u32),
     ) {
-        let bg = self.ctx.device().create_bind_group(&wgpu::BindGroupDescriptor {
-            label: None,
-            layout: &pipeline.get_bind_group_layout(0),
-            entries,
-        });
+        let bg = self
+            .ctx
+            .device()
+            .create_bind_group(&wgpu::BindGroupDescriptor {
+                label: None,
+                layout: &pipeline.get_bind_group_layout(0),
+                entries,
+            });
         let mut pass = enc.begin_compute_pass(&Default::default());
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &bg, &[]);
@@ -349,7 +362,12 @@ impl<'a> Gpu<'a> {
         self.dispatch(
             enc,
             &self.morton,
-            &[entry(0, &p0), entry(1, &input), entry(2, &keys[0]), entry(3, &vals[0])],
+            &[
+                entry(0, &p0),
+                entry(1, &input),
+                entry(2, &keys[0]),
+                entry(3, &vals[0]),
+            ],
             (gx, gy),
         );
         for pass in 0..8u32 {
@@ -380,7 +398,12 @@ impl<'a> Gpu<'a> {
         self.dispatch(
             enc,
             &self.gather,
-            &[entry(0, &p0), entry(1, &input), entry(5, &vals[0]), entry(7, &sorted)],
+            &[
+                entry(0, &p0),
+                entry(1, &input),
+                entry(5, &vals[0]),
+                entry(7, &sorted),
+            ],
             (gx, gy),
         );
         let [order, _] = vals;
@@ -389,7 +412,24 @@ impl<'a> Gpu<'a> {
         let leaves = n.div_ceil(LEAF).next_power_of_two();
         let nodes = self.storage(leaves as u64 * 2 * 2 * 16, "tree nodes")?;
         let tparams = |level_start: u32, groups_x: u32| {
-            let w = [n, leaves, level_start, groups_x, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0];
+            let w = [
+                n,
+                leaves,
+                level_start,
+                groups_x,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            ];
             self.uniform(bytemuck::cast_slice(&w))
         };
         let (lx, ly) = grid(leaves.div_ceil(64), self.max_groups(), "Chamfer tree")?;
@@ -404,7 +444,12 @@ impl<'a> Gpu<'a> {
         while level >= 1 {
             let (ix, iy) = grid(level.div_ceil(64), self.max_groups(), "Chamfer tree")?;
             let tp = tparams(level, ix);
-            self.dispatch(enc, &self.internal, &[entry(0, &tp), entry(2, &nodes)], (ix, iy));
+            self.dispatch(
+                enc,
+                &self.internal,
+                &[entry(0, &tp), entry(2, &nodes)],
+                (ix, iy),
+            );
             level /= 2;
         }
         Ok(Tree {
@@ -430,7 +475,9 @@ impl<'a> Gpu<'a> {
         offset: u64,
     ) -> Result<()> {
         let (gx, gy) = grid(q.n.div_ceil(64), self.max_groups(), "Chamfer query")?;
-        let mut w = [t.n, t.leaves, 0, gx, q.n, WINDOW, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0];
+        let mut w = [
+            t.n, t.leaves, 0, gx, q.n, WINDOW, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+        ];
         for k in 0..3 {
             w[8 + k] = t.lo[k].to_bits();
             w[12 + k] = t.scale.to_bits();
@@ -511,7 +558,12 @@ fn brute_nearest(ctx: &Context, queries: &[[f32; 3]], targets: &[[f32; 3]]) -> R
     g.dispatch(
         &mut enc,
         &pipeline,
-        &[entry(0, &params), entry(1, &qb), entry(2, &tb), entry(3, &dist)],
+        &[
+            entry(0, &params),
+            entry(1, &qb),
+            entry(2, &tb),
+            entry(3, &dist),
+        ],
         (gx, gy),
     );
     ctx.queue().submit(Some(enc.finish()));

@@ -50,7 +50,11 @@ impl Dims {
                     "has {len} values, expected {need} for [{}, {}{}, {}, {}]",
                     self.batch,
                     self.steps,
-                    if channels == 1 { String::new() } else { format!(", {channels}") },
+                    if channels == 1 {
+                        String::new()
+                    } else {
+                        format!(", {channels}")
+                    },
                     self.height,
                     self.width
                 ),
@@ -244,7 +248,9 @@ pub struct Summary {
 pub fn summarize(samples: &[SampleMetrics], cd_samples: Option<usize>) -> Result<Summary> {
     let steps = samples.first().map_or(0, |s| s.chamfer.len());
     if samples.iter().any(|s| s.chamfer.len() != steps) {
-        return Err(Error::Shape("samples have different numbers of steps".into()));
+        return Err(Error::Shape(
+            "samples have different numbers of steps".into(),
+        ));
     }
     // Per step, the values of all samples.
     let by_step = |f: fn(&SampleMetrics, usize) -> f64| -> Vec<Vec<f64>> {
@@ -257,7 +263,8 @@ pub fn summarize(samples: &[SampleMetrics], cd_samples: Option<usize>) -> Result
     let bce = by_step(|m, s| m.mask_bce[s]);
     let pred = by_step(|m, s| m.predicted_points[s] as f64);
     let tgt = by_step(|m, s| m.target_points[s] as f64);
-    let map = |v: &[Vec<f64>], g: fn(&[f64]) -> f64| -> Vec<f64> { v.iter().map(|c| g(c)).collect() };
+    let map =
+        |v: &[Vec<f64>], g: fn(&[f64]) -> f64| -> Vec<f64> { v.iter().map(|c| g(c)).collect() };
     let chamfer_distance = map(&cd, mean);
     let range_l1 = map(&l1, mean);
     let mask_bce_per_step = map(&bce, mean);

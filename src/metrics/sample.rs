@@ -84,6 +84,9 @@ mod tests {
             }
         }
         // 6000 +- 5 sigma (sigma ~ 65).
-        assert!(counts.iter().all(|&c| (5675..6325).contains(&c)), "{counts:?}");
+        assert!(
+            counts.iter().all(|&c| (5675..6325).contains(&c)),
+            "{counts:?}"
+        );
     }
 }
