@@ -151,6 +151,9 @@ fn make_predictor(
         ));
     }
     if a.baseline.is_some() {
+        if a.steps == 0 {
+            return Err(Error::Config("--steps must be at least 1".into()));
+        }
         return Ok((
             Predictor::LastFrame { n_future: a.steps },
             None,
@@ -220,6 +223,15 @@ fn eval_files(a: &EvalArgs, ctx: &Context, data: &Path, cd: &ChamferOptions) -> 
     } else {
         let (pshape, past) = df.f32("past", 5)?;
         let (m, c) = (pshape[1], pshape[2]);
+        if m == 0 || c == 0 {
+            return Err(Error::tensor(
+                "past",
+                format!(
+                    "{}: shape {pshape:?} has no frames or channels",
+                    data.display()
+                ),
+            ));
+        }
         if pshape[0] != b || pshape[3] != h || pshape[4] != w {
             return Err(Error::Shape(format!(
                 "{}: past {pshape:?} does not match future {fshape:?}",
