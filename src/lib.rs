@@ -1,14 +1,18 @@
 //! ATPPNet inference on wgpu.
 
 pub mod cli;
+pub mod cloud;
 pub mod config;
+pub mod data;
 pub mod error;
 pub mod gpu;
+pub mod metrics;
 pub mod model;
 pub mod plan;
 pub mod session;
 pub mod sim;
 pub mod tensors;
+pub mod viz;
 
 pub use config::SensorConfig;
 pub use error::{Error, Result};

@@ -232,8 +232,9 @@ def train(a):
             b[0] = math.log(p_r / (1 - p_r))
             b[1] = math.log(p_m / (1 - p_m))
         print(f"output bias init: range {lo + p_r * (hi - lo):.2f} m, mask p {p_m:.3f}", flush=True)
+    start_step = step
     n_par = sum(p.numel() for p in net.parameters())
-    info = {"args": vars(a), "cache": meta, "parameters": n_par, "train_samples": len(ds),
+    info = {"args": vars(a), "start_step": start_step, "cache": meta, "parameters": n_par, "train_samples": len(ds),
             "val_samples": len(val_ds) if val_ds else 0, "torch": torch.__version__,
             "host_cpus": os.cpu_count(), "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     log_path = os.path.join(a.out, "log.csv")
@@ -282,7 +283,7 @@ def train(a):
                 logf.flush()
                 print(f"step {step}/{a.steps} ep {epoch} lr {lr:.2e}: loss {m_[0]:.4f} "
                       f"(L1 {m_[1]:.3f} m, BCE {m_[2]:.4f}) {el:.0f} s "
-                      f"({el / max(1, step - info.get('resumed_at', 0)):.2f} s/step)", flush=True)
+                      f"({el / max(1, step - start_step):.2f} s/step)", flush=True)
                 acc[:] = 0
                 nacc = 0
             timeout = a.max_minutes > 0 and el > a.max_minutes * 60

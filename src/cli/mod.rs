@@ -3,15 +3,23 @@
 //! and `main` prints them and exits non-zero.
 
 mod bench;
+mod eval;
 mod info;
 mod predict;
+mod preprocess;
 mod simulate;
+mod tensors;
+
+use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 
 use crate::config::SensorConfig;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::gpu::{Context, ContextOptions};
+
+pub use eval::EvalArgs;
+pub use preprocess::PreprocessArgs;
 
 /// ATPPNet LiDAR range-image prediction on any GPU (wgpu).
 #[derive(Parser, Debug)]
@@ -35,6 +43,10 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Write a simulated KITTI-format sequence (velodyne/*.bin, poses.txt).
     Simulate(simulate::SimulateArgs),
+    /// Project raw scans into the reference's preprocessed layout (range/, xyz/, intensity/ .npy).
+    Preprocess(PreprocessArgs),
+    /// Compute the reference's metrics (Chamfer distance, range L1, mask BCE) of predictions.
+    Eval(EvalArgs),
 }
 
 /// Sensor overrides shared by several subcommands (applied over the checkpoint's config).
@@ -50,10 +62,10 @@ pub struct SensorArgs {
     #[arg(long)]
     pub width: Option<usize>,
     /// Upper field of view, degrees.
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_negative_numbers = true)]
     pub fov_up: Option<f32>,
     /// Lower field of view, degrees (negative).
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_negative_numbers = true)]
     pub fov_down: Option<f32>,
     /// Minimum range of the rv head, metres.
     #[arg(long)]
@@ -77,6 +89,11 @@ impl SensorArgs {
             || self.min_range.is_some()
             || self.max_range.is_some()
             || self.mask_threshold.is_some()
+    }
+
+    /// `base` (from metadata, else KITTI) with the preset, then the single flags, applied.
+    pub fn resolve(&self, base: Option<SensorConfig>) -> Result<SensorConfig> {
+        self.apply(&base.unwrap_or_default())
     }
 
     /// `base` (or the named preset) with the given fields replaced.
@@ -119,18 +136,45 @@ pub fn context(adapter: &Option<String>) -> Result<Context> {
     })
 }
 
-/// Parses the process arguments and runs the chosen subcommand.
-pub fn run() -> Result<()> {
-    let cli = Cli::parse();
+/// Parses `args` (program name first) and runs the subcommand. Help and version are
+/// printed by clap and come back as an empty [`Error::Input`].
+pub fn run<I, T>(args: I) -> Result<()>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cli = Cli::try_parse_from(args).map_err(|e| match e.kind() {
+        clap::error::ErrorKind::DisplayHelp | clap::error::ErrorKind::DisplayVersion => {
+            let _ = e.print();
+            Error::Input(String::new())
+        }
+        _ => Error::Input(e.render().to_string()),
+    })?;
     match &cli.command {
         Some(Command::Predict(a)) => predict::run(&cli, a),
         Some(Command::Info(a)) => info::run(a),
         Some(Command::Bench(a)) => bench::run(&cli, a),
         Some(Command::Simulate(a)) => simulate::run_simulate(a),
+        Some(Command::Preprocess(a)) => preprocess::run(a),
+        Some(Command::Eval(a)) => eval::run(&cli, a),
         None => {
             use clap::CommandFactory;
             let _ = Cli::command().print_help();
             Ok(())
+        }
+    }
+}
+
+/// The binary's entry point: runs the command line and turns an error into its
+/// message on stderr and a failing exit code.
+pub fn main() -> ExitCode {
+    match run(std::env::args_os()) {
+        Ok(()) => ExitCode::SUCCESS,
+        // Help and version were printed by clap and carry no message.
+        Err(Error::Input(m)) if m.is_empty() => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", e.to_string().trim_end());
+            ExitCode::FAILURE
         }
     }
 }

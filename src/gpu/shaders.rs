@@ -23,6 +23,18 @@ pub const ALL: &[(&str, &str)] = &[
     ("norm.wgsl", include_str!("../../shaders/norm.wgsl")),
     ("window.wgsl", include_str!("../../shaders/window.wgsl")),
     ("heads.wgsl", include_str!("../../shaders/heads.wgsl")),
+    (
+        "chamfer_sort.wgsl",
+        include_str!("../../shaders/chamfer_sort.wgsl"),
+    ),
+    (
+        "chamfer_query.wgsl",
+        include_str!("../../shaders/chamfer_query.wgsl"),
+    ),
+    (
+        "chamfer_brute.wgsl",
+        include_str!("../../shaders/chamfer_brute.wgsl"),
+    ),
 ];
 
 /// The source of `shaders/<file>`.
