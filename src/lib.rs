@@ -4,6 +4,7 @@ pub mod cli;
 pub mod cloud;
 pub mod config;
 pub mod data;
+pub mod demo;
 pub mod error;
 pub mod gpu;
 pub mod metrics;

@@ -3,6 +3,7 @@
 //! and `main` prints them and exits non-zero.
 
 mod bench;
+mod demo;
 mod eval;
 mod info;
 mod predict;
@@ -35,6 +36,9 @@ pub struct Cli {
 /// Subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// The built-in demo (the default): simulate a drive, predict, score against the truth
+    /// and the copy-last baseline, write pictures and clouds.
+    Demo(demo::DemoArgs),
     /// Predict the next N range images from M past ones.
     Predict(predict::PredictArgs),
     /// Print a checkpoint's architecture, parameter count and FLOPs per sample.
@@ -151,6 +155,7 @@ where
         _ => Error::Input(e.render().to_string()),
     })?;
     match &cli.command {
+        Some(Command::Demo(a)) => demo::run(&cli, a),
         Some(Command::Predict(a)) => predict::run(&cli, a),
         Some(Command::Info(a)) => info::run(a),
         Some(Command::Bench(a)) => bench::run(&cli, a),
@@ -158,9 +163,9 @@ where
         Some(Command::Preprocess(a)) => preprocess::run(a),
         Some(Command::Eval(a)) => eval::run(&cli, a),
         None => {
-            use clap::CommandFactory;
-            let _ = Cli::command().print_help();
-            Ok(())
+            // No subcommand: the demo with its defaults (what `cargo run --release` does).
+            let d = demo::DemoArgs::parse_defaults();
+            demo::run(&cli, &d)
         }
     }
 }

@@ -1,0 +1,232 @@
+//! The out-of-the-box demo: simulate a held-out drive, predict the next N scans from the
+//! last M with the shipped weights, and score the prediction against the simulated truth
+//! and against the copy-the-last-scan baseline, with the reference's metrics.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::cloud::write_ply;
+use crate::config::SensorConfig;
+use crate::data::{masked_range, project, reproject, target_points};
+use crate::error::{Error, Result};
+use crate::gpu::Context;
+use crate::metrics::{evaluate_batch, summarize, ChamferOptions, Dims, SampleMetrics, Summary};
+use crate::model::Model;
+use crate::session::Session;
+use crate::sim::{Scenario, SensorModel, SimConfig, Simulator};
+use crate::viz::{write_range_comparison_png, RangeScale};
+
+/// The weights `cargo run --release` uses when none are given.
+pub const DEFAULT_WEIGHTS: &str = "weights/atppnet_sim_16x512.safetensors";
+
+/// What the demo runs.
+#[derive(Clone, Debug)]
+pub struct DemoOptions {
+    /// Seed of the simulated drive (training used seeds 1000-1019; keep clear of them).
+    pub seed: u64,
+    /// Street type.
+    pub scenario: Scenario,
+    /// Prediction windows along the drive (each M past + N future scans).
+    pub windows: usize,
+    /// Where pictures and clouds go (`None`: write nothing).
+    pub out: Option<PathBuf>,
+}
+
+impl Default for DemoOptions {
+    fn default() -> Self {
+        Self {
+            seed: 9100,
+            scenario: Scenario::City,
+            windows: 3,
+            out: Some(PathBuf::from("out/demo")),
+        }
+    }
+}
+
+/// The demo's result.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DemoReport {
+    /// Drive seed.
+    pub seed: u64,
+    /// Windows evaluated.
+    pub windows: usize,
+    /// Range image size the model ran at.
+    pub height: usize,
+    /// Range image width.
+    pub width: usize,
+    /// The model's metrics.
+    pub model: Summary,
+    /// Copy-the-last-scan baseline's metrics.
+    pub baseline_copy_last: Summary,
+    /// Adapter name and backend.
+    pub adapter: String,
+    /// Seconds spent in the network (all windows).
+    pub predict_seconds: f64,
+    /// Seconds for the whole demo.
+    pub total_seconds: f64,
+    /// Output folder, if written.
+    pub out: Option<PathBuf>,
+}
+
+/// Finds the default weights: relative to the working directory, else to the crate
+/// root this binary was built from (so `cargo run` works from any folder of the repo).
+pub fn default_weights() -> Result<PathBuf> {
+    let rel = PathBuf::from(DEFAULT_WEIGHTS);
+    if rel.is_file() {
+        return Ok(rel);
+    }
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_WEIGHTS);
+    if built.is_file() {
+        return Ok(built);
+    }
+    Err(Error::io(
+        rel,
+        std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            "demo weights not found (pass --weights)",
+        ),
+    ))
+}
+
+/// Runs the demo on `ctx` with `model`.
+pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoReport> {
+    let t_all = Instant::now();
+    if opts.windows == 0 {
+        return Err(Error::Config("--windows must be at least 1".into()));
+    }
+    let sensor: SensorConfig = model.sensor().clone();
+    let (m, n) = (model.n_past(), model.n_future());
+    let (h, w) = (sensor.height, sensor.width);
+    // The car needs a few seconds to get going; windows are 2 s apart.
+    let start = 30;
+    let stride = 20;
+    let frames = start + (opts.windows - 1) * stride + m + n;
+    // The simulated sensor is a full KITTI HDL-64 (64 x 2048); its scans are projected to
+    // the model's range-image size exactly as the training data was.
+    let sim = Simulator::new(SimConfig {
+        seed: opts.seed,
+        frames,
+        scenario: opts.scenario,
+        sensor: SensorModel::kitti(),
+        threads: 0,
+    })?;
+    let mut session = Session::with_channels(ctx, model, 1, 4, h, w)?;
+    if let Some(dir) = &opts.out {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let hw = h * w;
+    let dims = Dims {
+        batch: 1,
+        steps: n,
+        height: h,
+        width: w,
+    };
+    let cd = ChamferOptions::default();
+    let mut model_samples: Vec<SampleMetrics> = Vec::new();
+    let mut base_samples: Vec<SampleMetrics> = Vec::new();
+    let mut predict_seconds = 0.0;
+    for k in 0..opts.windows {
+        let t0 = start + k * stride;
+        let mut images = Vec::with_capacity(m + n);
+        for f in t0..t0 + m + n {
+            images.push(project(&sim.scan(f)?, &sensor).channels());
+        }
+        let past: Vec<f32> = images[..m].concat();
+        let future: Vec<f32> = images[m..].concat();
+        let t = Instant::now();
+        let pred = session.predict(&past)?;
+        predict_seconds += t.elapsed().as_secs_f64();
+        // Copy-last: the last past range image as every future step, its valid pixels
+        // as the mask (confident logits of +-20).
+        let last = &images[m - 1][..hw];
+        let mut b_rv = Vec::with_capacity(n * hw);
+        let mut b_ml = Vec::with_capacity(n * hw);
+        for _ in 0..n {
+            b_rv.extend(last.iter().map(|&r| r.max(0.0)));
+            b_ml.extend(last.iter().map(|&r| if r > 0.0 { 20.0 } else { -20.0 }));
+        }
+        model_samples.extend(evaluate_batch(
+            ctx,
+            &pred.rv,
+            &pred.mask_logits,
+            &future,
+            dims,
+            &sensor,
+            &cd,
+            k,
+        )?);
+        base_samples.extend(evaluate_batch(
+            ctx, &b_rv, &b_ml, &future, dims, &sensor, &cd, k,
+        )?);
+        if let Some(dir) = &opts.out {
+            write_window(
+                dir,
+                k,
+                &pred.rv,
+                &pred.mask_logits,
+                &future,
+                n,
+                h,
+                w,
+                &sensor,
+            )?;
+        }
+    }
+    Ok(DemoReport {
+        seed: opts.seed,
+        windows: opts.windows,
+        height: h,
+        width: w,
+        model: summarize(&model_samples, None)?,
+        baseline_copy_last: summarize(&base_samples, None)?,
+        adapter: format!("{} ({:?})", ctx.info().name, ctx.info().backend),
+        predict_seconds,
+        total_seconds: t_all.elapsed().as_secs_f64(),
+        out: opts.out.clone(),
+    })
+}
+
+/// Pictures (truth / prediction / error per step) and PLY clouds of one window.
+#[allow(clippy::too_many_arguments)]
+fn write_window(
+    dir: &Path,
+    k: usize,
+    rv: &[f32],
+    ml: &[f32],
+    future: &[f32],
+    n: usize,
+    h: usize,
+    w: usize,
+    sensor: &SensorConfig,
+) -> Result<()> {
+    let hw = h * w;
+    let masked = masked_range(rv, ml, sensor.mask_threshold);
+    let truth: Vec<f32> = (0..n)
+        .flat_map(|s| future[s * 4 * hw..][..hw].iter().copied())
+        .collect();
+    let scale = RangeScale::new(0.0, sensor.max_range.min(60.0), h, w);
+    write_range_comparison_png(
+        &dir.join(format!("window{k}_range.png")),
+        &truth,
+        &masked,
+        n,
+        h,
+        w,
+        &scale,
+    )?;
+    for s in 0..n {
+        let pred = reproject(&masked[s * hw..][..hw], h, w, sensor);
+        let tgt = target_points(&future[s * 4 * hw..][..4 * hw], h, w);
+        write_ply(
+            &dir.join(format!("window{k}_step{}_pred.ply", s + 1)),
+            &pred,
+            None,
+        )?;
+        write_ply(
+            &dir.join(format!("window{k}_step{}_true.ply", s + 1)),
+            &tgt,
+            None,
+        )?;
+    }
+    Ok(())
+}
