@@ -39,6 +39,12 @@ pub struct BenchArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Benchmark the exact GPU Chamfer distance on one full-scale pair instead.
+    #[arg(long)]
+    pub chamfer: bool,
+    /// Points per cloud for --chamfer.
+    #[arg(long, default_value_t = 120_000)]
+    pub points: usize,
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -51,8 +57,33 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
+fn run_chamfer(cli: &Cli, a: &BenchArgs) -> Result<()> {
+    let ctx = super::context(&cli.adapter)?;
+    let t = crate::metrics::bench_chamfer(&ctx, a.points)?;
+    let info = ctx.info();
+    if a.json {
+        let js = serde_json::json!({
+            "adapter": info.name,
+            "backend": format!("{:?}", info.backend),
+            "points": a.points,
+            "first_call_s": t.first_call_s,
+            "median_s": t.median_s,
+            "chamfer_distance": t.result.total,
+        });
+        println!("{js}");
+    } else {
+        println!("adapter        {} ({:?})", info.name, info.backend);
+        println!("Chamfer        {} x {} points: median {:.3} s (first call {:.3} s, includes pipeline compilation)", a.points, a.points, t.median_s, t.first_call_s);
+        println!("value          {:.6} m^2", t.result.total);
+    }
+    Ok(())
+}
+
 /// Runs `bench`.
 pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
+    if a.chamfer {
+        return run_chamfer(cli, a);
+    }
     let mut sensor = SensorConfig::preset(&a.preset)?;
     if let Some(h) = a.height {
         sensor.height = h;
