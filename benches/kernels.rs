@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use atppnet::model::params::{pack_lstm, ConvW, LstmW};
+use atppnet::model::params::{pack_conv_tiled, pack_lstm, ConvW, LstmW};
 use atppnet::plan::graph::Graph;
 use atppnet::plan::network::whole;
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
@@ -82,6 +82,7 @@ fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, pl
                 kt: 1,
                 kh: 3,
                 kw: 3,
+                tiled: None,
             },
             tiled: None,
         };
@@ -113,16 +114,16 @@ fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, pl
     );
 }
 
-fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize) {
+fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize, tiled: bool) {
     let hw = h * w;
     let mut g = Graph::default();
     let x = g.pinned(frames * cin * hw, "x");
     let y = g.pinned(frames * cout * hw, "y");
     let n_w = cout * cin * 9;
-    let wts: Vec<f32> = (0..n_w + cout)
+    let mut wts: Vec<f32> = (0..n_w + cout)
         .map(|i| ((i * 7919) % 1000) as f32 * 1e-4 - 0.05)
         .collect();
-    let cw = ConvW {
+    let mut cw = ConvW {
         off: 0,
         bias: Some(n_w as u32),
         cout,
@@ -130,7 +131,12 @@ fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usiz
         kt: 1,
         kh: 3,
         kw: 3,
+        tiled: None,
     };
+    if tiled {
+        let (w, b) = (wts[..n_w].to_vec(), wts[n_w..].to_vec());
+        pack_conv_tiled(&mut wts, &w, Some(&b), &mut cw);
+    }
     ops::conv(
         &mut g,
         Src {
@@ -148,8 +154,9 @@ fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usiz
     let plan = Plan::new(ctx, &g, &wts, &[x], &[y]).unwrap();
     let xv = vec![0.5f32; frames * cin * hw];
     let t = time(&plan, &[&xv], 3);
+    let kind = if tiled { "tiled" } else { "plain" };
     println!(
-        "conv3x3 {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
+        "conv3x3 {kind} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
         t * 1e3,
         flops / t / 1e9
     );
@@ -165,6 +172,8 @@ fn main() {
         lstm(&ctx, 64, 64, h0 / 2, w0 / 4, 4, plain);
         lstm(&ctx, 128, 128, h0 / 4, w0 / 16, 4, plain);
     }
-    conv(&ctx, 32, 32, 5, h0, w0);
-    conv(&ctx, 16, 16, 5, h0 * 2, w0 * 4);
+    for tiled in [true, false] {
+        conv(&ctx, 32, 32, 5, h0, w0, tiled);
+        conv(&ctx, 16, 16, 5, h0 * 2, w0 * 4, tiled);
+    }
 }

@@ -11,8 +11,10 @@ use atppnet::{Context, Model, ModelOptions, SensorConfig, Session};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     // 1. The application's own device.
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()))?;
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let adapter =
+        pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()))?;
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("my app"),
         required_limits: adapter.limits(),
@@ -35,7 +37,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             sensor.height = 16;
             sensor.width = 128;
             let bytes = random_checkpoint(&spec, &sensor, 1)?;
-            Model::from_file(&TensorFile::from_bytes(&bytes, "random".as_ref())?, &ModelOptions::default())?
+            Model::from_file(
+                &TensorFile::from_bytes(&bytes, "random".as_ref())?,
+                &ModelOptions::default(),
+            )?
         }
     };
 

@@ -6,7 +6,7 @@
 
 mod common;
 
-use atppnet::model::params::{pack_lstm, AttentionW, Branch3dW, ConvW};
+use atppnet::model::params::{pack_conv_tiled, pack_lstm, AttentionW, Branch3dW, ConvW};
 use atppnet::plan::graph::Graph;
 use atppnet::plan::network::{self, at, whole, AttScratch};
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
@@ -64,7 +64,7 @@ impl Pack {
         } else {
             (w.shape[0], w.shape[1])
         };
-        ConvW {
+        let mut cw = ConvW {
             off,
             bias,
             cout,
@@ -72,7 +72,14 @@ impl Pack {
             kt,
             kh,
             kw,
+            tiled: None,
+        };
+        // Non-transposed convs run through the tiled kernel, as in the network.
+        if !transposed {
+            let bias_data = b.map(|b| b.data.clone()).unwrap_or_else(|| vec![0.0; cout]);
+            pack_conv_tiled(&mut self.data, &w.data, Some(&bias_data), &mut cw);
         }
+        cw
     }
 }
 

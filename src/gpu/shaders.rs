@@ -10,6 +10,10 @@ use crate::error::{Error, Result};
 pub const ALL: &[(&str, &str)] = &[
     ("util.wgsl", include_str!("../../shaders/util.wgsl")),
     ("conv.wgsl", include_str!("../../shaders/conv.wgsl")),
+    (
+        "conv_tiled.wgsl",
+        include_str!("../../shaders/conv_tiled.wgsl"),
+    ),
     ("convt.wgsl", include_str!("../../shaders/convt.wgsl")),
     ("lstm.wgsl", include_str!("../../shaders/lstm.wgsl")),
     (

@@ -25,6 +25,76 @@ pub struct ConvW {
     pub kh: usize,
     /// Kernel width.
     pub kw: usize,
+    /// The same weights packed for `conv_tiled.wgsl`, when a block fits a window.
+    pub tiled: Option<TiledConv>,
+}
+
+/// Blocks of `4 * nb` output channels, `[cin][tap][nb] x vec4` then `nb` bias vec4s,
+/// block `k` at `off + k * stride` floats (64-aligned, so a uniform window can start there).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TiledConv {
+    /// First block.
+    pub off: u32,
+    /// vec4s of output channels per block (1..=4).
+    pub nb: u32,
+    /// Floats between blocks.
+    pub stride: u32,
+    /// Number of blocks.
+    pub blocks: u32,
+}
+
+/// Appends the tiled layout of a non-transposed conv (`w` `[cout, cin, taps...]`,
+/// optional bias) to `data` and records it in `cw.tiled`; leaves `cw.tiled` unset when
+/// even a block of 4 output channels does not fit one uniform window.
+pub fn pack_conv_tiled(data: &mut Vec<f32>, w: &[f32], bias: Option<&[f32]>, cw: &mut ConvW) {
+    let taps = cw.kt * cw.kh * cw.kw;
+    let per = |nb: usize| (cw.cin * taps * nb + nb) * 4;
+    let want = cw.cout.div_ceil(4).min(4);
+    let Some(nb) = (1..=want)
+        .rev()
+        .find(|&nb| per(nb) <= UNIFORM_WINDOW_FLOATS)
+    else {
+        return;
+    };
+    let stride = per(nb).div_ceil(UNIFORM_ALIGN_FLOATS) * UNIFORM_ALIGN_FLOATS;
+    let blocks = cw.cout.div_ceil(4 * nb);
+    while data.len() % UNIFORM_ALIGN_FLOATS != 0 {
+        data.push(0.0);
+    }
+    let off = data.len();
+    data.resize(off + blocks * stride, 0.0);
+    for k in 0..blocks {
+        let base = off + k * stride;
+        for ci in 0..cw.cin {
+            for tap in 0..taps {
+                for j in 0..nb {
+                    for q in 0..4 {
+                        let co = (k * nb + j) * 4 + q;
+                        if co < cw.cout {
+                            data[base + ((ci * taps + tap) * nb + j) * 4 + q] =
+                                w[(co * cw.cin + ci) * taps + tap];
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(b) = bias {
+            for j in 0..nb {
+                for q in 0..4 {
+                    let co = (k * nb + j) * 4 + q;
+                    if co < cw.cout {
+                        data[base + (cw.cin * taps * nb + j) * 4 + q] = b[co];
+                    }
+                }
+            }
+        }
+    }
+    cw.tiled = Some(TiledConv {
+        off: off as u32,
+        nb: nb as u32,
+        stride: stride as u32,
+        blocks: blocks as u32,
+    });
 }
 
 impl ConvW {
@@ -83,6 +153,7 @@ pub fn pack_lstm(data: &mut Vec<f32>, w: &[f32], b: &[f32], c: usize, cin: usize
         kt: 1,
         kh: 3,
         kw: 3,
+        tiled: None,
     };
     let Some(hb) = lstm_block(cin) else {
         align(data, 4);
@@ -284,8 +355,10 @@ impl<'a> Packer<'a> {
             None
         };
         let off = self.push(&w);
-        let bias = b.map(|b| self.push(&b));
-        Ok(conv_w(off, bias, shape, false))
+        let bias_off = b.as_ref().map(|b| self.push(b));
+        let mut cw = conv_w(off, bias_off, shape, false);
+        pack_conv_tiled(&mut self.data, &w, b.as_deref(), &mut cw);
+        Ok(cw)
     }
 
     /// A Conv-LSTM cell's conv (`[4C, cin, 3, 3]` + bias), packed for the tiled kernel
@@ -321,7 +394,11 @@ impl<'a> Packer<'a> {
         let bias: Vec<f32> = shift.iter().map(|v| *v as f32).collect();
         let off = self.push(&folded);
         let b = self.push(&bias);
-        Ok(conv_w(off, Some(b), shape, transposed))
+        let mut cw = conv_w(off, Some(b), shape, transposed);
+        if !transposed {
+            pack_conv_tiled(&mut self.data, &folded, Some(&bias), &mut cw);
+        }
+        Ok(cw)
     }
 }
 
@@ -346,6 +423,7 @@ fn conv_w(off: u32, bias: Option<u32>, shape: &[usize], transposed: bool) -> Con
         kt,
         kh,
         kw,
+        tiled: None,
     }
 }
 
@@ -497,12 +575,9 @@ impl Params {
             }
             let off = p.push(&w);
             let bias = p.push(&b);
-            return Ok(Branch3dW::Folded(conv_w(
-                off,
-                Some(bias),
-                &[c, c, 1, 1],
-                false,
-            )));
+            let mut cw = conv_w(off, Some(bias), &[c, c, 1, 1], false);
+            pack_conv_tiled(&mut p.data, &w, Some(&b), &mut cw);
+            return Ok(Branch3dW::Folded(cw));
         }
         let input = p.conv(&format!("{pre}.input_layer.conv"), &[d0, c, 1, 1, 1], true)?;
         let mut down = Vec::new();

@@ -171,26 +171,56 @@ pub fn conv(
         _pad: 0,
     };
     let npix = tout * hout * wout;
-    g.push(OpDesc {
-        file: "conv.wgsl",
-        entry: "conv",
-        bindings: vec![
-            (0, Res::T(a.s.t)),
-            (1, Res::T(b_src.s.t)),
-            (2, Res::T(dst.t)),
-            (3, Res::Weights),
-        ],
-        uniform_binding: 4,
-        params: bytes(&p),
-        groups: [
-            npix.div_ceil(64) as u32,
-            w.cout.div_ceil(4) as u32,
-            geom.frames as u32,
-        ],
-        stage: String::new(),
-        constants: Vec::new(),
-        flops: 2 * (geom.frames * w.cout * npix * w.macs_per_output()) as u64,
-    });
+    let storage = vec![
+        (0, Res::T(a.s.t)),
+        (1, Res::T(b_src.s.t)),
+        (2, Res::T(dst.t)),
+    ];
+    let macs = geom.frames * npix * w.macs_per_output();
+    match w.tiled {
+        None => {
+            let mut bindings = storage;
+            bindings.push((3, Res::Weights));
+            g.push(OpDesc {
+                file: "conv.wgsl",
+                entry: "conv",
+                bindings,
+                uniform_binding: 4,
+                params: bytes(&p),
+                groups: [
+                    npix.div_ceil(64) as u32,
+                    w.cout.div_ceil(4) as u32,
+                    geom.frames as u32,
+                ],
+                stage: String::new(),
+                constants: Vec::new(),
+                flops: 2 * (w.cout * macs) as u64,
+            });
+        }
+        Some(t) => {
+            for k in 0..t.blocks {
+                let mut q = p;
+                // conv_tiled's struct has co0 where conv's has w_off; the rest is padding.
+                q.w_off = k * t.nb * 4;
+                q.bias_off = 0;
+                q.has_bias = 0;
+                let mut bindings = storage.clone();
+                bindings.push((3, Res::WeightsUniform(t.off + k * t.stride)));
+                let n = (w.cout - (k * t.nb * 4) as usize).min(4 * t.nb as usize);
+                g.push(OpDesc {
+                    file: "conv_tiled.wgsl",
+                    entry: "conv_tiled",
+                    bindings,
+                    uniform_binding: 4,
+                    params: bytes(&q),
+                    groups: [npix.div_ceil(64) as u32, 1, geom.frames as u32],
+                    stage: String::new(),
+                    constants: vec![("NB", t.nb as u64)],
+                    flops: 2 * (n * macs) as u64,
+                });
+            }
+        }
+    }
 }
 
 #[repr(C)]
