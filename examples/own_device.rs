@@ -51,8 +51,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let pred = session.predict(&past)?;
     let points = pred.mask_logits.iter().filter(|&&l| l >= 0.0).count();
     println!(
-        "{} on {}: rv {:?}, {} predicted points, plan {:.1} MiB",
-        "predicted",
+        "predicted on {}: rv {:?}, {} predicted points, plan {:.1} MiB",
         ctx.info().name,
         pred.shape(),
         points,
