@@ -90,6 +90,17 @@ impl TensorFile {
                             .collect(),
                     ),
                 ),
+                Dtype::F64 => (
+                    StoredType::F32,
+                    Some(
+                        raw.chunks_exact(8)
+                            .map(|c| {
+                                f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])
+                                    as f32
+                            })
+                            .collect(),
+                    ),
+                ),
                 Dtype::BF16 => (
                     StoredType::BF16,
                     Some(
@@ -162,6 +173,32 @@ impl TensorFile {
             shape: shape.clone(),
             data: data.clone(),
         })
+    }
+
+    /// A floating-point tensor with its shape, which must have `rank` dimensions.
+    pub fn f32_rank(&self, name: &str, rank: usize) -> Result<(Vec<usize>, Vec<f32>)> {
+        let t = self.f32(name)?;
+        if t.shape.len() != rank {
+            return Err(Error::tensor(
+                name,
+                format!(
+                    "{}: shape {:?}, expected {rank} dimensions",
+                    self.path.display(),
+                    t.shape
+                ),
+            ));
+        }
+        Ok((t.shape, t.data))
+    }
+
+    /// The `config` metadata entry parsed as a sensor configuration, if present.
+    pub fn sensor_config(&self) -> Result<Option<crate::config::SensorConfig>> {
+        match self.metadata("config") {
+            None => Ok(None),
+            Some(text) => crate::config::SensorConfig::from_yaml(text)
+                .map(Some)
+                .map_err(|e| Error::format(&self.path, format!("metadata `config`: {e}"))),
+        }
     }
 
     /// Like [`TensorFile::f32`] but also checks the shape.

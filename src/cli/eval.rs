@@ -3,7 +3,6 @@
 
 use std::path::{Path, PathBuf};
 
-use super::tensors::TensorFile;
 use super::SensorArgs;
 use crate::cloud::write_ply;
 use crate::config::SensorConfig;
@@ -11,6 +10,7 @@ use crate::data::{masked_range, reproject, target_points, Sequence};
 use crate::error::{Error, Result};
 use crate::gpu::Context;
 use crate::metrics::{evaluate_batch, summarize, ChamferOptions, Dims, SampleMetrics, Summary};
+use crate::tensors::TensorFile;
 use crate::viz::{write_range_comparison_png, RangeScale};
 
 /// Arguments of `atppnet eval`.
@@ -209,8 +209,8 @@ pub fn run(cli: &super::Cli, a: &EvalArgs) -> Result<()> {
 }
 
 fn eval_files(a: &EvalArgs, ctx: &Context, data: &Path, cd: &ChamferOptions) -> Result<Summary> {
-    let df = TensorFile::open(data)?;
-    let (fshape, future) = df.f32("future", 5)?;
+    let df = TensorFile::read(data)?;
+    let (fshape, future) = df.f32_rank("future", 5)?;
     if fshape[2] != 4 {
         return Err(Error::tensor(
             "future",
@@ -222,9 +222,9 @@ fn eval_files(a: &EvalArgs, ctx: &Context, data: &Path, cd: &ChamferOptions) -> 
     }
     let (b, n, h, w) = (fshape[0], fshape[1], fshape[3], fshape[4]);
     let (rv, ml, meta_cfg) = if let Some(pp) = &a.predictions {
-        let pf = TensorFile::open(pp)?;
-        let (rs, rv) = pf.f32("rv", 4)?;
-        let (ms, ml) = pf.f32("mask_logits", 4)?;
+        let pf = TensorFile::read(pp)?;
+        let (rs, rv) = pf.f32_rank("rv", 4)?;
+        let (ms, ml) = pf.f32_rank("mask_logits", 4)?;
         if rs != [b, n, h, w] || ms != rs {
             return Err(Error::Shape(format!(
                 "{}: rv {rs:?} and mask_logits {ms:?} must both be [{b}, {n}, {h}, {w}] like `future` in {}",
@@ -232,9 +232,9 @@ fn eval_files(a: &EvalArgs, ctx: &Context, data: &Path, cd: &ChamferOptions) -> 
                 data.display()
             )));
         }
-        (rv, ml, pf.config()?.or(df.config()?))
+        (rv, ml, pf.sensor_config()?.or(df.sensor_config()?))
     } else {
-        let (pshape, past) = df.f32("past", 5)?;
+        let (pshape, past) = df.f32_rank("past", 5)?;
         let (m, c) = (pshape[1], pshape[2]);
         if m == 0 || c == 0 {
             return Err(Error::tensor(
@@ -264,7 +264,7 @@ fn eval_files(a: &EvalArgs, ctx: &Context, data: &Path, cd: &ChamferOptions) -> 
             )));
         }
         let (rv, ml) = pred.predict(&past, pred_dims, m, c)?;
-        (rv, ml, model_cfg.or(df.config()?))
+        (rv, ml, model_cfg.or(df.sensor_config()?))
     };
     let mut cfg = a.sensor.resolve(meta_cfg)?;
     // The tensors decide the image size; the config gives the angles and ranges.

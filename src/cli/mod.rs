@@ -9,7 +9,6 @@ mod info;
 mod predict;
 mod preprocess;
 mod simulate;
-mod tensors;
 
 use std::process::ExitCode;
 
