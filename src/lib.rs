@@ -10,6 +10,7 @@ pub mod gpu;
 pub mod metrics;
 pub mod model;
 pub mod plan;
+pub mod rng;
 pub mod session;
 pub mod sim;
 pub mod tensors;

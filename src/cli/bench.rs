@@ -113,10 +113,10 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
     let mut sess = Session::new(&ctx, &model, a.batch, h, w)?;
     // A plausible input: ranges 2..60 m with 10% holes, deterministic.
     let n = a.batch * m * h * w;
-    let mut state = 1u64;
+    let mut rng = crate::rng::SplitMix64::new(1);
     let past: Vec<f32> = (0..n)
         .map(|_| {
-            let r = crate::model::synth::splitmix64(&mut state);
+            let r = rng.next_u64();
             if r % 10 == 0 {
                 -1.0
             } else {

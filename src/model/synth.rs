@@ -181,15 +181,6 @@ impl ArchSpec {
     }
 }
 
-/// splitmix64: a tiny, well-mixed, seedable generator (no dependency needed).
-pub fn splitmix64(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 /// A safetensors file (bytes) with seeded random weights for `spec`, config metadata
 /// for `sensor`.
 pub fn random_checkpoint(
@@ -197,7 +188,7 @@ pub fn random_checkpoint(
     sensor: &crate::SensorConfig,
     seed: u64,
 ) -> Result<Vec<u8>> {
-    let mut state = seed;
+    let mut rng = crate::rng::SplitMix64::new(seed);
     let shapes = spec.tensor_shapes();
     let mut data: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::new();
     for (name, shape) in shapes {
@@ -215,7 +206,7 @@ pub fn random_checkpoint(
             let scale = 1.0 / (fan_in as f32).sqrt();
             (0..n)
                 .map(|_| {
-                    let u = (splitmix64(&mut state) >> 40) as f32 / (1u64 << 24) as f32;
+                    let u = (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32;
                     (2.0 * u - 1.0) * scale
                 })
                 .collect()

@@ -21,7 +21,7 @@
 //! # Ok::<(), atppnet::Error>(())
 //! ```
 
-mod rng;
+use crate::rng;
 mod scene;
 mod sensor;
 mod trajectory;

@@ -8,9 +8,9 @@
 
 use std::collections::HashMap;
 
-use super::rng::SplitMix64;
 use super::trajectory::Road;
 use super::Scenario;
+use crate::rng::SplitMix64;
 
 /// An analytic solid. Coordinates are metres in whatever frame the owner uses (world for
 /// the generated street, sensor frame for [`super::cast_scan`]); `z` is up.

@@ -11,10 +11,10 @@
 
 use std::f64::consts::PI;
 
-use super::rng::{hash3, normal_from_bits, unit_f64};
 use super::scene::{Prim, Shape};
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
+use crate::rng::{hash3, normal_from_bits, unit_f64};
 
 /// Geometry and return model of a spinning multi-beam LiDAR.
 #[derive(Clone, Debug, PartialEq)]

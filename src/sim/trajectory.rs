@@ -9,7 +9,7 @@
 
 use std::collections::HashMap;
 
-use super::rng::SplitMix64;
+use crate::rng::SplitMix64;
 
 /// Spacing of the centreline samples in metres; fine enough that linear interpolation
 /// between samples is exact to well under a millimetre for the radii used here.

@@ -1,9 +1,11 @@
-//! A small deterministic PRNG (SplitMix64) and counter-based hashing.
+//! The crate's one deterministic PRNG (SplitMix64) and counter-based hashing, shared by
+//! the simulator, the sampled Chamfer variant and synthetic checkpoints.
 //!
-//! The simulator must produce the same bytes for the same seed on every platform and
-//! for every thread count, so it never uses a global or OS-seeded generator: scene
-//! generation draws from sequential streams derived from the seed, and per-ray noise
-//! is a pure hash of `(seed, frame, ray)` so rays can be cast in any order.
+//! Streams must never change across platforms, thread counts or releases (simulated
+//! drives and sampled Chamfer numbers must stay reproducible), so nothing here uses a
+//! global or OS-seeded generator: scene generation draws from sequential streams derived
+//! from the seed, and per-ray noise is a pure hash of `(seed, frame, ray)` so rays can be
+//! cast in any order. No `rand` dependency for the same reason.
 
 /// SplitMix64's finaliser: a bijective 64-bit mix with good avalanche.
 #[inline]
@@ -52,6 +54,19 @@ impl SplitMix64 {
     pub fn next_u64(&mut self) -> u64 {
         self.state = self.state.wrapping_add(0x9e37_79b9_7f4a_7c15);
         mix64(self.state)
+    }
+
+    /// Uniform in `0..bound` (`bound > 0`), without modulo bias (Lemire's method with
+    /// rejection).
+    pub fn below(&mut self, bound: u64) -> u64 {
+        debug_assert!(bound > 0);
+        let threshold = bound.wrapping_neg() % bound;
+        loop {
+            let m = (self.next_u64() as u128) * (bound as u128);
+            if (m as u64) >= threshold {
+                return (m >> 64) as u64;
+            }
+        }
     }
 
     /// Uniform in `[0, 1)`.
