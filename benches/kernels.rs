@@ -162,11 +162,41 @@ fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usiz
     );
 }
 
+/// A whole KITTI-architecture forward (random weights) at `h x w`, batch 1.
+fn forward(ctx: &Context, h: usize, w: usize) {
+    use atppnet::model::synth::{random_checkpoint, ArchSpec};
+    use atppnet::tensors::TensorFile;
+    let mut sensor = atppnet::SensorConfig::kitti();
+    sensor.height = h;
+    sensor.width = w;
+    let bytes = random_checkpoint(&ArchSpec::kitti(), &sensor, 3).unwrap();
+    let f = TensorFile::from_bytes(&bytes, "random".as_ref()).unwrap();
+    let model = atppnet::Model::from_file(&f, &atppnet::ModelOptions::default()).unwrap();
+    let mut sess = atppnet::Session::new(ctx, &model, 1, h, w).unwrap();
+    let past = vec![12.0f32; 5 * h * w];
+    sess.predict(&past).unwrap();
+    let t: Vec<f64> = (0..3)
+        .map(|_| {
+            let t = Instant::now();
+            sess.predict(&past).unwrap();
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    let med = median(t);
+    println!(
+        "forward kitti {h}x{w} b1: {:8.1} ms  {:6.2} GFLOP/s  {} dispatches",
+        med * 1e3,
+        sess.flops() as f64 / med / 1e9,
+        sess.dispatch_count()
+    );
+}
+
 fn main() {
     let ctx = Context::new().expect("adapter");
     println!("adapter: {} ({:?})", ctx.info().name, ctx.info().backend);
     let quick = std::env::args().any(|a| a == "--quick");
     let (h0, w0) = if quick { (16, 128) } else { (32, 512) };
+    forward(&ctx, 16, 128);
     for plain in [false, true] {
         lstm(&ctx, 32, 32, h0, w0, 4, plain);
         lstm(&ctx, 64, 64, h0 / 2, w0 / 4, 4, plain);
