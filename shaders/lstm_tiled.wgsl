@@ -8,6 +8,10 @@
 // (a gather) then feeds 4*HB FMAs. On GPUs uniform reads are broadcast too.
 
 override HB: u32 = 4u;
+// Small images: one dispatch for all blocks of a cell (workgroup row y = block), the
+// blocks read from the storage copy of the same packed weights. Lavapipe pays a fixed
+// cost per dispatch that dominates when a cell has few pixels and many blocks.
+override STORAGE: bool = false;
 
 struct LstmT {
     frames: u32, hid: u32, h: u32, w: u32,
@@ -15,7 +19,8 @@ struct LstmT {
     b_off: u32, b_fs: u32, h_off: u32, h_fs: u32,
     has_h: u32, c_off: u32, c_fs: u32, has_c: u32,
     o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
-    has_o2: u32, ch0: u32, _p0: u32, _p1: u32,
+    has_o2: u32, ch0: u32, blk_off: u32, blk_stride: u32,
+    nblk: u32, _q0: u32, _q1: u32, _q2: u32,
 }
 
 @group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
@@ -26,6 +31,16 @@ struct LstmT {
 @group(0) @binding(5) var<storage, read_write> out_h2: array<f32>;
 @group(0) @binding(6) var<uniform> wb: array<vec4<f32>, 4096>;
 @group(0) @binding(7) var<uniform> p: LstmT;
+@group(0) @binding(8) var<storage, read> wbs: array<vec4<f32>>;
+
+var<private> wbase: u32;
+
+fn w4(i: u32) -> vec4<f32> {
+    if (STORAGE) {
+        return wbs[wbase + i];
+    }
+    return wb[i];
+}
 
 fn sigmoid(x: f32) -> f32 {
     return 1.0 / (1.0 + exp(-x));
@@ -34,11 +49,24 @@ fn sigmoid(x: f32) -> f32 {
 @compute @workgroup_size(64)
 fn lstm_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let hw = p.h * p.w;
-    let pix = wid.x * 64u + lid;
-    if (pix >= hw) {
+    // Uniform mode: lanes are pixels of one block. Storage mode (few pixels): lanes are
+    // (block, pixel) pairs, so a 4-pixel image still fills the SIMD lanes.
+    let gidx = wid.x * 64u + lid;
+    var pix = gidx;
+    var blk = 0u;
+    if (STORAGE) {
+        pix = gidx % hw;
+        blk = gidx / hw;
+        if (blk >= p.nblk) {
+            return;
+        }
+    } else if (pix >= hw) {
         return;
     }
     let f = wid.z;
+    // blk_off / blk_stride are in vec4 units.
+    wbase = p.blk_off + blk * p.blk_stride;
+    let ch_first = p.ch0 + blk * HB;
     let oy = i32(pix / p.w);
     let ox = i32(pix % p.w);
     var a0 = vec4<f32>(0.0);
@@ -64,36 +92,36 @@ fn lstm_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
             for (var ci = 0u; ci < p.a_ch; ci++) {
                 let v = clamp(src_a[ab + ci * hw], 0.0, 6.0) * m;
                 let wi = (ci * 9u + tap) * HB;
-                a0 += v * wb[wi];
-                if (HB > 1u) { a1 += v * wb[wi + 1u]; }
-                if (HB > 2u) { a2 += v * wb[wi + 2u]; }
-                if (HB > 3u) { a3 += v * wb[wi + 3u]; }
+                a0 += v * w4(wi);
+                if (HB > 1u) { a1 += v * w4(wi + 1u); }
+                if (HB > 2u) { a2 += v * w4(wi + 2u); }
+                if (HB > 3u) { a3 += v * w4(wi + 3u); }
             }
             let bb = p.b_off + f * p.b_fs + sp;
             for (var ci = 0u; ci < p.b_ch; ci++) {
                 let v = clamp(src_b[bb + ci * hw], 0.0, 6.0) * m;
                 let wi = ((cb + ci) * 9u + tap) * HB;
-                a0 += v * wb[wi];
-                if (HB > 1u) { a1 += v * wb[wi + 1u]; }
-                if (HB > 2u) { a2 += v * wb[wi + 2u]; }
-                if (HB > 3u) { a3 += v * wb[wi + 3u]; }
+                a0 += v * w4(wi);
+                if (HB > 1u) { a1 += v * w4(wi + 1u); }
+                if (HB > 2u) { a2 += v * w4(wi + 2u); }
+                if (HB > 3u) { a3 += v * w4(wi + 3u); }
             }
             if (p.has_h != 0u) {
                 let hb = p.h_off + f * p.h_fs + sp;
                 for (var ci = 0u; ci < p.hid; ci++) {
                     let v = src_h[hb + ci * hw] * m;
                     let wi = ((chh + ci) * 9u + tap) * HB;
-                    a0 += v * wb[wi];
-                    if (HB > 1u) { a1 += v * wb[wi + 1u]; }
-                    if (HB > 2u) { a2 += v * wb[wi + 2u]; }
-                    if (HB > 3u) { a3 += v * wb[wi + 3u]; }
+                    a0 += v * w4(wi);
+                    if (HB > 1u) { a1 += v * w4(wi + 1u); }
+                    if (HB > 2u) { a2 += v * w4(wi + 2u); }
+                    if (HB > 3u) { a3 += v * w4(wi + 3u); }
                 }
             }
         }
     }
     let bias0 = (chh + p.hid) * 9u * HB;
     for (var j = 0u; j < HB; j++) {
-        let ch = p.ch0 + j;
+        let ch = ch_first + j;
         if (ch >= p.hid) {
             break;
         }
@@ -101,7 +129,7 @@ fn lstm_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         if (j == 1u) { z = a1; }
         if (j == 2u) { z = a2; }
         if (j == 3u) { z = a3; }
-        z += wb[bias0 + j];
+        z += w4(bias0 + j);
         let ci_idx = p.c_off + f * p.c_fs + ch * hw + pix;
         var c_old = 0.0;
         if (p.has_c != 0u) {

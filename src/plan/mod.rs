@@ -84,7 +84,7 @@ impl Plan {
                 });
             }
         }
-        let wbytes = (weights.len() + UNIFORM_WINDOW_FLOATS) as u64 * 4;
+        let wbytes = (weights.len().div_ceil(4) * 4 + UNIFORM_WINDOW_FLOATS) as u64 * 4;
         if wbytes > max_binding {
             return Err(Error::Limit {
                 limit: "max_storage_buffer_binding_size",
@@ -112,9 +112,11 @@ impl Plan {
         // Zero padding at the end: a uniform window (64 KiB) may start at the last
         // block, and 4-channel kernels read (and discard) weights up to 3 channels past
         // a tensor's end.
-        let mut padded = Vec::with_capacity(weights.len() + UNIFORM_WINDOW_FLOATS);
+        // (Rounded to whole vec4s: kernels may bind it as array<vec4<f32>>.)
+        let padded_len = weights.len().div_ceil(4) * 4 + UNIFORM_WINDOW_FLOATS;
+        let mut padded = Vec::with_capacity(padded_len);
         padded.extend_from_slice(weights);
-        padded.resize(weights.len() + UNIFORM_WINDOW_FLOATS, 0.0);
+        padded.resize(padded_len, 0.0);
         let weights_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("weights"),
             contents: bytemuck::cast_slice(&padded),

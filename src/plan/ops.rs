@@ -320,6 +320,8 @@ struct LstmP {
     w_off: u32,
     bias_off: u32,
     _pad: u32,
+    nblk: u32,
+    _pad2: [u32; 3],
 }
 
 /// The slices one Conv-LSTM cell step reads and writes.
@@ -342,6 +344,11 @@ pub struct LstmIo {
     /// Optional second copy of the new hidden state.
     pub out2: Option<Slice>,
 }
+
+/// Below this many pixels (h * w * frames) a Conv-LSTM step is one dispatch reading its
+/// weight blocks from storage, lanes spanning (block, pixel): with a handful of pixels
+/// the per-block dispatches would be mostly idle lanes and launch overhead.
+pub const SMALL_PIXELS: usize = 256;
 
 /// One Conv-LSTM cell step over `frames` frames of `hid` channels at `h x w`: the tiled
 /// kernel (one dispatch per hidden-channel block, weights in a uniform window) when the
@@ -375,6 +382,8 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
         w_off: w.conv.off,
         bias_off: w.conv.bias.unwrap_or(0),
         _pad: 0,
+        nblk: 0,
+        _pad2: [0; 3],
     };
     let cin = io.a_ch + b_ch + if io.h.is_some() { hid } else { 0 };
     let storage = vec![
@@ -402,13 +411,49 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             });
         }
         Some((hb, blocks)) => {
+            let stride = if blocks.len() > 1 {
+                blocks[1] - blocks[0]
+            } else {
+                0
+            };
+            let uniform_stride = blocks.windows(2).all(|w| w[1] - w[0] == stride);
+            if h * ww * frames < SMALL_PIXELS && uniform_stride {
+                // Few pixels: one dispatch for every block (row y), weights from storage.
+                let mut q = p;
+                q.w_off = 0;
+                q.bias_off = blocks[0] / 4;
+                q._pad = stride / 4;
+                q.nblk = blocks.len() as u32;
+                let mut bindings = storage;
+                bindings.push((6, Res::WeightsUniform(blocks[0])));
+                bindings.push((8, Res::Weights));
+                g.push(OpDesc {
+                    file: "lstm_tiled.wgsl",
+                    entry: "lstm_tiled",
+                    bindings,
+                    uniform_binding: 7,
+                    params: bytes(&q),
+                    groups: [
+                        (h * ww * blocks.len()).div_ceil(64) as u32,
+                        1,
+                        frames as u32,
+                    ],
+                    stage: String::new(),
+                    constants: vec![("HB", *hb as u64), ("STORAGE", 1)],
+                    flops: 2 * (frames * 4 * hid * h * ww * cin * 9) as u64,
+                });
+                return;
+            }
             for (k, &off) in blocks.iter().enumerate() {
                 let mut q = p;
-                // The tiled kernel's struct ends with ch0 where the plain one has w_off.
+                // The tiled kernel's struct ends with ch0, blk_off, blk_stride where the
+                // plain one has w_off, bias_off, _pad.
                 q.w_off = (k * hb) as u32;
                 q.bias_off = 0;
+                q._pad = 0;
                 let mut bindings = storage.clone();
                 bindings.push((6, Res::WeightsUniform(off)));
+                bindings.push((8, Res::Weights));
                 let n = (*hb).min(hid - k * hb);
                 g.push(OpDesc {
                     file: "lstm_tiled.wgsl",
@@ -418,7 +463,7 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                     params: bytes(&q),
                     groups: [(h * ww).div_ceil(64) as u32, 1, frames as u32],
                     stage: String::new(),
-                    constants: vec![("HB", *hb as u64)],
+                    constants: vec![("HB", *hb as u64), ("STORAGE", 0)],
                     flops: 2 * (frames * 4 * n * h * ww * cin * 9) as u64,
                 });
             }
