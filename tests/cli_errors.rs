@@ -176,3 +176,25 @@ fn bad_inputs() {
     write_f32(&other, &[("pasts", &s, &past.data)], &HashMap::new()).unwrap();
     expect_failure(&w, &other, "past");
 }
+
+#[test]
+fn unmatched_adapter_name_is_an_error_not_a_panic() {
+    let d = tmpdir("adapter");
+    let (w, inp) = fixtures(&d);
+    let out = d.join("out.safetensors");
+    let o = Command::new(env!("CARGO_BIN_EXE_atppnet"))
+        .env("WGPU_ADAPTER_NAME", "no-such-adapter-xyz")
+        .args(["predict", "--weights"])
+        .arg(&w)
+        .arg("--input")
+        .arg(&inp)
+        .arg("--output")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(err.contains("no-such-adapter-xyz"), "{err}");
+    assert!(!out.exists());
+}
