@@ -235,7 +235,7 @@ def train(a):
     start_step = step
     n_par = sum(p.numel() for p in net.parameters())
     info = {"args": vars(a), "start_step": start_step, "cache": meta, "parameters": n_par, "train_samples": len(ds),
-            "val_samples": len(val_ds) if val_ds else 0, "torch": torch.__version__,
+            "val_samples": len(val_ds) if val_ds else 0, "torch": str(torch.__version__),
             "host_cpus": os.cpu_count(), "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     log_path = os.path.join(a.out, "log.csv")
     val_path = os.path.join(a.out, "val.csv")
