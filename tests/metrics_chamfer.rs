@@ -194,3 +194,54 @@ fn sampled_variant_is_seeded_and_exact_on_its_samples() {
     let r = chamfer_sampled(ctx(), &a, &b, 1_000_000, 1).unwrap();
     assert_eq!((r.a_points, r.b_points), (2000, 2000));
 }
+
+#[test]
+fn far_apart_and_offset_clouds() {
+    // The two clouds share one grid: clouds far from each other (every query's first
+    // cells are empty, the search has to grow), and clouds far from the origin.
+    let a = random_cloud(600, 41, 3.0);
+    let b: Vec<[f32; 3]> = random_cloud(500, 42, 3.0)
+        .iter()
+        .map(|p| [p[0] + 5e3, p[1] - 2e3, p[2] + 40.0])
+        .collect();
+    check_against_cpu(&a, &b, "far apart");
+    let off: Vec<[f32; 3]> = a.iter().map(|p| [p[0] + 3e4, p[1], p[2] - 1e3]).collect();
+    let off2: Vec<[f32; 3]> = b
+        .iter()
+        .map(|p| [p[0] - 5e3 + 3e4, p[1] + 2e3, p[2] - 1e3 - 40.0])
+        .collect();
+    check_against_cpu(&off, &off2, "far from the origin");
+}
+
+#[test]
+fn outliers_on_both_sides_and_in_clusters() {
+    // Far outliers in both clouds at once, some of them near each other (an outlier's
+    // nearest neighbour is another outlier), plus a dense cluster and a sparse shell.
+    let mut a = random_cloud(3000, 51, 20.0);
+    let mut b = random_cloud(2000, 52, 20.0);
+    a.extend(random_cloud(400, 53, 0.05));
+    b.extend((0..200).map(|i| {
+        let t = i as f32 * 0.0314;
+        [60.0 * t.cos(), 60.0 * t.sin(), 0.0]
+    }));
+    a.extend([[2e5f32, 2e5, 0.0], [2e5, 2e5, 1.0], [-7e4, 0.0, 3e3]]);
+    b.extend([[2e5f32, 2e5, 0.5], [0.0, -9e5, 0.0], [1e3, 1e3, 1e3]]);
+    check_against_cpu(&a, &b, "outliers both sides");
+    let d = nearest_sq_distances(ctx(), &a, &b).unwrap();
+    let want = cpu_nearest(&a, &b);
+    for (i, (&g, &w)) in d.iter().zip(&want).enumerate() {
+        assert!(
+            (g as f64 - w).abs() <= 1e-6 * w + 1e-9,
+            "point {i}: {g} vs {w}"
+        );
+    }
+}
+
+#[test]
+fn full_size_lidar_pair_matches_kiddo() {
+    // The benchmark's size (the grid's parameters were tuned on it): exact both ways.
+    let (a, b) = atppnet::metrics::simulated_scan_pair(120_000, 1);
+    let r = chamfer(ctx(), &a, &b).unwrap();
+    assert_close(r.a_to_b_mean, kiddo_mean(&a, &b), "120k lidar a->b");
+    assert_close(r.b_to_a_mean, kiddo_mean(&b, &a), "120k lidar b->a");
+}

@@ -32,6 +32,10 @@ pub const ALL: &[(&str, &str)] = &[
         include_str!("../../shaders/chamfer_query.wgsl"),
     ),
     (
+        "chamfer_grid.wgsl",
+        include_str!("../../shaders/chamfer_grid.wgsl"),
+    ),
+    (
         "chamfer_brute.wgsl",
         include_str!("../../shaders/chamfer_brute.wgsl"),
     ),

@@ -1,12 +1,17 @@
 //! Exact Chamfer distance on the GPU.
 //!
-//! Each cloud is sorted along a Morton curve on the GPU (radix sort), cut into buckets of
-//! [`LEAF`] consecutive points, and covered by a complete binary tree of bounding boxes
-//! built bottom-up on the GPU. Every point of the other cloud then runs a nearest-first
-//! depth-first search that prunes boxes farther than its best distance so far, so the
-//! result is the exact nearest neighbour, not an approximation. The queries are the
-//! other cloud's own sorted points, so neighbouring invocations walk the same part of
-//! the tree (software adapters run invocations in SIMD lanes, where divergence costs).
+//! Both clouds are counting-sorted together into the cells of one grid
+//! (`shaders/chamfer_grid.wgsl`: atomic counts, a prefix sum, a scatter; five
+//! dispatches in all, no per-cloud passes). The grid is rectilinear: along each axis
+//! the box is cut into slabs that are thinner where the points are dense (slab
+//! boundaries follow a blend of the points' and a uniform distribution), so the cells
+//! near a LiDAR sensor stay small without the sparse far field needing millions of
+//! empty cells. Every point of each cloud (in cell order, so neighbouring SIMD lanes
+//! touch the same cells) then searches the other cloud's cells: its own cell first,
+//! then the block of cells that covers the best distance found, which makes the result
+//! exact (see the shader for the argument, including f32 rounding). Points outside
+//! the grid's box (far outliers) sit in one list per cloud that a query scans only
+//! when the box's surface is nearer than its best distance.
 //!
 //! Squared distances are computed in f32 from the f32 coordinates (as the reference's
 //! CUDA kernel does); the per-point values are read back and summed in f64 on the host,
@@ -17,14 +22,21 @@ use wgpu::util::DeviceExt;
 use crate::error::{Error, Result};
 use crate::gpu::{read_f32, Context};
 
-/// Points per tree leaf (the `LEAF` override of `chamfer_query.wgsl`). Measured on a
-/// simulated 120k-point KITTI pair on lavapipe: 8 beats 4 (deeper tree, more box tests)
-/// and 16/32 (more points scanned per leaf).
+/// Points per leaf of the box tree that an earlier version of the search used. The
+/// grid search has no leaves; the constant stays only because `atppnet::metrics`
+/// re-exports it.
 pub const LEAF: u32 = 8;
 
-/// Sorted target points scanned on each side of a query's Morton position for the
-/// search's first bound (see `chamfer_query.wgsl`).
-const WINDOW: u32 = 16;
+/// Grid cells allowed per point of both clouds together (the prefix sum runs over all
+/// cells, empty or not). Measured on the simulated 120k-point pair on lavapipe: 2..8
+/// are within noise of each other; 16 is ~10% slower (more prefix sum and more rows of
+/// cells per query), 1 leaves cells too full near the sensor.
+const CELLS_PER_POINT: f32 = 4.0;
+
+/// Weight of the points' own distribution against a uniform one when placing slab
+/// boundaries (0: a uniform grid, 1: equal point counts per slab). On the simulated
+/// pair: 0 (uniform) takes ~1.5x as long as 0.5..0.8, which are within noise.
+const DENSITY_MIX: f32 = 0.6;
 
 /// The Chamfer distance between clouds `a` and `b`.
 ///
@@ -105,11 +117,12 @@ pub fn chamfer(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<ChamferR
     if let Some(r) = ChamferResult::empty_case(a.len(), b.len()) {
         return Ok(r);
     }
-    let (da, db) = nearest_both(ctx, a, b)?;
+    let d = nearest_grid(ctx, a, b, true)?;
+    let (da, db) = d.split_at(a.len());
     Ok(ChamferResult::from_sums(
-        sum_f64(&da),
+        sum_f64(da),
         a.len(),
-        sum_f64(&db),
+        sum_f64(db),
         b.len(),
     ))
 }
@@ -151,7 +164,7 @@ pub fn chamfer_brute(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<Ch
 }
 
 /// For every point of `queries`, the squared distance to its nearest point of
-/// `targets` (tree search), in the order of `queries`. `targets` must not be empty.
+/// `targets` (grid search), in the order of `queries`. `targets` must not be empty.
 pub fn nearest_sq_distances(
     ctx: &Context,
     queries: &[[f32; 3]],
@@ -165,68 +178,281 @@ pub fn nearest_sq_distances(
     if queries.is_empty() {
         return Ok(Vec::new());
     }
-    let g = Gpu::new(ctx)?;
-    let mut enc = ctx.device().create_command_encoder(&Default::default());
-    let tq = g.build(&mut enc, queries)?;
-    let tt = g.build(&mut enc, targets)?;
-    let dist = g.storage(queries.len() as u64 * 4, "chamfer dist")?;
-    g.query(&mut enc, &tq, &tt, &dist, 0)?;
-    ctx.queue().submit(Some(enc.finish()));
-    let out = read_f32(ctx, &dist, 0, queries.len())?;
-    ctx.take_error()?;
-    Ok(out)
+    nearest_grid(ctx, queries, targets, false)
 }
 
 fn sum_f64(v: &[f32]) -> f64 {
     v.iter().map(|&x| x as f64).sum()
 }
 
-/// Nearest squared distances both ways, in one submission.
-fn nearest_both(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<(Vec<f32>, Vec<f32>)> {
+/// Nearest squared distances from every point of `a` to `b` and, when `both`, from
+/// every point of `b` to `a`, in one submission: `[a's..., b's...]` in input order.
+fn nearest_grid(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]], both: bool) -> Result<Vec<f32>> {
+    if a.len() + b.len() > (u32::MAX / 4) as usize {
+        return Err(Error::Input(format!(
+            "Chamfer: {} + {} points is more than this kernel indexes",
+            a.len(),
+            b.len()
+        )));
+    }
     let g = Gpu::new(ctx)?;
+    let spec = GridSpec::new(a, b);
+    let (na, nb) = (a.len() as u32, b.len() as u32);
+    let total = na + nb;
+    let nq = if both { total } else { na };
+    let ncells = spec.dims[0] * spec.dims[1] * spec.dims[2];
+    let k = ncells + 1;
+    // Both clouds' cells and outlier lists, plus a last zero count whose prefix is the total.
+    let m = 2 * k + 1;
+    let blocks = m.div_ceil(SCAN_BLOCK);
+
+    let data: Vec<[f32; 4]> = a.iter().chain(b).map(|p| [p[0], p[1], p[2], 0.0]).collect();
+    let pts = g.storage(total as u64 * 16, "chamfer points")?;
+    ctx.queue()
+        .write_buffer(&pts, 0, bytemuck::cast_slice(&data));
+    let counts = g.storage(m as u64 * 4, "chamfer cell starts")?;
+    let cellv = g.storage(total as u64 * 4, "chamfer cells")?;
+    let rankv = g.storage(total as u64 * 4, "chamfer ranks")?;
+    let bsum = g.storage(blocks as u64 * 4, "chamfer block sums")?;
+    let sorted = g.storage(total as u64 * 16, "chamfer sorted points")?;
+    let sidx = g.storage(total as u64 * 4, "chamfer sorted index")?;
+    let dist = g.storage(nq as u64 * 4, "chamfer dist")?;
+
+    let mut u = [0u32; 32];
+    for i in 0..3 {
+        u[i] = spec.g0[i].to_bits();
+        u[4 + i] = (1.0 / spec.w[i]).to_bits();
+        u[8 + i] = (spec.bins[i] as f32).to_bits();
+        u[12 + i] = spec.dims[i];
+        u[24 + i] = spec.table_offset[i];
+    }
+    u[15] = ncells;
+    u[16] = na;
+    u[17] = total;
+    u[18] = nq;
+    u[19] = k;
+    u[20] = m;
+    u[21] = blocks;
+    // First pass: the query's own cell (radius 0); if that is empty, grow from h / 4.
+    u[28] = (spec.h * 0.25).to_bits();
+    let axes = g.storage(spec.tables.len() as u64 * 4, "chamfer slab tables")?;
+    ctx.queue()
+        .write_buffer(&axes, 0, bytemuck::cast_slice(&spec.tables));
+    let gp = g.uniform(bytemuck::cast_slice(&u));
+
+    let max = g.max_groups();
+    let per_point = grid(total.div_ceil(256), max, "Chamfer grid")?;
+    let per_block = grid(blocks, max, "Chamfer prefix sum")?;
+    let per_query = grid(nq.div_ceil(64), max, "Chamfer query")?;
     let mut enc = ctx.device().create_command_encoder(&Default::default());
-    let ta = g.build(&mut enc, a)?;
-    let tb = g.build(&mut enc, b)?;
-    // One output buffer, b's part at a storage-offset-aligned position, so one readback.
-    let align = ctx.limits().min_storage_buffer_offset_alignment.max(4) as u64;
-    let off_b = (a.len() as u64 * 4).div_ceil(align) * align;
-    let dist = g.storage(off_b + b.len() as u64 * 4, "chamfer dist")?;
-    g.query(&mut enc, &ta, &tb, &dist, 0)?;
-    g.query(&mut enc, &tb, &ta, &dist, off_b)?;
+    enc.clear_buffer(&counts, 0, None);
+    g.dispatch(
+        &mut enc,
+        &g.count,
+        &[
+            entry(0, &gp),
+            entry(1, &pts),
+            entry(15, &axes),
+            entry(2, &counts),
+            entry(3, &cellv),
+            entry(4, &rankv),
+        ],
+        per_point,
+    );
+    g.dispatch(
+        &mut enc,
+        &g.reduce,
+        &[entry(0, &gp), entry(5, &counts), entry(6, &bsum)],
+        per_block,
+    );
+    g.dispatch(
+        &mut enc,
+        &g.blocks,
+        &[entry(0, &gp), entry(6, &bsum)],
+        (1, 1),
+    );
+    g.dispatch(
+        &mut enc,
+        &g.apply,
+        &[entry(0, &gp), entry(5, &counts), entry(6, &bsum)],
+        per_block,
+    );
+    g.dispatch(
+        &mut enc,
+        &g.scatter,
+        &[
+            entry(0, &gp),
+            entry(1, &pts),
+            entry(7, &cellv),
+            entry(8, &rankv),
+            entry(9, &counts),
+            entry(10, &sorted),
+            entry(11, &sidx),
+        ],
+        per_point,
+    );
+    g.dispatch(
+        &mut enc,
+        &g.nearest,
+        &[
+            entry(0, &gp),
+            entry(9, &counts),
+            entry(15, &axes),
+            entry(12, &sorted),
+            entry(13, &sidx),
+            entry(14, &dist),
+        ],
+        per_query,
+    );
     ctx.queue().submit(Some(enc.finish()));
-    let all = read_f32(ctx, &dist, 0, (off_b / 4) as usize + b.len())?;
+    let out = read_f32(ctx, &dist, 0, nq as usize)?;
     ctx.take_error()?;
-    let da = all[..a.len()].to_vec();
-    let db = all[(off_b / 4) as usize..].to_vec();
-    Ok((da, db))
+    Ok(out)
 }
 
-/// A cloud sorted along the Morton curve with its box tree, on the GPU.
-struct Tree {
-    n: u32,
-    leaves: u32,
-    /// Sorted points, `vec4` (w unused).
-    pts: wgpu::Buffer,
-    /// `order[i]`: index in the input of sorted point `i`.
-    order: wgpu::Buffer,
-    /// `2 * 2 * leaves` vec4: min and max corner of each heap node.
-    nodes: wgpu::Buffer,
-    /// Sorted Morton keys.
-    keys: wgpu::Buffer,
-    /// The Morton quantisation box: origin and cells per metre.
-    lo: [f32; 3],
-    scale: f32,
+/// Elements per workgroup of the prefix sum (`BLOCK` in `chamfer_grid.wgsl`).
+const SCAN_BLOCK: u32 = 4096;
+
+/// The grid shared by both clouds: a box cut into slabs along each axis, finer where
+/// the points are dense; a cell is one slab of each axis.
+struct GridSpec {
+    /// Box origin.
+    g0: [f32; 3],
+    /// Table bin width per axis (slab boundaries fall on bin boundaries).
+    w: [f32; 3],
+    /// Table bins per axis.
+    bins: [u32; 3],
+    /// Slabs per axis.
+    dims: [u32; 3],
+    /// The uniform cell size the slab counts were derived from (about the typical
+    /// nearest-neighbour distance of a surface-like cloud).
+    h: f32,
+    /// Slab of each bin, the three axes back to back.
+    tables: Vec<u32>,
+    table_offset: [u32; 3],
+}
+
+impl GridSpec {
+    fn new(a: &[[f32; 3]], b: &[[f32; 3]]) -> Self {
+        let mut lo = [f32::MAX; 3];
+        let mut hi = [f32::MIN; 3];
+        for p in a.iter().chain(b) {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        // The box: the true bounds, but no more than half the 0.1..99.9 percentile span
+        // beyond those percentiles (of a strided sample), so a few far outliers cannot
+        // stretch the cells until all real points share a few of them; points outside
+        // go to the outlier lists, which stay exact but are scanned brute force.
+        let sa = (a.len() / 2048).max(1);
+        let sb = (b.len() / 2048).max(1);
+        let mut g0 = [0f32; 3];
+        let mut ext = [0f32; 3];
+        for k in 0..3 {
+            let mut s: Vec<f32> = a
+                .iter()
+                .step_by(sa)
+                .chain(b.iter().step_by(sb))
+                .map(|p| p[k])
+                .collect();
+            s.sort_by(f32::total_cmp);
+            let m = s.len();
+            let (pl, ph) = (s[(m - 1) / 1000], s[m - 1 - (m - 1) / 1000]);
+            let span = ph - pl;
+            let blo = lo[k].max(pl - 0.5 * span);
+            let bhi = hi[k].min(ph + 0.5 * span);
+            g0[k] = blo;
+            ext[k] = (bhi - blo).max(0.0);
+        }
+        // A uniform cell size ~ the point spacing of a surface spanning the two largest
+        // extents (LiDAR scans are surfaces; a volume would get coarser cells from the
+        // cap below), at least 1/65536 of the box and 1e-6 of the coordinates (f32).
+        let n = a.len().max(b.len()) as f32;
+        let mut e = ext;
+        e.sort_by(|x, y| y.total_cmp(x));
+        let mut h = (e[0] * e[1] / n).sqrt();
+        if h.is_nan() || h <= 0.0 {
+            h = e[0] / n;
+        }
+        let mag = g0
+            .iter()
+            .zip(&ext)
+            .map(|(&o, &x)| o.abs().max((o + x).abs()))
+            .fold(0f32, f32::max);
+        h = h.max(e[0] / 65536.0).max(mag * 1e-6);
+        if h.is_nan() || h <= 0.0 || h.is_infinite() {
+            h = 1.0;
+        }
+        let cap = ((CELLS_PER_POINT * (a.len() + b.len()) as f32) as u64).clamp(4096, 1 << 22);
+        let target = loop {
+            let d = ext.map(|x| (x / h).floor() as u32 + 1);
+            if d.iter().map(|&x| x as u64).product::<u64>() <= cap {
+                break d;
+            }
+            h *= 1.2;
+        };
+        // Per axis: the slab count the uniform size gives, boundaries placed on 16x finer
+        // bins by the blended cumulative distribution; bins are numbered into slabs
+        // without gaps, so a bin holding many points does not leave empty slab numbers.
+        let mix = DENSITY_MIX;
+        let mut w = [1f32; 3];
+        let mut bins = [1u32; 3];
+        let mut dims = [1u32; 3];
+        let mut tables = Vec::new();
+        let mut table_offset = [0u32; 3];
+        for k in 0..3 {
+            table_offset[k] = tables.len() as u32;
+            let nbin = (target[k] * 16).min(65536);
+            bins[k] = nbin;
+            w[k] = (ext[k] * 1.0001 / nbin as f32).max(mag * 1e-6).max(1e-30);
+            if ext[k] == 0.0 {
+                w[k] = w[k].max(1.0);
+            }
+            let inv = 1.0 / w[k];
+            let mut hist = vec![0u32; nbin as usize];
+            for p in a.iter().chain(b) {
+                let c = ((p[k] - g0[k]) * inv).floor();
+                if c >= 0.0 && c < nbin as f32 {
+                    hist[c as usize] += 1;
+                }
+            }
+            let total: u64 = hist.iter().map(|&c| c as u64).sum::<u64>().max(1);
+            let mut cum = 0u64;
+            let mut prev = u32::MAX;
+            let mut slab = 0u32;
+            for (i, &c) in hist.iter().enumerate() {
+                let f = (1.0 - mix) * (i as f32 / nbin as f32) + mix * (cum as f32 / total as f32);
+                let raw = ((f * target[k] as f32) as u32).min(target[k] - 1);
+                if prev != u32::MAX && raw != prev {
+                    slab += 1;
+                }
+                prev = raw;
+                tables.push(slab);
+                cum += c as u64;
+            }
+            dims[k] = slab + 1;
+        }
+        Self {
+            g0,
+            w,
+            bins,
+            dims,
+            h,
+            tables,
+            table_offset,
+        }
+    }
 }
 
 struct Gpu<'a> {
     ctx: &'a Context,
-    morton: std::sync::Arc<wgpu::ComputePipeline>,
-    hist: std::sync::Arc<wgpu::ComputePipeline>,
-    scan: std::sync::Arc<wgpu::ComputePipeline>,
+    count: std::sync::Arc<wgpu::ComputePipeline>,
+    reduce: std::sync::Arc<wgpu::ComputePipeline>,
+    blocks: std::sync::Arc<wgpu::ComputePipeline>,
+    apply: std::sync::Arc<wgpu::ComputePipeline>,
     scatter: std::sync::Arc<wgpu::ComputePipeline>,
-    gather: std::sync::Arc<wgpu::ComputePipeline>,
-    leaf: std::sync::Arc<wgpu::ComputePipeline>,
-    internal: std::sync::Arc<wgpu::ComputePipeline>,
     nearest: std::sync::Arc<wgpu::ComputePipeline>,
 }
 
@@ -255,17 +481,15 @@ fn grid(groups: u32, max: u32, what: &str) -> Result<(u32, u32)> {
 
 impl<'a> Gpu<'a> {
     fn new(ctx: &'a Context) -> Result<Self> {
-        let leaf = [("LEAF", LEAF as u64)];
+        let f = "chamfer_grid.wgsl";
         Ok(Self {
             ctx,
-            morton: ctx.pipeline("chamfer_sort.wgsl", "morton", &[])?,
-            hist: ctx.pipeline("chamfer_sort.wgsl", "radix_hist", &[])?,
-            scan: ctx.pipeline("chamfer_sort.wgsl", "radix_scan", &[])?,
-            scatter: ctx.pipeline("chamfer_sort.wgsl", "radix_scatter", &[])?,
-            gather: ctx.pipeline("chamfer_sort.wgsl", "gather", &[])?,
-            leaf: ctx.pipeline("chamfer_query.wgsl", "leaf_bounds", &leaf)?,
-            internal: ctx.pipeline("chamfer_query.wgsl", "internal_bounds", &leaf)?,
-            nearest: ctx.pipeline("chamfer_query.wgsl", "nearest", &leaf)?,
+            count: ctx.pipeline(f, "grid_count", &[])?,
+            reduce: ctx.pipeline(f, "scan_reduce", &[])?,
+            blocks: ctx.pipeline(f, "scan_blocks", &[])?,
+            apply: ctx.pipeline(f, "scan_apply", &[])?,
+            scatter: ctx.pipeline(f, "grid_scatter", &[])?,
+            nearest: ctx.pipeline(f, "grid_nearest", &[])?,
         })
     }
 
@@ -323,220 +547,6 @@ impl<'a> Gpu<'a> {
         pass.set_bind_group(0, &bg, &[]);
         pass.dispatch_workgroups(groups.0, groups.1, 1);
     }
-
-    /// Uploads `points`, sorts them along the Morton curve and builds the box tree.
-    fn build(&self, enc: &mut wgpu::CommandEncoder, points: &[[f32; 3]]) -> Result<Tree> {
-        let n = points.len() as u32;
-        let data: Vec<[f32; 4]> = points.iter().map(|p| [p[0], p[1], p[2], 0.0]).collect();
-        let bytes = n as u64 * 16;
-        let input = self.storage(bytes, "chamfer points")?;
-        self.ctx
-            .queue()
-            .write_buffer(&input, 0, bytemuck::cast_slice(&data));
-        let tiles = n.div_ceil(256);
-        let (gx, gy) = grid(tiles, self.max_groups(), "Chamfer sort")?;
-        let (lo, scale) = quantisation_box(points);
-        let keys = [
-            self.storage(n as u64 * 4, "keys0")?,
-            self.storage(n as u64 * 4, "keys1")?,
-        ];
-        let vals = [
-            self.storage(n as u64 * 4, "vals0")?,
-            self.storage(n as u64 * 4, "vals1")?,
-        ];
-        let hist = self.storage(16 * tiles as u64 * 4, "radix hist")?;
-        let sorted = self.storage(bytes, "sorted points")?;
-        let params = |shift: u32| {
-            let mut w = [0u32; 12];
-            w[0] = n;
-            w[1] = shift;
-            w[2] = tiles;
-            w[3] = gx;
-            for k in 0..3 {
-                w[4 + k] = lo[k].to_bits();
-                w[8 + k] = scale.to_bits();
-            }
-            self.uniform(bytemuck::cast_slice(&w))
-        };
-        let p0 = params(0);
-        self.dispatch(
-            enc,
-            &self.morton,
-            &[
-                entry(0, &p0),
-                entry(1, &input),
-                entry(2, &keys[0]),
-                entry(3, &vals[0]),
-            ],
-            (gx, gy),
-        );
-        for pass in 0..8u32 {
-            let (src, dst) = ((pass % 2) as usize, ((pass + 1) % 2) as usize);
-            let p = params(4 * pass);
-            self.dispatch(
-                enc,
-                &self.hist,
-                &[entry(0, &p), entry(4, &keys[src]), entry(6, &hist)],
-                (gx, gy),
-            );
-            self.dispatch(enc, &self.scan, &[entry(0, &p), entry(6, &hist)], (1, 1));
-            self.dispatch(
-                enc,
-                &self.scatter,
-                &[
-                    entry(0, &p),
-                    entry(4, &keys[src]),
-                    entry(5, &vals[src]),
-                    entry(6, &hist),
-                    entry(2, &keys[dst]),
-                    entry(3, &vals[dst]),
-                ],
-                (gx, gy),
-            );
-        }
-        // 8 passes: the sorted order is back in keys[0] / vals[0].
-        self.dispatch(
-            enc,
-            &self.gather,
-            &[
-                entry(0, &p0),
-                entry(1, &input),
-                entry(5, &vals[0]),
-                entry(7, &sorted),
-            ],
-            (gx, gy),
-        );
-        let [order, _] = vals;
-        let [keys, _] = keys;
-
-        let leaves = n.div_ceil(LEAF).next_power_of_two();
-        let nodes = self.storage(leaves as u64 * 2 * 2 * 16, "tree nodes")?;
-        let tparams = |level_start: u32, groups_x: u32| {
-            let w = [
-                n,
-                leaves,
-                level_start,
-                groups_x,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-            ];
-            self.uniform(bytemuck::cast_slice(&w))
-        };
-        let (lx, ly) = grid(leaves.div_ceil(64), self.max_groups(), "Chamfer tree")?;
-        let tp = tparams(0, lx);
-        self.dispatch(
-            enc,
-            &self.leaf,
-            &[entry(0, &tp), entry(1, &sorted), entry(2, &nodes)],
-            (lx, ly),
-        );
-        let mut level = leaves / 2;
-        while level >= 1 {
-            let (ix, iy) = grid(level.div_ceil(64), self.max_groups(), "Chamfer tree")?;
-            let tp = tparams(level, ix);
-            self.dispatch(
-                enc,
-                &self.internal,
-                &[entry(0, &tp), entry(2, &nodes)],
-                (ix, iy),
-            );
-            level /= 2;
-        }
-        Ok(Tree {
-            n,
-            leaves,
-            pts: sorted,
-            order,
-            nodes,
-            keys,
-            lo,
-            scale,
-        })
-    }
-
-    /// For every point of `q`, the nearest squared distance in `t`, written to
-    /// `dist[offset/4 + original index]`.
-    fn query(
-        &self,
-        enc: &mut wgpu::CommandEncoder,
-        q: &Tree,
-        t: &Tree,
-        dist: &wgpu::Buffer,
-        offset: u64,
-    ) -> Result<()> {
-        let (gx, gy) = grid(q.n.div_ceil(64), self.max_groups(), "Chamfer query")?;
-        let mut w = [
-            t.n, t.leaves, 0, gx, q.n, WINDOW, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
-        ];
-        for k in 0..3 {
-            w[8 + k] = t.lo[k].to_bits();
-            w[12 + k] = t.scale.to_bits();
-        }
-        let tp = self.uniform(bytemuck::cast_slice(&w));
-        let out = wgpu::BindGroupEntry {
-            binding: 4,
-            resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                buffer: dist,
-                offset,
-                size: wgpu::BufferSize::new(q.n as u64 * 4),
-            }),
-        };
-        self.dispatch(
-            enc,
-            &self.nearest,
-            &[
-                entry(0, &tp),
-                entry(1, &t.pts),
-                entry(2, &t.nodes),
-                entry(3, &q.pts),
-                out,
-                entry(5, &q.order),
-                entry(6, &t.keys),
-            ],
-            (gx, gy),
-        );
-        Ok(())
-    }
-}
-
-/// The Morton quantisation cube: origin and cells per metre (1024 cells on its side).
-///
-/// The cube spans the 0.1..99.9 percentile of each axis of a strided sample, so a few
-/// far outliers cannot stretch the cells until all real points share one code; the
-/// outliers are clamped into border cells. This only affects how tight the tree's
-/// boxes are (speed), never which neighbour is found.
-fn quantisation_box(points: &[[f32; 3]]) -> ([f32; 3], f32) {
-    let n = points.len();
-    let step = (n / 4096).max(1);
-    let mut lo = [0f32; 3];
-    let mut side = 0f32;
-    for (k, l) in lo.iter_mut().enumerate() {
-        let mut s: Vec<f32> = points.iter().step_by(step).map(|p| p[k]).collect();
-        s.sort_by(f32::total_cmp);
-        let m = s.len();
-        let a = s[(m - 1) / 1000];
-        let b = s[m - 1 - (m - 1) / 1000];
-        *l = a;
-        side = side.max(b - a);
-    }
-    // A little margin so the upper percentile itself falls inside the last cell.
-    let side = side * 1.001;
-    let scale = if side > 0.0 && side.is_finite() {
-        1024.0 / side
-    } else {
-        0.0
-    };
-    (lo, scale)
 }
 
 fn brute_nearest(ctx: &Context, queries: &[[f32; 3]], targets: &[[f32; 3]]) -> Result<Vec<f32>> {
@@ -552,7 +562,7 @@ fn brute_nearest(ctx: &Context, queries: &[[f32; 3]], targets: &[[f32; 3]]) -> R
     let tb = up(targets, "brute targets")?;
     let dist = g.storage(queries.len() as u64 * 4, "brute dist")?;
     let nq = queries.len() as u32;
-    let (gx, gy) = grid(nq.div_ceil(256), g.max_groups(), "Chamfer brute force")?;
+    let (gx, gy) = grid(nq.div_ceil(64), g.max_groups(), "Chamfer brute force")?;
     let params = g.uniform(bytemuck::cast_slice(&[nq, targets.len() as u32, gx, 0]));
     let mut enc = ctx.device().create_command_encoder(&Default::default());
     g.dispatch(
