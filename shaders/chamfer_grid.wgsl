@@ -28,7 +28,7 @@ struct Grid {
     nbf: vec4<f32>,   // xyz: table bins per axis, as f32; w: first search radius
     dims: vec4<u32>,  // slabs per axis (cells = their product), w: ncells
     cnt: vec4<u32>,   // na, total points, queries, K = ncells + 1
-    misc: vec4<u32>,  // scan length M (= 2K + 1), scan blocks, _, _
+    misc: vec4<u32>,  // scan length M (= 2K + 1), scan blocks, work budget per query, _
     tab: vec4<u32>,   // xyz: offset of each axis' table in `axes`
     grow: vec4<f32>,  // x: smallest radius step when nothing is found yet
 }
@@ -211,6 +211,7 @@ fn grid_nearest(
     let last = gp.dims.xyz - vec3<u32>(1u);
     let slop = 1.0e-5 * (abs(q) + abs(gp.g0.xyz)) + vec3<f32>(1.0e-30);
     var best = BIG;
+    left = gp.misc.z;
     var r = gp.nbf.w;
     // The previous pass's block (none yet: an empty range).
     var plo = vec3<u32>(1u);
@@ -234,7 +235,7 @@ fn grid_nearest(
         plo = lo;
         phi = hi;
         let full = all(lo == vec3<u32>(0u)) && all(hi == last);
-        if (best <= r * r || full) {
+        if (best <= r * r || full || left == 0u) {
             break;
         }
         // A point at distance sqrt(best) exists, so the block of that radius is final.
@@ -251,12 +252,22 @@ fn grid_nearest(
             scan_range(q, &best, ob, oe);
         }
     }
-    dist[sidx[j]] = best;
+    // Over budget: -1 asks the host for the tree search (the distance may be incomplete).
+    // (Spending the budget exactly also counts: the fallback is exact either way.)
+    dist[sidx[j]] = select(best, -1.0, left == 0u);
 }
 
+// Points this invocation's query may still scan (set from the budget per query).
+var<private> left: u32;
+
+// Scans sorted[s..e), as far as the budget allows (a query that runs out of it is
+// handed to the host's fallback anyway, so the rest need not be scanned).
 fn scan_range(q: vec3<f32>, best: ptr<function, f32>, s: u32, e: u32) {
+    let n = min(e - s, left);
+    left -= n;
+    let stop = s + n;
     var b = *best;
-    for (var i = s; i < e; i++) {
+    for (var i = s; i < stop; i++) {
         let d = q - sorted[i].xyz;
         b = min(b, dot(d, d));
     }

@@ -245,3 +245,25 @@ fn full_size_lidar_pair_matches_kiddo() {
     assert_close(r.a_to_b_mean, kiddo_mean(&a, &b), "120k lidar a->b");
     assert_close(r.b_to_a_mean, kiddo_mean(&b, &a), "120k lidar b->a");
 }
+
+#[test]
+fn massive_duplicates_and_crowded_cells_stay_exact() {
+    // Tens of thousands of points on one spot (e.g. invalid pixels projected to the
+    // origin) crowd one grid cell: the queries that would scan it all are handed to the
+    // fallback searches (all-pairs for a few, the tree for many) and must stay exact.
+    let mut a = vec![[0.0f32, 0.0, 0.0]; 30_000];
+    a.extend(random_cloud(3000, 61, 30.0));
+    let b = random_cloud(2500, 62, 30.0);
+    let r = chamfer(ctx(), &a, &b).unwrap();
+    assert_close(r.a_to_b_mean, kiddo_mean(&a, &b), "crowded a->b");
+    assert_close(r.b_to_a_mean, kiddo_mean(&b, &a), "crowded b->a");
+    // Two tight clusters far apart: every query's nearest neighbour is in the other one.
+    let c1 = random_cloud(20_000, 63, 0.01);
+    let c2: Vec<[f32; 3]> = random_cloud(20_000, 64, 0.01)
+        .iter()
+        .map(|p| [p[0] + 1e4, p[1], p[2]])
+        .collect();
+    let r = chamfer(ctx(), &c1, &c2).unwrap();
+    assert_close(r.a_to_b_mean, kiddo_mean(&c1, &c2), "clusters a->b");
+    assert_close(r.b_to_a_mean, kiddo_mean(&c2, &c1), "clusters b->a");
+}

@@ -22,10 +22,26 @@ use wgpu::util::DeviceExt;
 use crate::error::{Error, Result};
 use crate::gpu::{read_f32, Context};
 
-/// Points per leaf of the box tree that an earlier version of the search used. The
-/// grid search has no leaves; the constant stays only because `atppnet::metrics`
-/// re-exports it.
+#[path = "chamfer_tree.rs"]
+mod tree;
+
+/// Points per leaf of the box tree that the fallback search uses (the `LEAF` override
+/// of `chamfer_query.wgsl`). Measured on a simulated 120k-point KITTI pair on lavapipe,
+/// when the tree was the only search: 8 beats 4 (deeper tree, more box tests) and
+/// 16/32 (more points scanned per leaf).
 pub const LEAF: u32 = 8;
+
+/// Points scanned after which a grid query gives up and is answered by the fallback
+/// instead. Queries of the simulated 120k pair scan ~120 on average, but a few (far
+/// from the other cloud, next to dense walls) scan thousands: with this budget almost
+/// none of them is handed over (4096 hands over ~1300, 8192 ~130, each costing the
+/// fallback). The budget bites where many points crowd into few cells (massive
+/// duplicates, far-apart clusters), which would make the grid search quadratic.
+const WORK_BUDGET: u32 = 16384;
+
+/// Fallback work (queries x targets) up to which the all-pairs kernel answers the
+/// queries over budget; beyond it, the tree search (whose build costs about as much).
+const BRUTE_FALLBACK_MAX: usize = 1 << 25;
 
 /// Grid cells allowed per point of both clouds together (the prefix sum runs over all
 /// cells, empty or not). Measured on the simulated 120k-point pair on lavapipe: 2..8
@@ -233,6 +249,7 @@ fn nearest_grid(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]], both: bool) -> Re
     u[19] = k;
     u[20] = m;
     u[21] = blocks;
+    u[22] = WORK_BUDGET;
     // First pass: the query's own cell (radius 0); if that is empty, grow from h / 4.
     u[28] = (spec.h * 0.25).to_bits();
     let axes = g.storage(spec.tables.len() as u64 * 4, "chamfer slab tables")?;
@@ -305,8 +322,25 @@ fn nearest_grid(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]], both: bool) -> Re
         per_query,
     );
     ctx.queue().submit(Some(enc.finish()));
-    let out = read_f32(ctx, &dist, 0, nq as usize)?;
+    let mut out = read_f32(ctx, &dist, 0, nq as usize)?;
     ctx.take_error()?;
+    // Queries over budget came back negative: answer them exactly by another search.
+    let over_a: Vec<usize> = (0..a.len()).filter(|&i| out[i] < 0.0).collect();
+    let over_b: Vec<usize> = (a.len()..nq as usize).filter(|&i| out[i] < 0.0).collect();
+    for (over, queries, targets, first) in [(over_a, a, b, 0), (over_b, b, a, a.len())] {
+        if over.is_empty() {
+            continue;
+        }
+        let qs: Vec<[f32; 3]> = over.iter().map(|&i| queries[i - first]).collect();
+        let d = if qs.len() * targets.len() <= BRUTE_FALLBACK_MAX {
+            brute_nearest(ctx, &qs, targets)?
+        } else {
+            tree::nearest(ctx, &qs, targets)?
+        };
+        for (&i, v) in over.iter().zip(d) {
+            out[i] = v;
+        }
+    }
     Ok(out)
 }
 
