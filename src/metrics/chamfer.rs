@@ -13,6 +13,11 @@
 //! the grid's box (far outliers) sit in one list per cloud that a query scans only
 //! when the box's surface is nearer than its best distance.
 //!
+//! A query that would scan more than `WORK_BUDGET` (16384) points (cells crowded by massive
+//! duplicates, far-apart clusters: where a grid turns quadratic) stops and is answered
+//! afterwards by the all-pairs kernel or, for many such queries, by the previous
+//! search, a box tree over the Morton-sorted cloud (`chamfer_tree.rs`); both are exact.
+//!
 //! Squared distances are computed in f32 from the f32 coordinates (as the reference's
 //! CUDA kernel does); the per-point values are read back and summed in f64 on the host,
 //! so the means carry ~1e-7 relative error regardless of the cloud size.
