@@ -4,10 +4,12 @@
 //! through [`Context`], so a caller can hand in their own `wgpu::Device` and the engine
 //! shares it.
 
+mod buffers;
 mod context;
 mod readback;
 pub mod shaders;
 
+pub use buffers::{dispatch_once, storage_buffer, uniform_buffer};
 pub use context::{Context, ContextOptions};
 pub(crate) use readback::map_and_copy_async;
 pub use readback::{read_f32, read_u32};

@@ -22,8 +22,6 @@
 //! CUDA kernel does); the per-point values are read back and summed in f64 on the host,
 //! so the means carry ~1e-7 relative error regardless of the cloud size.
 
-use wgpu::util::DeviceExt;
-
 use crate::error::{Error, Result};
 use crate::gpu::{read_f32, Context};
 
@@ -533,33 +531,11 @@ impl<'a> Gpu<'a> {
     }
 
     fn storage(&self, size: u64, label: &str) -> Result<wgpu::Buffer> {
-        let max = self.ctx.limits().max_storage_buffer_binding_size;
-        if size > max {
-            return Err(Error::Limit {
-                limit: "max_storage_buffer_binding_size",
-                have: max,
-                need: size,
-                what: label.to_string(),
-            });
-        }
-        Ok(self.ctx.device().create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size: size.max(16),
-            usage: wgpu::BufferUsages::STORAGE
-                | wgpu::BufferUsages::COPY_SRC
-                | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        }))
+        crate::gpu::storage_buffer(self.ctx, size, label)
     }
 
     fn uniform(&self, bytes: &[u8]) -> wgpu::Buffer {
-        self.ctx
-            .device()
-            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("chamfer params"),
-                contents: bytes,
-                usage: wgpu::BufferUsages::UNIFORM,
-            })
+        crate::gpu::uniform_buffer(self.ctx, bytes, "chamfer params")
     }
 
     fn max_groups(&self) -> u32 {
@@ -573,18 +549,7 @@ impl<'a> Gpu<'a> {
         entries: &[wgpu::BindGroupEntry<'_>],
         groups: (u32, u32),
     ) {
-        let bg = self
-            .ctx
-            .device()
-            .create_bind_group(&wgpu::BindGroupDescriptor {
-                label: None,
-                layout: &pipeline.get_bind_group_layout(0),
-                entries,
-            });
-        let mut pass = enc.begin_compute_pass(&Default::default());
-        pass.set_pipeline(pipeline);
-        pass.set_bind_group(0, &bg, &[]);
-        pass.dispatch_workgroups(groups.0, groups.1, 1);
+        crate::gpu::dispatch_once(self.ctx, enc, pipeline, entries, groups);
     }
 }
 
