@@ -100,14 +100,7 @@ pub fn build(
         );
         let (h2, w2) = (h / 2, w / 4);
         let o = g.tensor(bm * ch[i + 1] * h2 * w2, format!("down{i}.conv1"));
-        let geom = ConvGeom {
-            frames: bm,
-            input: (1, h, w),
-            stride: (1, 2, 4),
-            pad: (0, 0, 0),
-            dil: (1, 1),
-            circular: false,
-        };
+        let geom = ConvGeom::down(bm, (1, h, w));
         ops::conv(
             &mut g,
             src(cur_slice(a, ch[i] * h * w), ch[i]),
@@ -335,14 +328,7 @@ pub fn branch3d(
                     geom3(t, hh, ww),
                     Act::Leaky,
                 );
-                let geom = ConvGeom {
-                    frames: b,
-                    input: (t, hh, ww),
-                    stride: (1, 2, 4),
-                    pad: (0, 0, 0),
-                    dil: (1, 1),
-                    circular: false,
-                };
+                let geom = ConvGeom::down(b, (t, hh, ww));
                 let (t2, h2, w2) = geom.output(&d.conv1);
                 let v2 = t2 * h2 * w2;
                 let z = g.tensor(b * d.conv1.cout * v2, format!("3d.down{k}.conv1"));

@@ -90,6 +90,18 @@ impl ConvGeom {
         }
     }
 
+    /// The down blocks' strided conv: kernel = stride (1, 2, 4) in (T, H, W), no padding.
+    pub fn down(frames: usize, input: (usize, usize, usize)) -> Self {
+        Self {
+            frames,
+            input,
+            stride: (1, 2, 4),
+            pad: (0, 0, 0),
+            dil: (1, 1),
+            circular: false,
+        }
+    }
+
     /// Output extent for a kernel `(kt, kh, kw)`.
     pub fn output(&self, w: &ConvW) -> (usize, usize, usize) {
         let (t, h, ww) = self.input;
