@@ -96,14 +96,10 @@ fn wg_scan(lid: u32) {
     }
 }
 
-// bsum[w] = sum of scan[w * BLOCK .. (w + 1) * BLOCK).
-@compute @workgroup_size(256)
-fn scan_reduce(
-    @builtin(workgroup_id) wid: vec3<u32>,
-    @builtin(num_workgroups) nwg: vec3<u32>,
-    @builtin(local_invocation_index) lid: u32,
-) {
-    let w = wid.x + wid.y * nwg.x;
+// Thread `lid` of block `w` sums its PER entries of `scan`; afterwards `sums` holds the
+// workgroup's inclusive scan of those partial sums. Returns the thread's own partial.
+// Shared by scan_reduce (block totals) and scan_apply (per-thread offsets).
+fn block_prefix(w: u32, lid: u32) -> u32 {
     let begin = min(w * BLOCK + lid * PER, gp.misc.x);
     let end = min(begin + PER, gp.misc.x);
     var s = 0u;
@@ -113,6 +109,18 @@ fn scan_reduce(
     sums[lid] = s;
     workgroupBarrier();
     wg_scan(lid);
+    return s;
+}
+
+// bsum[w] = sum of scan[w * BLOCK .. (w + 1) * BLOCK).
+@compute @workgroup_size(256)
+fn scan_reduce(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let w = wid.x + wid.y * nwg.x;
+    block_prefix(w, lid);
     if (lid == 255u && w < gp.misc.y) {
         bsum[w] = sums[255];
     }
@@ -150,13 +158,7 @@ fn scan_apply(
     let w = wid.x + wid.y * nwg.x;
     let begin = min(w * BLOCK + lid * PER, gp.misc.x);
     let end = min(begin + PER, gp.misc.x);
-    var s = 0u;
-    for (var i = begin; i < end; i++) {
-        s += scan[i];
-    }
-    sums[lid] = s;
-    workgroupBarrier();
-    wg_scan(lid);
+    let s = block_prefix(w, lid);
     if (w >= gp.misc.y) {
         return;
     }
