@@ -254,6 +254,30 @@ fn conv2d(
     );
 }
 
+/// A single-source conv between whole tensors of `vin` / `vout` elements per channel
+/// (frames are samples: the channel counts come from `w`).
+#[allow(clippy::too_many_arguments)]
+fn conv_volumes(
+    g: &mut Graph,
+    x: TensorId,
+    vin: usize,
+    y: TensorId,
+    vout: usize,
+    w: &ConvW,
+    geom: ConvGeom,
+    act: Act,
+) {
+    ops::conv(
+        g,
+        src(whole(x, w.cin * vin), w.cin),
+        None,
+        whole(y, w.cout * vout),
+        w,
+        geom,
+        act,
+    );
+}
+
 /// The 3D branch: `E` `[B, M, C, h, w]` read as `[B, C, M, h, w]`; returns T3, whose
 /// `[B, C, M, h, w]` memory is read back as `[B*M, C, h, w]`.
 #[allow(clippy::too_many_arguments)]
@@ -272,11 +296,12 @@ pub fn branch3d(
         Branch3dW::Folded(cw) => {
             // A 1x1x1 conv on [B, C, M*h*w]: a 1x1 2D conv on an (M*h) x w image.
             let t3 = g.tensor(b * c * vol, "branch3d");
-            ops::conv(
+            conv_volumes(
                 g,
-                src(whole(e, c * vol), c),
-                None,
-                whole(t3, c * vol),
+                e,
+                vol,
+                t3,
+                vol,
                 cw,
                 ConvGeom::same2d(b, m * h, w, 0, false),
                 Act::None,
@@ -307,40 +332,16 @@ pub fn branch3d(
             };
             let (mut t, mut hh, mut ww) = (m, h, w);
             let mut x = g.tensor(b * input.cout * vol, "3d.input");
-            ops::conv(
-                g,
-                src(whole(e, c * vol), c),
-                None,
-                whole(x, input.cout * vol),
-                input,
-                geom1(t, hh, ww),
-                Act::None,
-            );
+            conv_volumes(g, e, vol, x, vol, input, geom1(t, hh, ww), Act::None);
             for (k, d) in down.iter().enumerate() {
                 let v = t * hh * ww;
                 let y = g.tensor(b * d.conv0.cout * v, format!("3d.down{k}.conv0"));
-                ops::conv(
-                    g,
-                    src(whole(x, d.conv0.cin * v), d.conv0.cin),
-                    None,
-                    whole(y, d.conv0.cout * v),
-                    &d.conv0,
-                    geom3(t, hh, ww),
-                    Act::Leaky,
-                );
+                conv_volumes(g, x, v, y, v, &d.conv0, geom3(t, hh, ww), Act::Leaky);
                 let geom = ConvGeom::down(b, (t, hh, ww));
                 let (t2, h2, w2) = geom.output(&d.conv1);
                 let v2 = t2 * h2 * w2;
                 let z = g.tensor(b * d.conv1.cout * v2, format!("3d.down{k}.conv1"));
-                ops::conv(
-                    g,
-                    src(whole(y, d.conv0.cout * v), d.conv1.cin),
-                    None,
-                    whole(z, d.conv1.cout * v2),
-                    &d.conv1,
-                    geom,
-                    Act::Leaky,
-                );
+                conv_volumes(g, y, v, z, v2, &d.conv1, geom, Act::Leaky);
                 x = z;
                 (t, hh, ww) = (t2, h2, w2);
             }
@@ -359,28 +360,12 @@ pub fn branch3d(
                     Act::Leaky,
                 );
                 let z = g.tensor(b * u.conv1.cout * v2, format!("3d.up{k}.conv1"));
-                ops::conv(
-                    g,
-                    src(whole(y, u.conv1.cin * v2), u.conv1.cin),
-                    None,
-                    whole(z, u.conv1.cout * v2),
-                    &u.conv1,
-                    geom3(t2, h2, w2),
-                    Act::Leaky,
-                );
+                conv_volumes(g, y, v2, z, v2, &u.conv1, geom3(t2, h2, w2), Act::Leaky);
                 x = z;
                 (t, hh, ww) = (t2, h2, w2);
             }
             let t3 = g.tensor(b * c * vol, "branch3d");
-            ops::conv(
-                g,
-                src(whole(x, output.cin * vol), output.cin),
-                None,
-                whole(t3, c * vol),
-                output,
-                geom1(t, hh, ww),
-                Act::None,
-            );
+            conv_volumes(g, x, vol, t3, vol, output, geom1(t, hh, ww), Act::None);
             t3
         }
     }
