@@ -20,4 +20,4 @@ pub use config::SensorConfig;
 pub use error::{Error, Result};
 pub use gpu::Context;
 pub use model::{Model, ModelOptions};
-pub use session::{Prediction, Session};
+pub use session::{Prediction, Session, SessionOptions};

@@ -1,8 +1,15 @@
 //! [`Session`]: a model planned for one (batch, H, W) on one context, ready to predict.
+//!
+//! A batch too large for the adapter's `max_storage_buffer_binding_size` (lavapipe's is
+//! 128 MiB: KITTI 64 x 2048 at batch 2 needs a 160 MiB decoder tensor) is run in chunks:
+//! the plan is made for the largest chunk that fits and replayed once per chunk. Every
+//! op of the network is per sample, so this changes no number; it costs one
+//! submit-and-wait per chunk, nothing next to a chunk's forward.
 
 use crate::error::{Error, Result};
 use crate::gpu::Context;
 use crate::model::Model;
+use crate::plan::graph;
 use crate::plan::network::{self, Io};
 use crate::plan::{Plan, StageTimes};
 
@@ -30,6 +37,18 @@ impl Prediction {
     }
 }
 
+/// Planning options beyond the input shape; `Default` is what [`Session::new`] uses.
+#[derive(Clone, Debug, Default)]
+pub struct SessionOptions {
+    /// Channels per input frame (default: the model's `in_channels`). The reference
+    /// loader's 4 (range, x, y, z) also work: the network reads the first ones.
+    pub channels: Option<usize>,
+    /// At most this many samples per pass (default: as many as the adapter's binding
+    /// limit allows, up to the whole batch). Lower it to cap GPU memory: the plan's
+    /// activations scale with the chunk, not the batch.
+    pub max_chunk: Option<usize>,
+}
+
 /// A model planned for a fixed input shape: buffers, bind groups and pipelines are made
 /// once in [`Session::new`] and replayed by every [`Session::predict`]. A `Session` is
 /// `Send`; make one per thread (they can share one [`Model`] and one [`Context`]).
@@ -38,6 +57,8 @@ pub struct Session {
     plan: Plan,
     io: Io,
     batch: usize,
+    /// Samples per pass of `plan` (`batch` unless the adapter's limits force chunks).
+    chunk: usize,
     channels: usize,
     height: usize,
     width: usize,
@@ -65,8 +86,41 @@ impl Session {
         height: usize,
         width: usize,
     ) -> Result<Self> {
+        let opts = SessionOptions {
+            channels: Some(channels),
+            max_chunk: None,
+        };
+        Self::with_options(ctx, model, batch, height, width, &opts)
+    }
+
+    /// Plans with [`SessionOptions`].
+    pub fn with_options(
+        ctx: &Context,
+        model: &Model,
+        batch: usize,
+        height: usize,
+        width: usize,
+        opts: &SessionOptions,
+    ) -> Result<Self> {
+        let channels = opts.channels.unwrap_or(model.arch().in_channels);
         model.check_shape(batch, model.n_past(), channels, height, width)?;
-        let (graph, io) = network::build(model, batch, channels, height, width);
+        if opts.max_chunk == Some(0) {
+            return Err(Error::Input("max_chunk must be at least 1".into()));
+        }
+        let cap = opts.max_chunk.unwrap_or(batch).min(batch);
+        let max_binding = ctx.limits().max_storage_buffer_binding_size;
+        // Fewest chunks whose (equal, rounded-up) size fits; a chunk of 1 that still
+        // does not fit is left to Plan::new, which names the tensor in its error.
+        let mut chunk = 1;
+        for n in batch.div_ceil(cap)..=batch {
+            let c = batch.div_ceil(n);
+            let (g, _) = network::build(model, c, channels, height, width);
+            if graph::largest_tensor_bytes(&g) <= max_binding {
+                chunk = c;
+                break;
+            }
+        }
+        let (graph, io) = network::build(model, chunk, channels, height, width);
         let plan = Plan::new(
             ctx,
             &graph,
@@ -79,6 +133,7 @@ impl Session {
             plan,
             io,
             batch,
+            chunk,
             channels,
             height,
             width,
@@ -96,6 +151,12 @@ impl Session {
         ]
     }
 
+    /// Samples per pass: the batch, or less when the adapter's binding limit (or
+    /// [`SessionOptions::max_chunk`]) splits it.
+    pub fn chunk(&self) -> usize {
+        self.chunk
+    }
+
     /// GPU memory the plan holds, in bytes.
     pub fn gpu_bytes(&self) -> u64 {
         self.plan.gpu_bytes()
@@ -103,12 +164,59 @@ impl Session {
 
     /// Floating-point operations of one forward for the whole batch.
     pub fn flops(&self) -> u64 {
-        self.plan.flops()
+        self.plan.flops() / self.chunk as u64 * self.batch as u64
     }
 
-    /// Dispatches per forward.
+    /// Dispatches per forward (all chunks).
     pub fn dispatch_count(&self) -> usize {
-        self.plan.dispatch_count()
+        self.plan.dispatch_count() * self.chunks()
+    }
+
+    fn chunks(&self) -> usize {
+        self.batch.div_ceil(self.chunk)
+    }
+
+    /// Chunk `c` of `past`, padded with empty (-1) samples past the batch's end.
+    fn chunk_input<'a>(&self, past: &'a [f32], c: usize) -> std::borrow::Cow<'a, [f32]> {
+        let per = past.len() / self.batch;
+        let lo = c * self.chunk * per;
+        let hi = ((c + 1) * self.chunk * per).min(past.len());
+        if hi - lo == self.chunk * per {
+            std::borrow::Cow::Borrowed(&past[lo..hi])
+        } else {
+            let mut v = past[lo..hi].to_vec();
+            v.resize(self.chunk * per, -1.0);
+            std::borrow::Cow::Owned(v)
+        }
+    }
+
+    /// Runs every chunk (one submission each) and joins the outputs, summing stage times.
+    async fn run_chunks(&self, past: &[f32]) -> Result<(Vec<Vec<f32>>, StageTimes)> {
+        if self.chunk == self.batch {
+            return self.plan.run_async(&[past]).await;
+        }
+        let per_out = self.model.n_future() * self.height * self.width;
+        let mut outs: Vec<Vec<f32>> = (0..2)
+            .map(|_| Vec::with_capacity(self.batch * per_out))
+            .collect();
+        let mut times = StageTimes::default();
+        for c in 0..self.chunks() {
+            let input = self.chunk_input(past, c);
+            let (o, t) = self.plan.run_async(&[&input]).await?;
+            let keep = (self.batch - c * self.chunk).min(self.chunk) * per_out;
+            for (all, part) in outs.iter_mut().zip(&o) {
+                all.extend_from_slice(&part[..keep.min(part.len())]);
+            }
+            times.gpu_timestamps = t.gpu_timestamps;
+            if times.stages.is_empty() {
+                times.stages = t.stages;
+            } else {
+                for (acc, (_, ms)) in times.stages.iter_mut().zip(t.stages) {
+                    acc.1 += ms;
+                }
+            }
+        }
+        Ok((outs, times))
     }
 
     /// The model.
@@ -151,27 +259,38 @@ impl Session {
     /// Runs one forward on `past` (`[B, M, C, H, W]`, row-major) and blocks for the result.
     pub fn predict(&mut self, past: &[f32]) -> Result<Prediction> {
         self.check_input(past)?;
-        let outs = self.plan.run(&[past])?;
+        let (outs, _) = pollster::block_on(self.run_chunks(past))?;
         Ok(self.wrap(outs))
     }
 
     /// Like [`Session::predict`], also returning per-stage GPU times where available.
     pub fn predict_timed(&mut self, past: &[f32]) -> Result<(Prediction, StageTimes)> {
         self.check_input(past)?;
-        let (outs, t) = self.plan.run_timed(&[past])?;
+        let (outs, t) = pollster::block_on(self.run_chunks(past))?;
         Ok((self.wrap(outs), t))
     }
 
     /// Per-stage host-side timing (one submission per stage); see [`Plan::profile_stages`].
     pub fn profile_stages(&self, past: &[f32]) -> Result<Vec<(String, f64)>> {
         self.check_input(past)?;
-        self.plan.profile_stages(&[past])
+        let mut total: Vec<(String, f64)> = Vec::new();
+        for c in 0..self.chunks() {
+            let t = self.plan.profile_stages(&[&self.chunk_input(past, c)])?;
+            if total.is_empty() {
+                total = t;
+            } else {
+                for (acc, (_, ms)) in total.iter_mut().zip(t) {
+                    acc.1 += ms;
+                }
+            }
+        }
+        Ok(total)
     }
 
     /// Async [`Session::predict`]: awaits the GPU instead of blocking the thread.
     pub async fn predict_async(&mut self, past: &[f32]) -> Result<Prediction> {
         self.check_input(past)?;
-        let (outs, _) = self.plan.run_async(&[past]).await?;
+        let (outs, _) = self.run_chunks(past).await?;
         Ok(self.wrap(outs))
     }
 }

@@ -4,7 +4,7 @@
 mod common;
 
 use atppnet::tensors::TensorFile;
-use atppnet::{Model, ModelOptions, Session};
+use atppnet::{Model, ModelOptions, Session, SessionOptions};
 
 fn m3() -> (Model, Vec<f32>, Vec<usize>, Vec<f32>) {
     let dir = common::root().join("tests/golden/net");
@@ -68,4 +68,52 @@ fn wrong_input_length_is_an_error() {
     let mut sess = Session::with_channels(common::ctx(), &model, s[0], s[2], s[3], s[4]).unwrap();
     let err = sess.predict(&past[1..]).unwrap_err();
     assert!(err.to_string().contains("expected"), "{err}");
+}
+
+/// A batch planned in chunks (as the adapter's binding limit forces at KITTI 64 x 2048,
+/// batch >= 2, on lavapipe) gives each sample the reference's output: `b2` run one
+/// sample per pass, and a batch of 3 (`b2`'s samples 0, 1, 0) in chunks of 2, whose
+/// second chunk is padded. Checked against the PyTorch golden with
+/// tests/golden_net.rs's tolerances.
+#[test]
+fn chunked_batches_match_the_reference() {
+    let dir = common::root().join("tests/golden/net");
+    let wpath = dir.join("b2.weights.safetensors");
+    let bytes = common::expand_weights(&wpath);
+    let model = Model::from_file(
+        &TensorFile::from_bytes(&bytes, &wpath).unwrap(),
+        &ModelOptions::default(),
+    )
+    .unwrap();
+    let io = TensorFile::read(&dir.join("b2.io.safetensors")).unwrap();
+    let past = io.f32("past").unwrap();
+    let rv = io.f32("rv").unwrap().data;
+    let s = &past.shape;
+    let (per_in, per_out) = (past.data.len() / 2, rv.len() / 2);
+    let check = |got: &[f32], want: &[f32], what: &str| {
+        let d = common::diff(got, want);
+        assert!(d.max_abs <= 0.05 && d.mean_abs <= 2e-3, "{what}: {d:?}");
+    };
+    for (batch, chunk, order) in [(2usize, 1usize, vec![0usize, 1]), (3, 2, vec![0, 1, 0])] {
+        let opts = SessionOptions {
+            channels: Some(s[2]),
+            max_chunk: Some(chunk),
+        };
+        let mut sess =
+            Session::with_options(common::ctx(), &model, batch, s[3], s[4], &opts).unwrap();
+        assert_eq!(sess.chunk(), chunk);
+        let input: Vec<f32> = order
+            .iter()
+            .flat_map(|&i| past.data[i * per_in..(i + 1) * per_in].to_vec())
+            .collect();
+        let pred = sess.predict(&input).unwrap();
+        assert_eq!(pred.shape()[0], batch);
+        for (k, &i) in order.iter().enumerate() {
+            check(
+                &pred.rv[k * per_out..(k + 1) * per_out],
+                &rv[i * per_out..(i + 1) * per_out],
+                &format!("batch {batch} chunk {chunk} sample {k}"),
+            );
+        }
+    }
 }

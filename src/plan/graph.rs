@@ -118,6 +118,20 @@ impl Graph {
     }
 }
 
+/// Bytes of the largest tensor a dispatch binds: what must fit the adapter's
+/// `max_storage_buffer_binding_size` (each tensor's arena buffer is bound whole, and an
+/// arena is as large as its largest tensor).
+pub fn largest_tensor_bytes(g: &Graph) -> u64 {
+    let (assign, _) = assign_buffers(g);
+    g.tensors
+        .iter()
+        .zip(&assign)
+        .filter(|(_, &a)| a != usize::MAX)
+        .map(|(t, _)| t.len as u64 * 4)
+        .max()
+        .unwrap_or(0)
+}
+
 /// Assigns every unpinned tensor to a physical buffer so that tensors whose lifetimes
 /// do not overlap share memory (greedy in order of first use: the smallest free buffer
 /// that fits, else the largest free one grown to fit, else a new one). Returns each
