@@ -160,6 +160,63 @@ def lr_at(step, a):
     return a.lr_min + 0.5 * (a.lr - a.lr_min) * (1.0 + math.cos(math.pi * p))
 
 
+def ray_dirs(data_cfg, height, width):
+    """Unit vectors [3, H, W] of the pixel rays exactly as loss_ref.range_image_to_points
+    re-projects them (integer h, w: pixel corners), so r * dir is the evaluated point."""
+    _, down, fov = loss_ref._fov(data_cfg)
+    hh, ww = torch.meshgrid(torch.arange(height, dtype=torch.float64),
+                            torch.arange(width, dtype=torch.float64), indexing="ij")
+    yaw = math.pi * (1.0 - 2.0 * ww / width)
+    pitch = (1.0 - hh / height) * fov - down
+    return torch.stack([torch.cos(pitch) * torch.cos(yaw), torch.cos(pitch) * torch.sin(yaw),
+                        torch.sin(pitch)]).float()
+
+
+def local_chamfer(rv, mask_logits, future, dirs, win=(1, 3), huber=3.0):
+    """A differentiable, pixel-local stand-in for the evaluated Chamfer distance.
+
+    Exact all-pairs Chamfer costs 8k x 8k distances per frame and its backward on a
+    CPU would triple the step time; but in a range image a point's nearest neighbour
+    in the other cloud almost always lies within a few pixels, so the nearest one
+    within (2 win[0] + 1) x (2 win[1] + 1) pixels (rows clipped, columns circular) is
+    used instead. Points are what the evaluation compares: predicted = rv * ray where
+    sigmoid(mask) >= 0.5 and rv > 0 (the selection carries no gradient, the ranges do,
+    so ranges the mask keeps at pixels the target lacks are trained too); target = the
+    scan's own x, y, z. Per point the squared distance is Huber-capped at `huber` metres
+    (quadratic below, linear above) so a few far outliers do not swamp the gradient.
+    Returns mean_p min_q + mean_q min_p per frame, averaged over frames.
+    """
+    b, n, h, w = rv.shape
+    big = 1e4
+    tv = future[:, :, 0] > 0
+    txyz = future[:, :, 1:4]
+    pv = ((torch.sigmoid(mask_logits) >= 0.5) & (rv > 0)).detach()
+    pxyz = rv.unsqueeze(2) * dirs
+
+    def shifted(x, dh, dw, fill):
+        x = torch.roll(x, shifts=dw, dims=-1)
+        if dh == 0:
+            return x
+        pad = torch.full_like(x[..., :abs(dh), :], fill)
+        return torch.cat([pad, x[..., :-dh, :]], -2) if dh > 0 else torch.cat([x[..., -dh:, :], pad], -2)
+
+    def nn_sq(a, a_ok, bpts, b_ok):
+        best = torch.full(a.shape[:2] + a.shape[3:], big, dtype=a.dtype)
+        for dh in range(-win[0], win[0] + 1):
+            for dw in range(-win[1], win[1] + 1):
+                bs = shifted(bpts, dh, dw, 0.0)
+                ok = shifted(b_ok, dh, dw, False)
+                d = ((a - bs) ** 2).sum(2)
+                best = torch.minimum(best, torch.where(ok, d, torch.full_like(d, big)))
+        keep = a_ok & (best < big)
+        c2 = huber * huber
+        rho = torch.where(best <= c2, best, 2.0 * huber * torch.sqrt(best.clamp_min(c2)) - c2)
+        cnt = keep.sum(dim=(2, 3)).clamp_min(1)
+        return (rho * keep).sum(dim=(2, 3)) / cnt
+
+    return (nn_sq(pxyz, pv, txyz, tv) + nn_sq(txyz, tv, pxyz, pv)).mean()
+
+
 def save_ckpt(path, net, opt, cfg, step, epoch, extra=None):
     tmp = path + ".tmp"
     torch.save({"epoch": epoch, "global_step": step, "pytorch-lightning_version": "none",
@@ -171,9 +228,9 @@ def save_ckpt(path, net, opt, cfg, step, epoch, extra=None):
 
 
 @torch.no_grad()
-def val_losses(net, ds, cfg, batch):
+def val_losses(net, ds, cfg, batch, a, dirs):
     net.eval()
-    tot = np.zeros(3)
+    tot = np.zeros(4)
     n = 0
     for i in range(0, len(ds), batch):
         items = [ds[j] for j in range(i, min(len(ds), i + batch))]
@@ -181,7 +238,9 @@ def val_losses(net, ds, cfg, batch):
         fut = torch.stack([f for _, f in items])
         rv, ml = net(past)
         loss, l1, bce = loss_fn(rv, ml, fut, cfg)
-        tot += np.array([loss.item(), l1.item(), bce.item()]) * len(items)
+        cdl = local_chamfer(rv, ml, fut, dirs, a.cd_window, a.cd_huber)
+        loss = loss + a.cd_weight * cdl
+        tot += np.array([loss.item(), l1.item(), bce.item(), cdl.item()]) * len(items)
         n += len(items)
     net.train()
     return tot / n
@@ -220,7 +279,14 @@ def train(a):
         g.manual_seed(a.seed + 7919 * (step + 1))
         torch.manual_seed(a.seed + 104729 * (step + 1))
         print(f"resumed from {last} at step {step}", flush=True)
-    if a.init_output_bias and step == 0:
+    elif a.init_from:
+        # fine-tuning: weights (and Adam's moments) of an earlier run, a fresh schedule
+        ck = torch.load(a.init_from, map_location="cpu", weights_only=False)
+        net.load_state_dict(ck["state_dict"])
+        if ck.get("optimizer_states"):
+            opt.load_state_dict(ck["optimizer_states"][0])
+        print(f"initialised from {a.init_from} (its step {ck['global_step']})", flush=True)
+    if a.init_output_bias and step == 0 and not a.init_from:
         # start at the best constant prediction: median valid range, valid fraction
         r = torch.cat([x[::10, 0].reshape(-1) for x in frames.values()])
         valid = r > 0
@@ -233,6 +299,7 @@ def train(a):
             b[1] = math.log(p_m / (1 - p_m))
         print(f"output bias init: range {lo + p_r * (hi - lo):.2f} m, mask p {p_m:.3f}", flush=True)
     start_step = step
+    dirs = ray_dirs(cfg["DATA_CONFIG"], meta["height"], meta["width"])
     n_par = sum(p.numel() for p in net.parameters())
     info = {"args": vars(a), "start_step": start_step, "cache": meta, "parameters": n_par, "train_samples": len(ds),
             "val_samples": len(val_ds) if val_ds else 0, "torch": str(torch.__version__),
@@ -243,14 +310,15 @@ def train(a):
     logf = open(log_path, "w" if new_log else "a", newline="")
     logw = csv.writer(logf)
     if new_log:
-        logw.writerow(["step", "epoch", "lr", "loss", "range_l1", "mask_bce", "elapsed_s"])
+        logw.writerow(["step", "epoch", "lr", "loss", "range_l1", "mask_bce", "chamfer_local",
+                       "elapsed_s"])
     valf = open(val_path, "w" if new_log else "a", newline="")
     valw = csv.writer(valf)
     if new_log:
-        valw.writerow(["step", "loss", "range_l1", "mask_bce", "elapsed_s"])
+        valw.writerow(["step", "loss", "range_l1", "mask_bce", "chamfer_local", "elapsed_s"])
     t0 = time.time()
     stopped = "steps"
-    acc = np.zeros(3)
+    acc = np.zeros(4)
     nacc = 0
     net.train()
     while step < a.steps:
@@ -262,37 +330,52 @@ def train(a):
             if a.roll:
                 sh = int(torch.randint(0, past.shape[-1], (1,), generator=g))
                 past, fut = past.roll(sh, dims=-1), fut.roll(sh, dims=-1)
+                if sh and a.cd_weight > 0:
+                    # rolling by sh columns turns the scene by -2 pi sh / W about z: turn
+                    # the target's x, y with it (only the range channel enters the network)
+                    ang = -2.0 * math.pi * sh / past.shape[-1]
+                    c, s_ = math.cos(ang), math.sin(ang)
+                    x, y = fut[:, :, 1].clone(), fut[:, :, 2].clone()
+                    hole = fut[:, :, 0] <= 0
+                    fut[:, :, 1] = torch.where(hole, x, c * x - s_ * y)
+                    fut[:, :, 2] = torch.where(hole, y, s_ * x + c * y)
             lr = lr_at(step, a)
             for pg in opt.param_groups:
                 pg["lr"] = lr
             rv, ml = net(past)
             loss, l1, bce = loss_fn(rv, ml, fut, cfg)
+            if a.cd_weight > 0:
+                cdl = local_chamfer(rv, ml, fut, dirs, a.cd_window, a.cd_huber)
+                loss = loss + a.cd_weight * cdl
+            else:
+                cdl = torch.zeros(())
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if a.clip > 0:
                 torch.nn.utils.clip_grad_norm_(net.parameters(), a.clip)
             opt.step()
             step += 1
-            acc += np.array([loss.item(), l1.item(), bce.item()])
+            acc += np.array([loss.item(), l1.item(), bce.item(), cdl.item()])
             nacc += 1
             el = time.time() - t0
             if step % a.log_every == 0 or step == 1:
                 m_ = acc / nacc
                 logw.writerow([step, epoch, f"{lr:.6g}", f"{m_[0]:.5f}", f"{m_[1]:.5f}",
-                               f"{m_[2]:.5f}", f"{el:.1f}"])
+                               f"{m_[2]:.5f}", f"{m_[3]:.5f}", f"{el:.1f}"])
                 logf.flush()
                 print(f"step {step}/{a.steps} ep {epoch} lr {lr:.2e}: loss {m_[0]:.4f} "
-                      f"(L1 {m_[1]:.3f} m, BCE {m_[2]:.4f}) {el:.0f} s "
+                      f"(L1 {m_[1]:.3f} m, BCE {m_[2]:.4f}, CD~ {m_[3]:.3f}) {el:.0f} s "
                       f"({el / max(1, step - start_step):.2f} s/step)", flush=True)
                 acc[:] = 0
                 nacc = 0
             timeout = a.max_minutes > 0 and el > a.max_minutes * 60
             if val_ds is not None and (step % a.val_every == 0 or step == a.steps or timeout):
-                v = val_losses(net, val_ds, cfg, a.batch * 2)
-                valw.writerow([step, f"{v[0]:.5f}", f"{v[1]:.5f}", f"{v[2]:.5f}",
+                v = val_losses(net, val_ds, cfg, a.batch * 2, a, dirs)
+                valw.writerow([step, f"{v[0]:.5f}", f"{v[1]:.5f}", f"{v[2]:.5f}", f"{v[3]:.5f}",
                                f"{time.time() - t0:.1f}"])
                 valf.flush()
-                print(f"  val @ {step}: loss {v[0]:.4f} (L1 {v[1]:.3f} m, BCE {v[2]:.4f})",
+                print(f"  val @ {step}: loss {v[0]:.4f} (L1 {v[1]:.3f} m, BCE {v[2]:.4f}, "
+                      f"CD~ {v[3]:.3f})",
                       flush=True)
             if step % a.ckpt_every == 0 or step == a.steps or timeout:
                 info.update(steps_done=step, elapsed_s=round(time.time() - t0, 1))
@@ -447,6 +530,15 @@ def parse(argv=None):
                    help="1: output-layer biases start at the training set's median range and "
                         "valid fraction (0: PyTorch default init)")
     t.add_argument("--resume", action="store_true", help="continue from OUT/last.ckpt")
+    t.add_argument("--init-from", help="start from this checkpoint's weights and Adam state "
+                   "with a fresh schedule (fine-tuning); ignored when --resume finds OUT/last.ckpt")
+    t.add_argument("--cd-weight", type=float, default=0.0,
+                   help="weight of the pixel-local Chamfer term (the reference's "
+                        "LOSS_WEIGHT_CHAMFER_DISTANCE; 0: off, as the reference config)")
+    t.add_argument("--cd-window", type=int, nargs=2, default=[1, 3], metavar=("DH", "DW"),
+                   help="half-size in rows and columns of the neighbourhood searched")
+    t.add_argument("--cd-huber", type=float, default=3.0,
+                   help="metres beyond which a point's squared distance grows linearly")
 
     e = sub.add_parser("eval", help="held-out evaluation vs copy-last")
     e.add_argument("--weights", required=True, help=".ckpt or .safetensors")

@@ -173,6 +173,7 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
             "height": h,
             "width": w,
             "batch": a.batch,
+            "chunk": sess.chunk(),
             "iters": a.iters,
             "latency_ms": {"median": median, "p95": p95, "all": lat},
             "gflop_per_sample": gflop_per_sample,
@@ -189,7 +190,14 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
             "adapter        {} ({:?}, {:?})",
             info.name, info.backend, info.device_type
         );
-        println!("preset         {} {}x{}, batch {}", a.preset, h, w, a.batch);
+        println!(
+            "preset         {} {}x{}, batch {} ({} per pass)",
+            a.preset,
+            h,
+            w,
+            a.batch,
+            sess.chunk()
+        );
         println!(
             "latency        median {median:.1} ms, p95 {p95:.1} ms over {} runs",
             a.iters
