@@ -1,6 +1,7 @@
 //! Per-kernel throughput on the current adapter, printed as numbers (median of runs):
 //! the Conv-LSTM cell and the 3x3 circular conv at the KITTI level-0 sizes, and a
-//! whole forward at 16x128. `cargo bench --bench kernels`.
+//! whole forward at 16x128. `cargo bench --bench kernels [-- --quick] [-- NAME]`, NAME one
+//! of `forward`, `lstm`, `conv`, `tiled`, `plain` to run only those.
 
 use std::time::Instant;
 
@@ -194,16 +195,32 @@ fn forward(ctx: &Context, h: usize, w: usize) {
 fn main() {
     let ctx = Context::new().expect("adapter");
     println!("adapter: {} ({:?})", ctx.info().name, ctx.info().backend);
-    let quick = std::env::args().any(|a| a == "--quick");
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let quick = args.iter().any(|a| a == "--quick");
+    // Other non-flag arguments pick benchmarks by name: `forward`, `lstm`, `conv`, or
+    // `tiled` / `plain` (cargo passes `--bench`, which is skipped like every flag).
+    let picks: Vec<&str> = args
+        .iter()
+        .filter(|a| !a.starts_with("--"))
+        .map(|a| a.as_str())
+        .collect();
+    let want =
+        |name: &str, kind: &str| picks.is_empty() || picks.iter().any(|p| *p == name || *p == kind);
     let (h0, w0) = if quick { (16, 128) } else { (32, 512) };
-    forward(&ctx, 16, 128);
+    if want("forward", "") {
+        forward(&ctx, 16, 128);
+    }
     for plain in [false, true] {
-        lstm(&ctx, 32, 32, h0, w0, 4, plain);
-        lstm(&ctx, 64, 64, h0 / 2, w0 / 4, 4, plain);
-        lstm(&ctx, 128, 128, h0 / 4, w0 / 16, 4, plain);
+        if want("lstm", if plain { "plain" } else { "tiled" }) {
+            lstm(&ctx, 32, 32, h0, w0, 4, plain);
+            lstm(&ctx, 64, 64, h0 / 2, w0 / 4, 4, plain);
+            lstm(&ctx, 128, 128, h0 / 4, w0 / 16, 4, plain);
+        }
     }
     for tiled in [true, false] {
-        conv(&ctx, 32, 32, 5, h0, w0, tiled);
-        conv(&ctx, 16, 16, 5, h0 * 2, w0 * 4, tiled);
+        if want("conv", if tiled { "tiled" } else { "plain" }) {
+            conv(&ctx, 32, 32, 5, h0, w0, tiled);
+            conv(&ctx, 16, 16, 5, h0 * 2, w0 * 4, tiled);
+        }
     }
 }

@@ -120,6 +120,14 @@ fn lstm_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         }
     }
     let bias0 = (chh + p.hid) * 9u * HB;
+    cell_out(pix, f, ch_first, bias0, a0, a1, a2, a3);
+}
+
+// Gate math and stores for one pixel's HB hidden channels (accumulators a_j = the
+// (i, f, g, o) pre-activations of hidden channel ch_first + j).
+fn cell_out(pix: u32, f: u32, ch_first: u32, bias0: u32,
+            a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
+    let hw = p.h * p.w;
     for (var j = 0u; j < HB; j++) {
         let ch = ch_first + j;
         if (ch >= p.hid) {
@@ -143,4 +151,97 @@ fn lstm_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
             out_h2[p.o2_off + f * p.o2_fs + ch * hw + pix] = h_new;
         }
     }
+}
+
+// Four pixels per invocation (uniform mode, chosen for CPU adapters by
+// plan::graph::Tuning): every weight vec4 read from the uniform window feeds 4 pixels
+// instead of 1. On lavapipe a uniform read is a scalar load plus a broadcast to every
+// lane, and those were half the inner loop (making the 4 reads one halved the time);
+// at the KITTI level sizes this kernel runs the cells 2.0x (32x512, C=32), 2.1x (16x128,
+// C=64) and 1.25x (8x32, C=128, one hidden channel per block) faster. Accumulator k (a
+// mat4x4) holds hidden channel ch_first + k: column q is pixel q's (i, f, g, o).
+var<private> q_oy: vec4<i32>;
+var<private> q_ox: vec4<i32>;
+
+// The four pixels' flat offsets of tap (ky, kx) and the 0/1 masks of in-image taps
+// (out-of-image taps read a clamped pixel and are zeroed, branch-free).
+fn taps4(ky: i32, kx: i32, sp: ptr<function, vec4<u32>>) -> vec4<f32> {
+    let iy = q_oy + vec4<i32>(ky - 1);
+    let ix = q_ox + vec4<i32>(kx - 1);
+    let hmax = vec4<i32>(i32(p.h) - 1);
+    let wmax = vec4<i32>(i32(p.w) - 1);
+    let ok = iy >= vec4<i32>(0) & iy <= hmax & ix >= vec4<i32>(0) & ix <= wmax;
+    *sp = vec4<u32>(clamp(iy, vec4<i32>(0), hmax)) * p.w + vec4<u32>(clamp(ix, vec4<i32>(0), wmax));
+    return select(vec4<f32>(0.0), vec4<f32>(1.0), ok);
+}
+
+fn outer4(w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
+    return mat4x4<f32>(w * v.x, w * v.y, w * v.z, w * v.w);
+}
+
+@compute @workgroup_size(64)
+fn lstm_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let hw = p.h * p.w;
+    let pix = (wid.x * 64u + lid) * 4u;
+    if (pix >= hw) {
+        return;
+    }
+    let f = wid.z;
+    wbase = 0u;
+    // Pixels past the image's end compute a clamped copy that is not stored.
+    let pq = min(vec4<u32>(pix) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(hw - 1u));
+    q_oy = vec4<i32>(pq / p.w);
+    q_ox = vec4<i32>(pq % p.w);
+    var a0 = mat4x4<f32>();
+    var a1 = mat4x4<f32>();
+    var a2 = mat4x4<f32>();
+    var a3 = mat4x4<f32>();
+    let cb = p.a_ch;
+    let chh = p.a_ch + p.b_ch;
+    for (var ky = 0; ky < 3; ky++) {
+        for (var kx = 0; kx < 3; kx++) {
+            var sp: vec4<u32>;
+            let m = taps4(ky, kx, &sp);
+            let tap = u32(ky * 3 + kx);
+            let ab = p.a_off + f * p.a_fs;
+            for (var ci = 0u; ci < p.a_ch; ci++) {
+                let o = ab + ci * hw;
+                let v = clamp(vec4<f32>(src_a[o + sp.x], src_a[o + sp.y], src_a[o + sp.z], src_a[o + sp.w]), vec4<f32>(0.0), vec4<f32>(6.0)) * m;
+                let wi = (ci * 9u + tap) * HB;
+                a0 += outer4(wb[wi], v);
+                if (HB > 1u) { a1 += outer4(wb[wi + 1u], v); }
+                if (HB > 2u) { a2 += outer4(wb[wi + 2u], v); }
+                if (HB > 3u) { a3 += outer4(wb[wi + 3u], v); }
+            }
+            let bb = p.b_off + f * p.b_fs;
+            for (var ci = 0u; ci < p.b_ch; ci++) {
+                let o = bb + ci * hw;
+                let v = clamp(vec4<f32>(src_b[o + sp.x], src_b[o + sp.y], src_b[o + sp.z], src_b[o + sp.w]), vec4<f32>(0.0), vec4<f32>(6.0)) * m;
+                let wi = ((cb + ci) * 9u + tap) * HB;
+                a0 += outer4(wb[wi], v);
+                if (HB > 1u) { a1 += outer4(wb[wi + 1u], v); }
+                if (HB > 2u) { a2 += outer4(wb[wi + 2u], v); }
+                if (HB > 3u) { a3 += outer4(wb[wi + 3u], v); }
+            }
+            if (p.has_h != 0u) {
+                let hb = p.h_off + f * p.h_fs;
+                for (var ci = 0u; ci < p.hid; ci++) {
+                    let o = hb + ci * hw;
+                    let v = vec4<f32>(src_h[o + sp.x], src_h[o + sp.y], src_h[o + sp.z], src_h[o + sp.w]) * m;
+                    let wi = ((chh + ci) * 9u + tap) * HB;
+                    a0 += outer4(wb[wi], v);
+                    if (HB > 1u) { a1 += outer4(wb[wi + 1u], v); }
+                    if (HB > 2u) { a2 += outer4(wb[wi + 2u], v); }
+                    if (HB > 3u) { a3 += outer4(wb[wi + 3u], v); }
+                }
+            }
+        }
+    }
+    let bias0 = (chh + p.hid) * 9u * HB;
+    let ch_first = p.ch0;
+    // Constant column indices: a loop index here would force the accumulators into memory.
+    cell_out(pix, f, ch_first, bias0, a0[0], a1[0], a2[0], a3[0]);
+    if (pix + 1u < hw) { cell_out(pix + 1u, f, ch_first, bias0, a0[1], a1[1], a2[1], a3[1]); }
+    if (pix + 2u < hw) { cell_out(pix + 2u, f, ch_first, bias0, a0[2], a1[2], a2[2], a3[2]); }
+    if (pix + 3u < hw) { cell_out(pix + 3u, f, ch_first, bias0, a0[3], a1[3], a2[3], a3[3]); }
 }

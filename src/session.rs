@@ -9,7 +9,7 @@
 use crate::error::{Error, Result};
 use crate::gpu::Context;
 use crate::model::Model;
-use crate::plan::graph;
+use crate::plan::graph::{self, Tuning};
 use crate::plan::network::{self, Io};
 use crate::plan::{Plan, StageTimes};
 
@@ -47,6 +47,8 @@ pub struct SessionOptions {
     /// limit allows, up to the whole batch). Lower it to cap GPU memory: the plan's
     /// activations scale with the chunk, not the batch.
     pub max_chunk: Option<usize>,
+    /// Kernel choices (default: [`Tuning::for_device_type`] of the context's adapter).
+    pub tuning: Option<Tuning>,
 }
 
 /// A model planned for a fixed input shape: buffers, bind groups and pipelines are made
@@ -88,7 +90,7 @@ impl Session {
     ) -> Result<Self> {
         let opts = SessionOptions {
             channels: Some(channels),
-            max_chunk: None,
+            ..SessionOptions::default()
         };
         Self::with_options(ctx, model, batch, height, width, &opts)
     }
@@ -109,18 +111,21 @@ impl Session {
         }
         let cap = opts.max_chunk.unwrap_or(batch).min(batch);
         let max_binding = ctx.limits().max_storage_buffer_binding_size;
+        let tuning = opts
+            .tuning
+            .unwrap_or_else(|| Tuning::for_device_type(ctx.info().device_type));
         // Fewest chunks whose (equal, rounded-up) size fits; a chunk of 1 that still
         // does not fit is left to Plan::new, which names the tensor in its error.
         let mut chunk = 1;
         for n in batch.div_ceil(cap)..=batch {
             let c = batch.div_ceil(n);
-            let (g, _) = network::build(model, c, channels, height, width);
+            let (g, _) = network::build_tuned(model, c, channels, height, width, tuning);
             if graph::largest_tensor_bytes(&g) <= max_binding {
                 chunk = c;
                 break;
             }
         }
-        let (graph, io) = network::build(model, chunk, channels, height, width);
+        let (graph, io) = network::build_tuned(model, chunk, channels, height, width, tuning);
         let plan = Plan::new(
             ctx,
             &graph,

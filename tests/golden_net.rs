@@ -11,7 +11,7 @@ mod common;
 use std::path::Path;
 
 use atppnet::tensors::TensorFile;
-use atppnet::{Model, ModelOptions, Session};
+use atppnet::{Model, ModelOptions, Session, SessionOptions, Tuning};
 
 fn run_case(name: &str) {
     let dir = common::root().join("tests/golden/net");
@@ -39,6 +39,29 @@ fn run_case(name: &str) {
     );
     assert!(d_m.max_abs <= 0.02, "{name}: mask max abs {}", d_m.max_abs);
     assert!(flips <= 1e-3, "{name}: mask decision flips {flips}");
+}
+
+/// The one-pixel Conv-LSTM kernel hardware GPUs get (`Tuning::default()`); the other
+/// cases run with the adapter's own choice, four pixels on lavapipe / llvmpipe.
+#[test]
+fn kitti_16x128_gpu_tuning() {
+    let dir = common::root().join("tests/golden/net");
+    let wpath = dir.join("kitti_16x128.weights.safetensors");
+    let bytes = common::expand_weights(&wpath);
+    let wf = TensorFile::from_bytes(&bytes, &wpath).unwrap();
+    let model = Model::from_file(&wf, &ModelOptions::default()).unwrap();
+    let io = TensorFile::read(&dir.join("kitti_16x128.io.safetensors")).unwrap();
+    let past = io.f32("past").unwrap();
+    let s = &past.shape;
+    let opts = SessionOptions {
+        channels: Some(s[2]),
+        tuning: Some(Tuning::default()),
+        ..SessionOptions::default()
+    };
+    let mut sess = Session::with_options(common::ctx(), &model, s[0], s[3], s[4], &opts).unwrap();
+    let pred = sess.predict(&past.data).unwrap();
+    let d = common::diff(&pred.rv, &io.f32("rv").unwrap().data);
+    assert!(d.max_abs <= 0.05 && d.mean_abs <= 2e-3, "{d:?}");
 }
 
 #[test]

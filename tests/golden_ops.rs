@@ -7,7 +7,7 @@
 mod common;
 
 use atppnet::model::params::{pack_conv_tiled, pack_lstm, AttentionW, Branch3dW, ConvW};
-use atppnet::plan::graph::Graph;
+use atppnet::plan::graph::{Graph, Tuning};
 use atppnet::plan::network::{self, at, whole, AttScratch};
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
 use atppnet::plan::Plan;
@@ -226,6 +226,10 @@ fn convt3d_overlapping_time_taps() {
 }
 
 fn lstm_case(name: &str) {
+    lstm_case_tuned(name, Tuning::default());
+}
+
+fn lstm_case_tuned(name: &str, tuning: Tuning) {
     let f = load(name);
     let (x, h, c) = (
         f.f32("x").unwrap(),
@@ -239,7 +243,10 @@ fn lstm_case(name: &str) {
     let mut pack = Pack { data: Vec::new() };
     let cw = pack_lstm(&mut pack.data, &w.data, &b.data, hid, cx + hid);
     assert!(cw.tiled.is_some(), "the tiled kernel is the one under test");
-    let mut g = Graph::default();
+    let mut g = Graph {
+        tuning,
+        ..Graph::default()
+    };
     let tx = g.pinned(x.data.len(), "x");
     let th = g.pinned(h.data.len(), "h");
     let tc = g.pinned(c.data.len(), "c");
@@ -256,6 +263,17 @@ fn lstm_case(name: &str) {
         out2: None,
     };
     ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
+    if hh * ww * n >= ops::SMALL_PIXELS {
+        let entry = if tuning.lstm_pixels == 4 {
+            "lstm_tiled4"
+        } else {
+            "lstm_tiled"
+        };
+        assert!(
+            g.ops.iter().all(|o| o.entry == entry),
+            "{name}: kernel under test"
+        );
+    }
     let r = run(
         &g,
         &pack,
@@ -274,6 +292,19 @@ fn lstm_cell_c5() {
 #[test]
 fn lstm_cell_1x1() {
     lstm_case("lstm_1x1");
+}
+
+/// 7x37 = 259 pixels: the uniform-window kernels (>= 256 pixels), one pixel per
+/// invocation and four (the last invocation has 3 pixels), 5 hidden channels (two
+/// blocks, the second partial).
+#[test]
+fn lstm_cell_uniform_one_pixel() {
+    lstm_case_tuned("lstm_7x37", Tuning { lstm_pixels: 1 });
+}
+
+#[test]
+fn lstm_cell_uniform_four_pixels() {
+    lstm_case_tuned("lstm_7x37", Tuning { lstm_pixels: 4 });
 }
 
 fn attention_case(name: &str) {

@@ -228,13 +228,13 @@ impl Context {
             return Ok(m.clone());
         }
         let src = shaders::source(file)?;
-        shaders::validate(file, src)?;
+        shaders::validate(file, &src)?;
         let module = self
             .inner
             .device
             .create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(file),
-                source: wgpu::ShaderSource::Wgsl(src.into()),
+                source: wgpu::ShaderSource::Wgsl(src),
             });
         let m = Arc::new(module);
         modules.insert(file, m.clone());

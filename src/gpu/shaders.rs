@@ -45,9 +45,13 @@ pub const ALL: &[(&str, &str)] = &[
     ),
 ];
 
-/// The source of `shaders/<file>`.
-pub fn source(file: &str) -> Result<&'static str> {
-    ALL.iter()
+/// The source of `shaders/<file>`: the embedded one, or, when `ATPPNET_SHADER_DIR` is
+/// set, `<dir>/<file>` read at run time, so a kernel can be edited and re-benchmarked
+/// without rebuilding the crate (lavapipe benchmarks compete with the compiler for
+/// the same cores). The file must exist in the registry either way.
+pub fn source(file: &str) -> Result<std::borrow::Cow<'static, str>> {
+    let embedded = ALL
+        .iter()
         .find(|(name, _)| *name == file)
         .map(|(_, src)| *src)
         .ok_or_else(|| Error::Shader {
@@ -55,7 +59,21 @@ pub fn source(file: &str) -> Result<&'static str> {
             line: 0,
             column: 0,
             message: "no such shader in the registry".into(),
-        })
+        })?;
+    match std::env::var_os("ATPPNET_SHADER_DIR") {
+        Some(dir) if !dir.is_empty() => {
+            let path = std::path::Path::new(&dir).join(file);
+            std::fs::read_to_string(&path)
+                .map(std::borrow::Cow::Owned)
+                .map_err(|e| Error::Shader {
+                    file: path.display().to_string(),
+                    line: 0,
+                    column: 0,
+                    message: format!("ATPPNET_SHADER_DIR is set but reading failed: {e}"),
+                })
+        }
+        _ => Ok(std::borrow::Cow::Borrowed(embedded)),
+    }
 }
 
 /// Parses and validates one WGSL source with naga, mapping errors to file:line:column.

@@ -56,6 +56,35 @@ pub struct OpDesc {
     pub constants: Vec<(&'static str, u64)>,
 }
 
+/// Adapter-dependent kernel choices the planner makes; they change speed, not results.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Tuning {
+    /// Pixels per invocation of the uniform-window Conv-LSTM kernel: 1 (`lstm_tiled`) or
+    /// 4 (`lstm_tiled4`, each weight read feeds 4 pixels).
+    pub lstm_pixels: u32,
+}
+
+impl Default for Tuning {
+    /// One pixel per invocation: the most parallel form, for hardware GPUs.
+    fn default() -> Self {
+        Self { lstm_pixels: 1 }
+    }
+}
+
+impl Tuning {
+    /// The choices for an adapter of this type. CPU adapters (lavapipe, llvmpipe) get
+    /// 4 pixels per LSTM invocation: there a uniform read costs a broadcast into every
+    /// SIMD lane, and sharing it across 4 pixels ran the KITTI cells 1.25-2.1x faster
+    /// (`benches/kernels.rs`); GPUs keep 1, which has 4x the threads for the same cell
+    /// (unmeasured on hardware: no GPU was available to this project).
+    pub fn for_device_type(t: wgpu::DeviceType) -> Self {
+        match t {
+            wgpu::DeviceType::Cpu => Self { lstm_pixels: 4 },
+            _ => Self::default(),
+        }
+    }
+}
+
 /// The whole forward pass.
 #[derive(Clone, Debug, Default)]
 pub struct Graph {
@@ -65,6 +94,8 @@ pub struct Graph {
     pub ops: Vec<OpDesc>,
     /// The stage new ops are tagged with.
     pub stage: String,
+    /// Kernel choices for the adapter the graph is planned for.
+    pub tuning: Tuning,
 }
 
 /// A strided window into a tensor: frame `f` starts at `off + f * fs` (elements).

@@ -5,7 +5,7 @@
 //! - the attention window is slot-major `[M, B, C, h, w]` (a ring of M slots);
 //! - decoder outputs are b-major `[B, N, C, h, w]`, the layout the up path expects.
 
-use super::graph::{Graph, Slice, TensorId};
+use super::graph::{Graph, Slice, TensorId, Tuning};
 use super::ops::{self, Act, AttDims, ConvGeom, LstmIo, Src};
 use crate::model::params::{AttentionW, Branch3dW, ConvW};
 use crate::model::Model;
@@ -53,11 +53,26 @@ pub fn build(
     height: usize,
     width: usize,
 ) -> (Graph, Io) {
+    build_tuned(model, batch, channels, height, width, Tuning::default())
+}
+
+/// [`build`] with the kernel choices of `tuning` (see [`Tuning::for_device_type`]).
+pub fn build_tuned(
+    model: &Model,
+    batch: usize,
+    channels: usize,
+    height: usize,
+    width: usize,
+    tuning: Tuning,
+) -> (Graph, Io) {
     let arch = model.arch();
     let prm = model.params();
     let sensor = model.sensor();
     let (b, m, n) = (batch, arch.n_past, arch.n_future);
-    let mut g = Graph::default();
+    let mut g = Graph {
+        tuning,
+        ..Graph::default()
+    };
     let hw0 = height * width;
     let past = g.pinned(b * m * channels * hw0, "past");
     let rv = g.pinned(b * n * hw0, "rv");

@@ -456,6 +456,7 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 });
                 return;
             }
+            let px = if g.tuning.lstm_pixels == 4 { 4 } else { 1 };
             for (k, &off) in blocks.iter().enumerate() {
                 let mut q = p;
                 // The tiled kernel's struct ends with ch0, blk_off, blk_stride where the
@@ -469,11 +470,11 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 let n = (*hb).min(hid - k * hb);
                 g.push(OpDesc {
                     file: "lstm_tiled.wgsl",
-                    entry: "lstm_tiled",
+                    entry: if px == 4 { "lstm_tiled4" } else { "lstm_tiled" },
                     bindings,
                     uniform_binding: 7,
                     params: bytes(&q),
-                    groups: [(h * ww).div_ceil(64) as u32, 1, frames as u32],
+                    groups: [(h * ww).div_ceil(64 * px) as u32, 1, frames as u32],
                     stage: String::new(),
                     constants: vec![("HB", *hb as u64), ("STORAGE", 0)],
                     flops: 2 * (frames * 4 * n * h * ww * cin * 9) as u64,

@@ -376,12 +376,13 @@ def make_ops():
     names.append("convt2d_basic")
 
     # conv-LSTM cells
-    def lstm(name, N, C, Cx, H, W):
-        x = _rand(rng, (N, Cx, H, W), -3.0, 9.0)      # negatives and > 6
-        h = _rand(rng, (N, C, H, W), 0.0, 1.5)
-        c = _rand(rng, (N, C, H, W), -3.0, 3.0)
-        w = _rand(rng, (4 * C, Cx + C, 3, 3)) * (1.2 * math.sqrt(3.0 / ((Cx + C) * 9)))
-        b = _rand(rng, (4 * C,), -0.5, 0.5)
+    def lstm(name, N, C, Cx, H, W, g=None):
+        g = rng if g is None else g
+        x = _rand(g, (N, Cx, H, W), -3.0, 9.0)      # negatives and > 6
+        h = _rand(g, (N, C, H, W), 0.0, 1.5)
+        c = _rand(g, (N, C, H, W), -3.0, 3.0)
+        w = _rand(g, (4 * C, Cx + C, 3, 3)) * (1.2 * math.sqrt(3.0 / ((Cx + C) * 9)))
+        b = _rand(g, (4 * C,), -0.5, 0.5)
         cell = ar.ConvLSTMCell(Cx, C)
         with torch.no_grad():
             cell.conv.weight.copy_(w)
@@ -393,6 +394,11 @@ def make_ops():
 
     lstm("lstm_c5", 2, 5, 3, 3, 6)
     lstm("lstm_1x1", 1, 3, 6, 1, 1)
+    # Enough pixels (>= the engine's SMALL_PIXELS = 256) for the uniform-window kernels,
+    # a pixel count that is not a multiple of 4 (259: the 4-pixel kernel's partial last
+    # invocation), 5 hidden channels (a partial second block); its own generator, so the
+    # cases after it keep their draws.
+    lstm("lstm_7x37", 1, 5, 3, 7, 37, g=np.random.default_rng(20261213))
 
     # attention blocks
     def attention(name, N, M, C, h, w):
@@ -459,8 +465,12 @@ def main():
     ap.add_argument("--only", nargs="*", default=None)
     ap.add_argument("--no-ops", action="store_true")
     ap.add_argument("--stats", action="store_true")
+    ap.add_argument("--ops-only", action="store_true", help="only the per-kernel goldens")
     a = ap.parse_args()
     torch.set_num_threads(1)
+    if a.ops_only:
+        make_ops()
+        return 0
     infos = []
     for name, spec in CASES.items():
         if a.only is not None and name not in a.only:
