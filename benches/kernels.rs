@@ -1,12 +1,13 @@
 //! Per-kernel throughput on the current adapter, printed as numbers (median of runs):
 //! the Conv-LSTM cell and the 3x3 circular conv at the KITTI level-0 sizes, and a
 //! whole forward at 16x128. `cargo bench --bench kernels [-- --quick] [-- NAME]`, NAME one
-//! of `forward`, `lstm`, `conv`, `tiled`, `plain` to run only those.
+//! of `forward`, `lstm`, `conv`, `tiled4`, `tiled`, `plain` to run only those (`tiled4`:
+//! 4 pixels per invocation, what CPU adapters run; `tiled`: 1, what GPUs run).
 
 use std::time::Instant;
 
 use atppnet::model::params::{pack_conv_tiled, pack_lstm, ConvW, LstmW};
-use atppnet::plan::graph::Graph;
+use atppnet::plan::graph::{Graph, Tuning};
 use atppnet::plan::network::whole;
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
 use atppnet::plan::Plan;
@@ -59,9 +60,42 @@ fn time_wall(plan: &Plan, inputs: &[&[f32]], iters: usize) -> f64 {
     )
 }
 
-fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, plain: bool) {
+/// Kernel variants: `Plain` weights from storage; `Tiled(px)` uniform windows with `px`
+/// pixels per invocation.
+#[derive(Clone, Copy)]
+enum Kind {
+    Plain,
+    Tiled(u32),
+}
+
+impl Kind {
+    fn name(self) -> String {
+        match self {
+            Kind::Plain => "plain".into(),
+            Kind::Tiled(1) => "tiled".into(),
+            Kind::Tiled(px) => format!("tiled{px}"),
+        }
+    }
+
+    fn tuning(self) -> Tuning {
+        let px = match self {
+            Kind::Tiled(px) => px,
+            Kind::Plain => 1,
+        };
+        Tuning {
+            lstm_pixels: px,
+            conv_pixels: px,
+        }
+    }
+}
+
+fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, kind: Kind) {
     let hw = h * w;
-    let mut g = Graph::default();
+    let plain = matches!(kind, Kind::Plain);
+    let mut g = Graph {
+        tuning: kind.tuning(),
+        ..Graph::default()
+    };
     let x = g.pinned(cin * hw, "x");
     let hs = g.pinned(c * hw, "h");
     let cs = g.tensor(c * hw, "c");
@@ -107,17 +141,21 @@ fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, pl
     let xv = vec![0.5f32; cin * hw];
     let hv = vec![0.25f32; c * hw];
     let t = time(&plan, &[&xv, &hv], 3);
-    let kind = if plain { "plain" } else { "tiled" };
     println!(
-        "lstm {kind} C={c:<4} Cx={cin:<4} {h}x{w}: {:8.2} ms/cell  {:6.2} GFLOP/s",
+        "lstm {:<6} C={c:<4} Cx={cin:<4} {h}x{w}: {:8.2} ms/cell  {:6.2} GFLOP/s",
+        kind.name(),
         t * 1e3 / reps as f64,
         flops / t / 1e9
     );
 }
 
-fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize, tiled: bool) {
+fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize, kind: Kind) {
     let hw = h * w;
-    let mut g = Graph::default();
+    let tiled = !matches!(kind, Kind::Plain);
+    let mut g = Graph {
+        tuning: kind.tuning(),
+        ..Graph::default()
+    };
     let x = g.pinned(frames * cin * hw, "x");
     let y = g.pinned(frames * cout * hw, "y");
     let n_w = cout * cin * 9;
@@ -155,9 +193,9 @@ fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usiz
     let plan = Plan::new(ctx, &g, &wts, &[x], &[y]).unwrap();
     let xv = vec![0.5f32; frames * cin * hw];
     let t = time(&plan, &[&xv], 3);
-    let kind = if tiled { "tiled" } else { "plain" };
     println!(
-        "conv3x3 {kind} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
+        "conv3x3 {:<6} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
+        kind.name(),
         t * 1e3,
         flops / t / 1e9
     );
@@ -210,17 +248,18 @@ fn main() {
     if want("forward", "") {
         forward(&ctx, 16, 128);
     }
-    for plain in [false, true] {
-        if want("lstm", if plain { "plain" } else { "tiled" }) {
-            lstm(&ctx, 32, 32, h0, w0, 4, plain);
-            lstm(&ctx, 64, 64, h0 / 2, w0 / 4, 4, plain);
-            lstm(&ctx, 128, 128, h0 / 4, w0 / 16, 4, plain);
+    let kinds = [Kind::Tiled(4), Kind::Tiled(1), Kind::Plain];
+    for kind in kinds {
+        if want("lstm", &kind.name()) {
+            lstm(&ctx, 32, 32, h0, w0, 4, kind);
+            lstm(&ctx, 64, 64, h0 / 2, w0 / 4, 4, kind);
+            lstm(&ctx, 128, 128, h0 / 4, w0 / 16, 4, kind);
         }
     }
-    for tiled in [true, false] {
-        if want("conv", if tiled { "tiled" } else { "plain" }) {
-            conv(&ctx, 32, 32, 5, h0, w0, tiled);
-            conv(&ctx, 16, 16, 5, h0 * 2, w0 * 4, tiled);
+    for kind in kinds {
+        if want("conv", &kind.name()) {
+            conv(&ctx, 32, 32, 5, h0, w0, kind);
+            conv(&ctx, 16, 16, 5, h0 * 2, w0 * 4, kind);
         }
     }
 }

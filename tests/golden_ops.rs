@@ -130,25 +130,46 @@ fn conv_case(name: &str) {
     } else {
         Act::None
     };
-    let mut g = Graph::default();
-    let xin = g.pinned(x.data.len(), "x");
-    let out = g.pinned(y.data.len(), "y");
-    let per = |v: usize| v / n;
-    ops::conv(
-        &mut g,
-        Src {
-            s: whole(xin, per(x.data.len())),
-            ch: cin,
-            relu6: false,
-        },
-        None,
-        whole(out, per(y.data.len())),
-        &cw,
-        geom,
-        act,
-    );
-    let r = run(&g, &pack, &[(xin, &x.data)], &[out]);
-    check(name, &r[0], &y);
+    // Both forms of the tiled kernel: one output pixel per invocation (GPUs) and four
+    // (CPU adapters; these small images end in partial invocations).
+    for tuning in [
+        Tuning::default(),
+        Tuning::for_device_type(wgpu::DeviceType::Cpu),
+    ] {
+        let mut g = Graph {
+            tuning,
+            ..Graph::default()
+        };
+        let xin = g.pinned(x.data.len(), "x");
+        let out = g.pinned(y.data.len(), "y");
+        let per = |v: usize| v / n;
+        ops::conv(
+            &mut g,
+            Src {
+                s: whole(xin, per(x.data.len())),
+                ch: cin,
+                relu6: false,
+            },
+            None,
+            whole(out, per(y.data.len())),
+            &cw,
+            geom,
+            act,
+        );
+        if cw.tiled.is_some() {
+            let entry = if tuning.conv_pixels == 4 {
+                "conv_tiled4"
+            } else {
+                "conv_tiled"
+            };
+            assert!(
+                g.ops.iter().all(|o| o.entry == entry),
+                "{name}: kernel under test"
+            );
+        }
+        let r = run(&g, &pack, &[(xin, &x.data)], &[out]);
+        check(&format!("{name} ({tuning:?})"), &r[0], &y);
+    }
 }
 
 #[test]
@@ -299,12 +320,12 @@ fn lstm_cell_1x1() {
 /// blocks, the second partial).
 #[test]
 fn lstm_cell_uniform_one_pixel() {
-    lstm_case_tuned("lstm_7x37", Tuning { lstm_pixels: 1 });
+    lstm_case_tuned("lstm_7x37", Tuning::default());
 }
 
 #[test]
 fn lstm_cell_uniform_four_pixels() {
-    lstm_case_tuned("lstm_7x37", Tuning { lstm_pixels: 4 });
+    lstm_case_tuned("lstm_7x37", Tuning::for_device_type(wgpu::DeviceType::Cpu));
 }
 
 fn attention_case(name: &str) {

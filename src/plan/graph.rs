@@ -62,12 +62,18 @@ pub struct Tuning {
     /// Pixels per invocation of the uniform-window Conv-LSTM kernel: 1 (`lstm_tiled`) or
     /// 4 (`lstm_tiled4`, each weight read feeds 4 pixels).
     pub lstm_pixels: u32,
+    /// Output pixels per invocation of the uniform-window direct conv: 1 (`conv_tiled`)
+    /// or 4 (`conv_tiled4`).
+    pub conv_pixels: u32,
 }
 
 impl Default for Tuning {
     /// One pixel per invocation: the most parallel form, for hardware GPUs.
     fn default() -> Self {
-        Self { lstm_pixels: 1 }
+        Self {
+            lstm_pixels: 1,
+            conv_pixels: 1,
+        }
     }
 }
 
@@ -79,7 +85,10 @@ impl Tuning {
     /// (unmeasured on hardware: no GPU was available to this project).
     pub fn for_device_type(t: wgpu::DeviceType) -> Self {
         match t {
-            wgpu::DeviceType::Cpu => Self { lstm_pixels: 4 },
+            wgpu::DeviceType::Cpu => Self {
+                lstm_pixels: 4,
+                conv_pixels: 4,
+            },
             _ => Self::default(),
         }
     }

@@ -210,6 +210,7 @@ pub fn conv(
             });
         }
         Some(t) => {
+            let px = if g.tuning.conv_pixels == 4 { 4 } else { 1 };
             for k in 0..t.blocks {
                 let mut q = p;
                 // conv_tiled's struct has co0 where conv's has w_off; the rest is padding.
@@ -221,11 +222,11 @@ pub fn conv(
                 let n = (w.cout - (k * t.nb * 4) as usize).min(4 * t.nb as usize);
                 g.push(OpDesc {
                     file: "conv_tiled.wgsl",
-                    entry: "conv_tiled",
+                    entry: if px == 4 { "conv_tiled4" } else { "conv_tiled" },
                     bindings,
                     uniform_binding: 4,
                     params: bytes(&q),
-                    groups: [npix.div_ceil(64) as u32, 1, geom.frames as u32],
+                    groups: [npix.div_ceil(64 * px) as u32, 1, geom.frames as u32],
                     stage: String::new(),
                     constants: vec![("NB", t.nb as u64)],
                     flops: 2 * (n * macs) as u64,
