@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use atppnet::model::params::{pack_conv_tiled, pack_lstm, ConvW, LstmW};
+use atppnet::model::params::{pack_conv_tiled, pack_lstm, transpose_io, ConvW, LstmW};
 use atppnet::plan::graph::{Graph, Tuning};
 use atppnet::plan::network::whole;
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
@@ -201,6 +201,54 @@ fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usiz
     );
 }
 
+/// The 2D transposed conv (kernel = stride = (2, 4)) of the last up block: `cin` ->
+/// `cout` channels from `h x w` to `2h x 4w`.
+fn convt(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize, kind: Kind) {
+    let mut g = Graph {
+        tuning: kind.tuning(),
+        ..Graph::default()
+    };
+    let x = g.pinned(frames * cin * h * w, "x");
+    let y = g.pinned(frames * cout * h * w * 8, "y");
+    let n_w = cin * cout * 8;
+    let mut wts: Vec<f32> = (0..n_w + cout)
+        .map(|i| ((i * 7919) % 1000) as f32 * 1e-4 - 0.05)
+        .collect();
+    let mut cw = ConvW {
+        off: 0,
+        bias: Some(n_w as u32),
+        cout,
+        cin,
+        kt: 1,
+        kh: 2,
+        kw: 4,
+        tiled: None,
+    };
+    if !matches!(kind, Kind::Plain) {
+        let (wt, b) = (transpose_io(&wts[..n_w], &cw), wts[n_w..].to_vec());
+        pack_conv_tiled(&mut wts, &wt, Some(&b), &mut cw);
+    }
+    ops::convt(
+        &mut g,
+        whole(x, cin * h * w),
+        whole(y, cout * h * w * 8),
+        &cw,
+        frames,
+        (1, h, w),
+        Act::Leaky,
+    );
+    let flops = g.flops() as f64;
+    let plan = Plan::new(ctx, &g, &wts, &[x], &[y]).unwrap();
+    let xv = vec![0.5f32; frames * cin * h * w];
+    let t = time(&plan, &[&xv], 3);
+    println!(
+        "convt2x4 {:<6} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
+        kind.name(),
+        t * 1e3,
+        flops / t / 1e9
+    );
+}
+
 /// A whole KITTI-architecture forward (random weights) at `h x w`, batch 1.
 fn forward(ctx: &Context, h: usize, w: usize) {
     use atppnet::model::synth::{random_checkpoint, ArchSpec};
@@ -254,6 +302,12 @@ fn main() {
             lstm(&ctx, 32, 32, h0, w0, 4, kind);
             lstm(&ctx, 64, 64, h0 / 2, w0 / 4, 4, kind);
             lstm(&ctx, 128, 128, h0 / 4, w0 / 16, 4, kind);
+        }
+    }
+    for kind in [Kind::Tiled(4), Kind::Plain] {
+        if want("convt", &kind.name()) {
+            convt(&ctx, 32, 16, 5, h0, w0, kind);
+            convt(&ctx, 64, 32, 5, h0 / 2, w0 / 4, kind);
         }
     }
     for kind in kinds {

@@ -62,3 +62,96 @@ fn convt(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
         }
     }
 }
+
+// The fast path for CPU adapters (plan::graph::Tuning::conv_pixels = 4): weights of a
+// block of 4 x NB output channels in a 64 KiB uniform window, laid out like
+// conv_tiled.wgsl's ([cin][kz * 8 + tap][NB] x vec4, then NB bias vec4s). Workgroup
+// row y is the spatial tap (dy, dx) = (y / 4, y % 4), the same for every lane, so each
+// weight read is a broadcast; each invocation takes 4 consecutive (output time, input
+// pixel) pairs and writes their output pixel (2 iy + dy, 4 ix + dx). `w_off` carries
+// the block's first output channel.
+override NB: u32 = 4u;
+
+@group(0) @binding(4) var<uniform> wb: array<vec4<f32>, 4096>;
+
+fn outer4(w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
+    return mat4x4<f32>(w * v.x, w * v.y, w * v.z, w * v.w);
+}
+
+var<private> st_f: u32;
+var<private> st_tap: u32;
+
+// Bias, activation and stores of the 4 x NB channels of (output time, input pixel) i.
+fn store_t(i: u32, a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
+    let hw_in = p.hin * p.win;
+    let hout = p.hin * 2u;
+    let wout = p.win * 4u;
+    let npix = p.tout * hout * wout;
+    let ot = i / hw_in;
+    let sp = i % hw_in;
+    let oy = (sp / p.win) * 2u + st_tap / 4u;
+    let ox = (sp % p.win) * 4u + st_tap % 4u;
+    let obase = p.o_off + st_f * p.o_fs + ot * hout * wout + oy * wout + ox;
+    let bias0 = p.cin * p.kt * 8u * NB;
+    for (var j = 0u; j < NB; j++) {
+        var acc = a0;
+        if (j == 1u) { acc = a1; }
+        if (j == 2u) { acc = a2; }
+        if (j == 3u) { acc = a3; }
+        acc += wb[bias0 + j];
+        for (var q = 0u; q < 4u; q++) {
+            let co = p.w_off + j * 4u + q;
+            if (co < p.cout) {
+                var v = acc[q];
+                if (p.act == 1u) {
+                    v = select(0.01 * v, v, v >= 0.0);
+                }
+                dst[obase + co * npix] = v;
+            }
+        }
+    }
+}
+
+@compute @workgroup_size(64)
+fn convt_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let hw_in = p.hin * p.win;
+    let n = p.tout * hw_in;
+    let i0 = (wid.x * 64u + lid) * 4u;
+    if (i0 >= n) {
+        return;
+    }
+    st_f = wid.z;
+    st_tap = wid.y;
+    // Pairs past the end compute a clamped copy that is not stored.
+    let iq = min(vec4<u32>(i0) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(n - 1u));
+    let ot = vec4<i32>(iq / hw_in);
+    let sp = iq % hw_in;
+    let taps = p.kt * 8u;
+    let cs = p.tin * hw_in;
+    let base = p.in_off + st_f * p.in_fs;
+    var a0 = mat4x4<f32>();
+    var a1 = mat4x4<f32>();
+    var a2 = mat4x4<f32>();
+    var a3 = mat4x4<f32>();
+    for (var kz = 0u; kz < p.kt; kz++) {
+        // Time taps overlap (stride 1): out(t) sums in(t - kz); missing frames add 0.
+        let it = ot - vec4<i32>(i32(kz));
+        let ok = it >= vec4<i32>(0) & it < vec4<i32>(i32(p.tin));
+        let m = select(vec4<f32>(0.0), vec4<f32>(1.0), ok);
+        let ib = vec4<u32>(clamp(it, vec4<i32>(0), vec4<i32>(i32(p.tin) - 1))) * hw_in + sp;
+        for (var ci = 0u; ci < p.cin; ci++) {
+            let o = base + ci * cs;
+            let v = vec4<f32>(src[o + ib.x], src[o + ib.y], src[o + ib.z], src[o + ib.w]) * m;
+            let wi = (ci * taps + kz * 8u + st_tap) * NB;
+            a0 += outer4(wb[wi], v);
+            if (NB > 1u) { a1 += outer4(wb[wi + 1u], v); }
+            if (NB > 2u) { a2 += outer4(wb[wi + 2u], v); }
+            if (NB > 3u) { a3 += outer4(wb[wi + 3u], v); }
+        }
+    }
+    // Constant column indices: a loop index would force the accumulators into memory.
+    store_t(i0, a0[0], a1[0], a2[0], a3[0]);
+    if (i0 + 1u < n) { store_t(i0 + 1u, a0[1], a1[1], a2[1], a3[1]); }
+    if (i0 + 2u < n) { store_t(i0 + 2u, a0[2], a1[2], a2[2], a3[2]); }
+    if (i0 + 3u < n) { store_t(i0 + 3u, a0[3], a1[3], a2[3], a3[3]); }
+}

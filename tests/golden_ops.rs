@@ -6,7 +6,9 @@
 
 mod common;
 
-use atppnet::model::params::{pack_conv_tiled, pack_lstm, AttentionW, Branch3dW, ConvW};
+use atppnet::model::params::{
+    pack_conv_tiled, pack_lstm, transpose_io, AttentionW, Branch3dW, ConvW,
+};
 use atppnet::plan::graph::{Graph, Tuning};
 use atppnet::plan::network::{self, at, whole, AttScratch};
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
@@ -74,11 +76,15 @@ impl Pack {
             kw,
             tiled: None,
         };
-        // Non-transposed convs run through the tiled kernel, as in the network.
-        if !transposed {
-            let bias_data = b.map(|b| b.data.clone()).unwrap_or_else(|| vec![0.0; cout]);
-            pack_conv_tiled(&mut self.data, &w.data, Some(&bias_data), &mut cw);
-        }
+        // Packed for the tiled kernels too, as in the network (transposed convs as
+        // [out, in, taps], the layout convt_tiled4 reads).
+        let bias_data = b.map(|b| b.data.clone()).unwrap_or_else(|| vec![0.0; cout]);
+        let wt = if transposed {
+            transpose_io(&w.data, &cw)
+        } else {
+            w.data.clone()
+        };
+        pack_conv_tiled(&mut self.data, &wt, Some(&bias_data), &mut cw);
         cw
     }
 }
@@ -220,20 +226,40 @@ fn convt_case(name: &str) {
     };
     let mut pack = Pack { data: Vec::new() };
     let cw = pack.conv(&w, None, true);
-    let mut g = Graph::default();
-    let xin = g.pinned(x.data.len(), "x");
-    let out = g.pinned(y.data.len(), "y");
-    ops::convt(
-        &mut g,
-        whole(xin, x.data.len() / n),
-        whole(out, y.data.len() / n),
-        &cw,
-        n,
-        input,
-        Act::None,
+    assert!(
+        cw.tiled.is_some(),
+        "{name}: the tiled form is one under test"
     );
-    let r = run(&g, &pack, &[(xin, &x.data)], &[out]);
-    check(name, &r[0], &y);
+    // GPUs run the plain kernel, CPU adapters the tiled 4-pixel one.
+    for (tuning, entry) in [
+        (Tuning::default(), "convt"),
+        (
+            Tuning::for_device_type(wgpu::DeviceType::Cpu),
+            "convt_tiled4",
+        ),
+    ] {
+        let mut g = Graph {
+            tuning,
+            ..Graph::default()
+        };
+        let xin = g.pinned(x.data.len(), "x");
+        let out = g.pinned(y.data.len(), "y");
+        ops::convt(
+            &mut g,
+            whole(xin, x.data.len() / n),
+            whole(out, y.data.len() / n),
+            &cw,
+            n,
+            input,
+            Act::None,
+        );
+        assert!(
+            g.ops.iter().all(|o| o.entry == entry),
+            "{name}: kernel under test"
+        );
+        let r = run(&g, &pack, &[(xin, &x.data)], &[out]);
+        check(&format!("{name} ({entry})"), &r[0], &y);
+    }
 }
 
 #[test]

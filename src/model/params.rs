@@ -395,11 +395,33 @@ impl<'a> Packer<'a> {
         let off = self.push(&folded);
         let b = self.push(&bias);
         let mut cw = conv_w(off, Some(b), shape, transposed);
-        if !transposed {
+        if transposed {
+            // [in, out, taps] -> [out, in, taps]: the tiled layout is then the same as a
+            // direct conv's, with tap = kz * 8 + dy * 4 + dx (convt_tiled4).
+            pack_conv_tiled(
+                &mut self.data,
+                &transpose_io(&folded, &cw),
+                Some(&bias),
+                &mut cw,
+            );
+        } else {
             pack_conv_tiled(&mut self.data, &folded, Some(&bias), &mut cw);
         }
         Ok(cw)
     }
+}
+
+/// A transposed conv's `[in, out, taps]` weights as `[out, in, taps]`.
+pub fn transpose_io(w: &[f32], cw: &ConvW) -> Vec<f32> {
+    let taps = cw.kt * cw.kh * cw.kw;
+    let mut out = vec![0f32; w.len()];
+    for ci in 0..cw.cin {
+        for co in 0..cw.cout {
+            let (src, dst) = ((ci * cw.cout + co) * taps, (co * cw.cin + ci) * taps);
+            out[dst..dst + taps].copy_from_slice(&w[src..src + taps]);
+        }
+    }
+    out
 }
 
 fn conv_w(off: u32, bias: Option<u32>, shape: &[usize], transposed: bool) -> ConvW {

@@ -289,6 +289,32 @@ pub fn convt(
         _pad: 0,
     };
     let npix = tout * h * 2 * ww * 4;
+    let flops_per_co = 2 * (frames * h * 2 * ww * 4 * tout * w.cin * w.kt.min(t)) as u64;
+    if let (Some(tc), 4) = (w.tiled, g.tuning.conv_pixels) {
+        for k in 0..tc.blocks {
+            let mut q = p;
+            // convt_tiled4 reads the block's first output channel from w_off.
+            q.w_off = k * tc.nb * 4;
+            q.bias_off = 0;
+            let n = (w.cout - (k * tc.nb * 4) as usize).min(4 * tc.nb as usize);
+            g.push(OpDesc {
+                file: "convt.wgsl",
+                entry: "convt_tiled4",
+                bindings: vec![
+                    (0, Res::T(src.t)),
+                    (1, Res::T(dst.t)),
+                    (4, Res::WeightsUniform(tc.off + k * tc.stride)),
+                ],
+                uniform_binding: 3,
+                params: bytes(&q),
+                groups: [(tout * h * ww).div_ceil(256) as u32, 8, frames as u32],
+                stage: String::new(),
+                constants: vec![("NB", tc.nb as u64)],
+                flops: flops_per_co * n as u64,
+            });
+        }
+        return;
+    }
     g.push(OpDesc {
         file: "convt.wgsl",
         entry: "convt",
@@ -302,7 +328,7 @@ pub fn convt(
         ],
         stage: String::new(),
         constants: Vec::new(),
-        flops: 2 * (frames * w.cout * h * 2 * ww * 4 * tout * w.cin * w.kt.min(t)) as u64,
+        flops: flops_per_co * w.cout as u64,
     });
 }
 
