@@ -179,10 +179,15 @@ fn outer4(w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
     return mat4x4<f32>(w * v.x, w * v.y, w * v.z, w * v.w);
 }
 
-@compute @workgroup_size(64)
+// Invocations per workgroup. Lavapipe spreads a dispatch over its threads by workgroup,
+// so small images (level 2 at KITTI size: 8x32 = 64 invocations) get 16 to keep every
+// core busy.
+override WG: u32 = 64u;
+
+@compute @workgroup_size(WG)
 fn lstm_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let hw = p.h * p.w;
-    let pix = (wid.x * 64u + lid) * 4u;
+    let pix = (wid.x * WG + lid) * 4u;
     if (pix >= hw) {
         return;
     }

@@ -45,6 +45,21 @@ pub struct BenchArgs {
     /// Points per cloud for --chamfer.
     #[arg(long, default_value_t = 120_000)]
     pub points: usize,
+    /// Kernel choices: `auto` (by adapter type), `gpu` (one pixel per invocation) or
+    /// `cpu` (four), to compare them on one adapter.
+    #[arg(long, default_value = "auto")]
+    pub tuning: String,
+}
+
+fn tuning(name: &str, ctx: &crate::Context) -> Result<crate::Tuning> {
+    match name {
+        "auto" => Ok(crate::Tuning::for_device_type(ctx.info().device_type)),
+        "gpu" => Ok(crate::Tuning::default()),
+        "cpu" => Ok(crate::Tuning::for_device_type(wgpu::DeviceType::Cpu)),
+        other => Err(Error::Input(format!(
+            "--tuning {other}: expected auto, gpu or cpu"
+        ))),
+    }
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -110,7 +125,12 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
     let ctx = super::context(&cli.adapter)?;
     let (h, w) = (sensor.height, sensor.width);
     let m = model.n_past();
-    let mut sess = Session::new(&ctx, &model, a.batch, h, w)?;
+    let tuning = tuning(&a.tuning, &ctx)?;
+    let opts = crate::SessionOptions {
+        tuning: Some(tuning),
+        ..Default::default()
+    };
+    let mut sess = Session::with_options(&ctx, &model, a.batch, h, w, &opts)?;
     // A plausible input: ranges 2..60 m with 10% holes, deterministic.
     let n = a.batch * m * h * w;
     let mut rng = crate::rng::SplitMix64::new(1);
@@ -174,6 +194,7 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
             "width": w,
             "batch": a.batch,
             "chunk": sess.chunk(),
+            "tuning": {"lstm_pixels": tuning.lstm_pixels, "conv_pixels": tuning.conv_pixels},
             "iters": a.iters,
             "latency_ms": {"median": median, "p95": p95, "all": lat},
             "gflop_per_sample": gflop_per_sample,

@@ -484,6 +484,12 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 return;
             }
             let px = if g.tuning.lstm_pixels == 4 { 4 } else { 1 };
+            // 4-pixel kernel: workgroups of 16 when 64 would leave fewer than 8 of them.
+            let wg = if px == 4 && (h * ww).div_ceil(4 * 64) < 8 {
+                16
+            } else {
+                64
+            };
             for (k, &off) in blocks.iter().enumerate() {
                 let mut q = p;
                 // The tiled kernel's struct ends with ch0, blk_off, blk_stride where the
@@ -501,9 +507,13 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                     bindings,
                     uniform_binding: 7,
                     params: bytes(&q),
-                    groups: [(h * ww).div_ceil(64 * px) as u32, 1, frames as u32],
+                    groups: [(h * ww).div_ceil(wg * px) as u32, 1, frames as u32],
                     stage: String::new(),
-                    constants: vec![("HB", *hb as u64), ("STORAGE", 0)],
+                    constants: if px == 4 {
+                        vec![("HB", *hb as u64), ("STORAGE", 0), ("WG", wg as u64)]
+                    } else {
+                        vec![("HB", *hb as u64), ("STORAGE", 0)]
+                    },
                     flops: 2 * (frames * 4 * n * h * ww * cin * 9) as u64,
                 });
             }
