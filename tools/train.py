@@ -34,7 +34,12 @@ Model: KITTI architecture (CHANNELS [16, 32, 64, 128], skips [32, 64], 3D_CHANNE
 [256], M = N = 5, FOV +3 / -25 deg, range 1 .. 85 m) at the chosen resolution.
 Inputs are raw ranges with -1 holes (no normalisation). Loss as in the reference:
 LOSS_WEIGHT_RANGE_VIEW x L1(rv, target) with pixels whose target is -1 forced to
--1 + LOSS_WEIGHT_MASK x BCE-with-logits(mask, target != -1). Adam; learning rate:
+-1 + LOSS_WEIGHT_MASK x BCE-with-logits(mask, target != -1), plus, with
+--cd-weight w > 0, w x a pixel-local Chamfer distance (`local_chamfer`: the metric the
+evaluation uses, with each point's nearest neighbour searched in a window of pixels
+instead of the whole cloud; the reference has this knob as
+LOSS_WEIGHT_CHAMFER_DISTANCE, 0 in its config). --init-from starts a fine-tuning run
+from an earlier checkpoint with a fresh schedule. Adam; learning rate:
 linear warm-up over --warmup steps, then cosine decay to --lr-min at --steps.
 Augmentation (--roll, default on): the same random circular shift of the width
 axis for all 10 frames of a sample (a rotation of the scene about the sensor's
@@ -150,6 +155,10 @@ def build_cfg(a, height, width):
     cfg = make_cfg(data, height, width, a.channels, a.skips, a.ch3d,
                    tks=[2] * max(1, len(a.ch3d) - 1), M=a.m, N=a.m, seed=a.seed)
     cfg["TRAIN"].update(BATCH_SIZE=a.batch, LR=a.lr, MAX_EPOCH=1)
+    if getattr(a, "l1_weight", None) is not None:
+        cfg["TRAIN"]["LOSS_WEIGHT_RANGE_VIEW"] = a.l1_weight
+    if getattr(a, "cd_weight", None):
+        cfg["TRAIN"]["LOSS_WEIGHT_CHAMFER_DISTANCE"] = a.cd_weight
     return cfg
 
 
@@ -532,6 +541,8 @@ def parse(argv=None):
     t.add_argument("--resume", action="store_true", help="continue from OUT/last.ckpt")
     t.add_argument("--init-from", help="start from this checkpoint's weights and Adam state "
                    "with a fresh schedule (fine-tuning); ignored when --resume finds OUT/last.ckpt")
+    t.add_argument("--l1-weight", type=float, default=1.0,
+                   help="LOSS_WEIGHT_RANGE_VIEW (the reference config's 1.0)")
     t.add_argument("--cd-weight", type=float, default=0.0,
                    help="weight of the pixel-local Chamfer term (the reference's "
                         "LOSS_WEIGHT_CHAMFER_DISTANCE; 0: off, as the reference config)")
