@@ -60,10 +60,11 @@ pub struct OpDesc {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Tuning {
     /// Pixels per invocation of the uniform-window Conv-LSTM kernel: 1 (`lstm_tiled`) or
-    /// 4 (`lstm_tiled4`, each weight read feeds 4 pixels).
+    /// 4 (`lstm_tiled4`, each weight read feeds 4 pixels); other values mean 1.
     pub lstm_pixels: u32,
-    /// Output pixels per invocation of the uniform-window direct conv: 1 (`conv_tiled`)
-    /// or 4 (`conv_tiled4`).
+    /// Output pixels per invocation of the uniform-window direct and transposed convs:
+    /// 1 (`conv_tiled`, plain `convt`) or 4 (`conv_tiled4`, `convt_tiled4`); other
+    /// values mean 1.
     pub conv_pixels: u32,
 }
 
