@@ -107,21 +107,8 @@ fn conv_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
             }
         }
     }
-    let bias0 = (p.a_ch + p.b_ch) * taps * NB;
-    let obase = p.o_off + f * p.o_fs + pix;
-    for (var j = 0u; j < NB; j++) {
-        var acc = a0;
-        if (j == 1u) { acc = a1; }
-        if (j == 2u) { acc = a2; }
-        if (j == 3u) { acc = a3; }
-        acc += wb[bias0 + j];
-        for (var q = 0u; q < 4u; q++) {
-            let co = p.co0 + j * 4u + q;
-            if (co < p.cout) {
-                dst[obase + co * npix] = activate(acc[q], p.act);
-            }
-        }
-    }
+    wid_z = f;
+    store_px(pix, npix, a0, a1, a2, a3);
 }
 
 // Bias, activation and stores of one output pixel's 4 x NB channels.
