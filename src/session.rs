@@ -11,7 +11,7 @@ use crate::gpu::Context;
 use crate::model::Model;
 use crate::plan::graph::{self, Tuning};
 use crate::plan::network::{self, Io};
-use crate::plan::{Plan, StageTimes};
+use crate::plan::{add_stage_times, Plan, StageTimes};
 
 /// The network's output for a batch.
 #[derive(Clone, Debug, PartialEq)]
@@ -116,16 +116,15 @@ impl Session {
             .unwrap_or_else(|| Tuning::for_device_type(ctx.info().device_type));
         // Fewest chunks whose (equal, rounded-up) size fits; a chunk of 1 that still
         // does not fit is left to Plan::new, which names the tensor in its error.
-        let mut chunk = 1;
-        for n in batch.div_ceil(cap)..=batch {
+        let mut n = batch.div_ceil(cap);
+        let (chunk, graph, io) = loop {
             let c = batch.div_ceil(n);
-            let (g, _) = network::build_tuned(model, c, channels, height, width, tuning);
-            if graph::largest_tensor_bytes(&g) <= max_binding {
-                chunk = c;
-                break;
+            let (g, io) = network::build_tuned(model, c, channels, height, width, tuning);
+            if c == 1 || graph::largest_tensor_bytes(&g) <= max_binding {
+                break (c, g, io);
             }
-        }
-        let (graph, io) = network::build_tuned(model, chunk, channels, height, width, tuning);
+            n += 1;
+        };
         let plan = Plan::new(
             ctx,
             &graph,
@@ -213,13 +212,7 @@ impl Session {
                 all.extend_from_slice(&part[..keep.min(part.len())]);
             }
             times.gpu_timestamps = t.gpu_timestamps;
-            if times.stages.is_empty() {
-                times.stages = t.stages;
-            } else {
-                for (acc, (_, ms)) in times.stages.iter_mut().zip(t.stages) {
-                    acc.1 += ms;
-                }
-            }
+            add_stage_times(&mut times.stages, &t.stages);
         }
         Ok((outs, times))
     }
@@ -281,13 +274,7 @@ impl Session {
         let mut total: Vec<(String, f64)> = Vec::new();
         for c in 0..self.chunks() {
             let t = self.plan.profile_stages(&[&self.chunk_input(past, c)])?;
-            if total.is_empty() {
-                total = t;
-            } else {
-                for (acc, (_, ms)) in total.iter_mut().zip(t) {
-                    acc.1 += ms;
-                }
-            }
+            add_stage_times(&mut total, &t);
         }
         Ok(total)
     }

@@ -156,13 +156,7 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
         lat.push(t.elapsed().as_secs_f64() * 1e3);
         if st.gpu_timestamps {
             gpu_ts = true;
-            if stages.is_empty() {
-                stages = st.stages.clone();
-            } else {
-                for (acc, (_, v)) in stages.iter_mut().zip(&st.stages) {
-                    acc.1 += v;
-                }
-            }
+            crate::plan::add_stage_times(&mut stages, &st.stages);
         }
     }
     if gpu_ts {

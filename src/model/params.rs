@@ -395,18 +395,14 @@ impl<'a> Packer<'a> {
         let off = self.push(&folded);
         let b = self.push(&bias);
         let mut cw = conv_w(off, Some(b), shape, transposed);
-        if transposed {
-            // [in, out, taps] -> [out, in, taps]: the tiled layout is then the same as a
-            // direct conv's, with tap = kz * 8 + dy * 4 + dx (convt_tiled4).
-            pack_conv_tiled(
-                &mut self.data,
-                &transpose_io(&folded, &cw),
-                Some(&bias),
-                &mut cw,
-            );
+        // Transposed convs as [out, in, taps]: the tiled layout is then the same as a
+        // direct conv's, with tap = kz * 8 + dy * 4 + dx (convt_tiled4).
+        let tiled_w = if transposed {
+            std::borrow::Cow::Owned(transpose_io(&folded, &cw))
         } else {
-            pack_conv_tiled(&mut self.data, &folded, Some(&bias), &mut cw);
-        }
+            std::borrow::Cow::Borrowed(&folded[..])
+        };
+        pack_conv_tiled(&mut self.data, &tiled_w, Some(&bias), &mut cw);
         Ok(cw)
     }
 }

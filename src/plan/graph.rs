@@ -79,6 +79,24 @@ impl Default for Tuning {
 }
 
 impl Tuning {
+    /// Pixels per Conv-LSTM invocation the planner uses: 4 or 1.
+    pub fn lstm_px(&self) -> usize {
+        if self.lstm_pixels == 4 {
+            4
+        } else {
+            1
+        }
+    }
+
+    /// Pixels per direct / transposed conv invocation the planner uses: 4 or 1.
+    pub fn conv_px(&self) -> usize {
+        if self.conv_pixels == 4 {
+            4
+        } else {
+            1
+        }
+    }
+
     /// The choices for an adapter of this type. CPU adapters (lavapipe, llvmpipe) get
     /// 4 pixels per LSTM invocation: there a uniform read costs a broadcast into every
     /// SIMD lane, and sharing it across 4 pixels ran the KITTI cells 1.25-2.1x faster

@@ -42,6 +42,17 @@ pub struct StageTimes {
     pub gpu_timestamps: bool,
 }
 
+/// Adds `add`'s per-stage times to `acc` stage by stage (`acc` empty: takes `add`).
+pub fn add_stage_times(acc: &mut Vec<(String, f64)>, add: &[(String, f64)]) {
+    if acc.is_empty() {
+        acc.extend_from_slice(add);
+    } else {
+        for (a, (_, ms)) in acc.iter_mut().zip(add) {
+            a.1 += ms;
+        }
+    }
+}
+
 /// A planned forward pass bound to GPU buffers.
 pub struct Plan {
     ctx: Context,

@@ -210,7 +210,7 @@ pub fn conv(
             });
         }
         Some(t) => {
-            let px = if g.tuning.conv_pixels == 4 { 4 } else { 1 };
+            let px = g.tuning.conv_px();
             for k in 0..t.blocks {
                 let mut q = p;
                 // conv_tiled's struct has co0 where conv's has w_off; the rest is padding.
@@ -290,7 +290,7 @@ pub fn convt(
     };
     let npix = tout * h * 2 * ww * 4;
     let flops_per_co = 2 * (frames * h * 2 * ww * 4 * tout * w.cin * w.kt.min(t)) as u64;
-    if let (Some(tc), 4) = (w.tiled, g.tuning.conv_pixels) {
+    if let (Some(tc), 4) = (w.tiled, g.tuning.conv_px()) {
         for k in 0..tc.blocks {
             let mut q = p;
             // convt_tiled4 reads the block's first output channel from w_off.
@@ -483,7 +483,7 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 });
                 return;
             }
-            let px = if g.tuning.lstm_pixels == 4 { 4 } else { 1 };
+            let px = g.tuning.lstm_px();
             // 4-pixel kernel: workgroups of 16 when 64 would leave fewer than 8 of them.
             let wg = if px == 4 && (h * ww).div_ceil(4 * 64) < 8 {
                 16
