@@ -107,14 +107,13 @@ fn conv_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
             }
         }
     }
-    wid_z = f;
-    store_px(pix, npix, a0, a1, a2, a3);
+    store_px(f, pix, npix, a0, a1, a2, a3);
 }
 
 // Bias, activation and stores of one output pixel's 4 x NB channels.
-fn store_px(pix: u32, npix: u32, a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
+fn store_px(f: u32, pix: u32, npix: u32, a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
     let bias0 = (p.a_ch + p.b_ch) * p.kt * p.kh * p.kw * NB;
-    let obase = p.o_off + wid_z * p.o_fs + pix;
+    let obase = p.o_off + f * p.o_fs + pix;
     for (var j = 0u; j < NB; j++) {
         var acc = a0;
         if (j == 1u) { acc = a1; }
@@ -129,8 +128,6 @@ fn store_px(pix: u32, npix: u32, a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3
         }
     }
 }
-
-var<private> wid_z: u32;
 
 fn outer4(w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
     return mat4x4<f32>(w * v.x, w * v.y, w * v.z, w * v.w);
@@ -147,7 +144,6 @@ fn conv_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     if (pix >= npix) {
         return;
     }
-    wid_z = wid.z;
     let f = wid.z;
     // Pixels past the end compute a clamped copy that is not stored.
     let pq = min(vec4<u32>(pix) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(npix - 1u));
@@ -218,8 +214,8 @@ fn conv_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
         }
     }
     // Constant column indices: a loop index would force the accumulators into memory.
-    store_px(pix, npix, a0[0], a1[0], a2[0], a3[0]);
-    if (pix + 1u < npix) { store_px(pix + 1u, npix, a0[1], a1[1], a2[1], a3[1]); }
-    if (pix + 2u < npix) { store_px(pix + 2u, npix, a0[2], a1[2], a2[2], a3[2]); }
-    if (pix + 3u < npix) { store_px(pix + 3u, npix, a0[3], a1[3], a2[3], a3[3]); }
+    store_px(f, pix, npix, a0[0], a1[0], a2[0], a3[0]);
+    if (pix + 1u < npix) { store_px(f, pix + 1u, npix, a0[1], a1[1], a2[1], a3[1]); }
+    if (pix + 2u < npix) { store_px(f, pix + 2u, npix, a0[2], a1[2], a2[2], a3[2]); }
+    if (pix + 3u < npix) { store_px(f, pix + 3u, npix, a0[3], a1[3], a2[3], a3[3]); }
 }

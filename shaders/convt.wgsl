@@ -78,20 +78,17 @@ fn outer4(w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
     return mat4x4<f32>(w * v.x, w * v.y, w * v.z, w * v.w);
 }
 
-var<private> st_f: u32;
-var<private> st_tap: u32;
-
 // Bias, activation and stores of the 4 x NB channels of (output time, input pixel) i.
-fn store_t(i: u32, a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
+fn store_t(f: u32, tap: u32, i: u32, a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
     let hw_in = p.hin * p.win;
     let hout = p.hin * 2u;
     let wout = p.win * 4u;
     let npix = p.tout * hout * wout;
     let ot = i / hw_in;
     let sp = i % hw_in;
-    let oy = (sp / p.win) * 2u + st_tap / 4u;
-    let ox = (sp % p.win) * 4u + st_tap % 4u;
-    let obase = p.o_off + st_f * p.o_fs + ot * hout * wout + oy * wout + ox;
+    let oy = (sp / p.win) * 2u + tap / 4u;
+    let ox = (sp % p.win) * 4u + tap % 4u;
+    let obase = p.o_off + f * p.o_fs + ot * hout * wout + oy * wout + ox;
     let bias0 = p.cin * p.kt * 8u * NB;
     for (var j = 0u; j < NB; j++) {
         var acc = a0;
@@ -120,15 +117,15 @@ fn convt_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     if (i0 >= n) {
         return;
     }
-    st_f = wid.z;
-    st_tap = wid.y;
+    let f = wid.z;
+    let tap = wid.y;
     // Pairs past the end compute a clamped copy that is not stored.
     let iq = min(vec4<u32>(i0) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(n - 1u));
     let ot = vec4<i32>(iq / hw_in);
     let sp = iq % hw_in;
     let taps = p.kt * 8u;
     let cs = p.tin * hw_in;
-    let base = p.in_off + st_f * p.in_fs;
+    let base = p.in_off + f * p.in_fs;
     var a0 = mat4x4<f32>();
     var a1 = mat4x4<f32>();
     var a2 = mat4x4<f32>();
@@ -142,7 +139,7 @@ fn convt_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         for (var ci = 0u; ci < p.cin; ci++) {
             let o = base + ci * cs;
             let v = vec4<f32>(src[o + ib.x], src[o + ib.y], src[o + ib.z], src[o + ib.w]) * m;
-            let wi = (ci * taps + kz * 8u + st_tap) * NB;
+            let wi = (ci * taps + kz * 8u + tap) * NB;
             a0 += outer4(wb[wi], v);
             if (NB > 1u) { a1 += outer4(wb[wi + 1u], v); }
             if (NB > 2u) { a2 += outer4(wb[wi + 2u], v); }
@@ -150,8 +147,8 @@ fn convt_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         }
     }
     // Constant column indices: a loop index would force the accumulators into memory.
-    store_t(i0, a0[0], a1[0], a2[0], a3[0]);
-    if (i0 + 1u < n) { store_t(i0 + 1u, a0[1], a1[1], a2[1], a3[1]); }
-    if (i0 + 2u < n) { store_t(i0 + 2u, a0[2], a1[2], a2[2], a3[2]); }
-    if (i0 + 3u < n) { store_t(i0 + 3u, a0[3], a1[3], a2[3], a3[3]); }
+    store_t(f, tap, i0, a0[0], a1[0], a2[0], a3[0]);
+    if (i0 + 1u < n) { store_t(f, tap, i0 + 1u, a0[1], a1[1], a2[1], a3[1]); }
+    if (i0 + 2u < n) { store_t(f, tap, i0 + 2u, a0[2], a1[2], a2[2], a3[2]); }
+    if (i0 + 3u < n) { store_t(f, tap, i0 + 3u, a0[3], a1[3], a2[3], a3[3]); }
 }
