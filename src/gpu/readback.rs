@@ -1,5 +1,8 @@
 //! Copying GPU buffers back to the host (the only place the engine blocks on the GPU).
 
+use std::sync::{Arc, Mutex};
+use std::task::Waker;
+
 use super::Context;
 use crate::error::{Error, Result};
 
@@ -52,17 +55,27 @@ pub(crate) fn map_and_copy(ctx: &Context, staging: &wgpu::Buffer) -> Result<Vec<
     Ok(out)
 }
 
-/// Async form of [`map_and_copy`]: resolves once the mapping is done, polling the device
-/// without blocking each time the executor polls it (so it works on any executor; on a
-/// busy executor it yields rather than parks).
+/// Async form of [`map_and_copy`]: resolves once the mapping is done, on any executor.
+///
+/// Why a waiter thread: on native wgpu a mapping completes only inside `Device::poll`.
+/// Re-polling from the future (waking itself at once) busy-spins a core for the whole
+/// forward; on a software adapter that core is one the driver's own threads need (on a
+/// 2-core machine the spin took 38% of all CPU samples). Instead a short-lived thread
+/// blocks in `poll(wait_indefinitely)` and the map callback wakes the task.
 pub(crate) async fn map_and_copy_async(ctx: &Context, staging: &wgpu::Buffer) -> Result<Vec<u8>> {
-    use std::sync::{Arc, Mutex};
-    let slot: Arc<Mutex<Option<Result<(), String>>>> = Arc::new(Mutex::new(None));
-    let s2 = slot.clone();
+    let state: MapSlot = Arc::new(Mutex::new(MapState::default()));
+    let s2 = state.clone();
     staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-        *s2.lock().unwrap_or_else(|p| p.into_inner()) = Some(r.map_err(|e| e.to_string()));
+        let waker = {
+            let mut st = lock(&s2);
+            st.result = Some(r.map_err(|e| e.to_string()));
+            st.waker.take()
+        };
+        if let Some(w) = waker {
+            w.wake();
+        }
     });
-    MapWait { ctx, slot }.await?;
+    MapWait { ctx, state }.await?;
     let out = {
         let view = staging
             .get_mapped_range(..)
@@ -73,11 +86,25 @@ pub(crate) async fn map_and_copy_async(ctx: &Context, staging: &wgpu::Buffer) ->
     Ok(out)
 }
 
-type MapSlot = std::sync::Arc<std::sync::Mutex<Option<Result<(), String>>>>;
+#[derive(Default)]
+struct MapState {
+    /// Set by the map callback.
+    result: Option<std::result::Result<(), String>>,
+    /// The task to wake when `result` arrives (the latest poll's waker).
+    waker: Option<Waker>,
+    /// A waiter thread is blocked in `Device::poll`.
+    waiting: bool,
+}
+
+type MapSlot = Arc<Mutex<MapState>>;
+
+fn lock(s: &MapSlot) -> std::sync::MutexGuard<'_, MapState> {
+    s.lock().unwrap_or_else(|p| p.into_inner())
+}
 
 struct MapWait<'a> {
     ctx: &'a Context,
-    slot: MapSlot,
+    state: MapSlot,
 }
 
 impl std::future::Future for MapWait<'_> {
@@ -86,17 +113,39 @@ impl std::future::Future for MapWait<'_> {
         self: std::pin::Pin<&mut Self>,
         cx: &mut std::task::Context<'_>,
     ) -> std::task::Poll<Result<()>> {
+        // A non-blocking poll first: finished work completes without a thread. The state
+        // lock is not held here, as the map callback takes it during `poll`.
         if let Err(e) = self.ctx.device().poll(wgpu::PollType::Poll) {
             return std::task::Poll::Ready(Err(Error::Gpu(format!("poll: {e}"))));
         }
-        let done = self.slot.lock().unwrap_or_else(|p| p.into_inner()).take();
-        match done {
+        let mut st = lock(&self.state);
+        match st.result.take() {
             Some(Ok(())) => std::task::Poll::Ready(self.ctx.take_error()),
             Some(Err(e)) => {
                 std::task::Poll::Ready(Err(Error::Gpu(format!("buffer map failed: {e}"))))
             }
             None => {
-                cx.waker().wake_by_ref();
+                st.waker = Some(cx.waker().clone());
+                if !st.waiting {
+                    st.waiting = true;
+                    let device = self.ctx.device().clone();
+                    let state = self.state.clone();
+                    std::thread::spawn(move || {
+                        // Errors surface through the map callback (device loss) or the
+                        // next non-blocking poll above.
+                        let _ = device.poll(wgpu::PollType::wait_indefinitely());
+                        // Wake the task even if the callback did not run, so it re-checks
+                        // (and starts another waiter) instead of hanging.
+                        let waker = {
+                            let mut st = lock(&state);
+                            st.waiting = false;
+                            st.waker.take()
+                        };
+                        if let Some(w) = waker {
+                            w.wake();
+                        }
+                    });
+                }
                 std::task::Poll::Pending
             }
         }
