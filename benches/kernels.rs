@@ -61,17 +61,20 @@ fn time_wall(plan: &Plan, inputs: &[&[f32]], iters: usize) -> f64 {
 }
 
 /// Kernel variants: `Plain` weights from storage; `Tiled(px)` uniform windows with `px`
-/// pixels per invocation.
+/// pixels per invocation; `Sg` the 4-pixel kernels with subgroup-shared weight loads
+/// (what CPU adapters with subgroups run).
 #[derive(Clone, Copy)]
 enum Kind {
     Plain,
     Tiled(u32),
+    Sg,
 }
 
 impl Kind {
     fn name(self) -> String {
         match self {
             Kind::Plain => "plain".into(),
+            Kind::Sg => "sg4".into(),
             Kind::Tiled(1) => "tiled".into(),
             Kind::Tiled(px) => format!("tiled{px}"),
         }
@@ -81,10 +84,12 @@ impl Kind {
         let px = match self {
             Kind::Tiled(px) => px,
             Kind::Plain => 1,
+            Kind::Sg => 4,
         };
         Tuning {
             lstm_pixels: px,
             conv_pixels: px,
+            subgroups: matches!(self, Kind::Sg),
         }
     }
 }
@@ -290,14 +295,25 @@ fn main() {
         .filter(|a| !a.starts_with("--"))
         .map(|a| a.as_str())
         .collect();
-    let want =
-        |name: &str, kind: &str| picks.is_empty() || picks.iter().any(|p| *p == name || *p == kind);
+    // Names and kinds combine: `lstm sg4` runs the sg4 LSTM only.
+    let names = ["forward", "lstm", "conv", "convt"];
+    let (np, kp): (Vec<&str>, Vec<&str>) = picks.iter().partition(|p| names.contains(p));
+    let want = |name: &str, kind: &str| {
+        (np.is_empty() || np.contains(&name))
+            && (kp.is_empty() || kind.is_empty() || kp.contains(&kind))
+    };
     let (h0, w0) = if quick { (16, 128) } else { (32, 512) };
     if want("forward", "") {
         forward(&ctx, 16, 128);
     }
     let kinds = [Kind::Tiled(4), Kind::Tiled(1), Kind::Plain];
-    for kind in kinds {
+    let sg = ctx.features().contains(wgpu::Features::SUBGROUP);
+    let lstm_kinds = if sg {
+        vec![Kind::Sg, Kind::Tiled(4), Kind::Tiled(1), Kind::Plain]
+    } else {
+        kinds.to_vec()
+    };
+    for kind in lstm_kinds {
         if want("lstm", &kind.name()) {
             lstm(&ctx, 32, 32, h0, w0, 4, kind);
             lstm(&ctx, 64, 64, h0 / 2, w0 / 4, 4, kind);

@@ -111,9 +111,7 @@ impl Session {
         }
         let cap = opts.max_chunk.unwrap_or(batch).min(batch);
         let max_binding = ctx.limits().max_storage_buffer_binding_size;
-        let tuning = opts
-            .tuning
-            .unwrap_or_else(|| Tuning::for_device_type(ctx.info().device_type));
+        let tuning = opts.tuning.unwrap_or_else(|| ctx.tuning());
         // Fewest chunks whose (equal, rounded-up) size fits; a chunk of 1 that still
         // does not fit is left to Plan::new, which names the tensor in its error.
         let mut n = batch.div_ceil(cap);

@@ -311,10 +311,10 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
     };
     ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
     if hh * ww * n >= ops::SMALL_PIXELS {
-        let entry = if tuning.lstm_pixels == 4 {
-            "lstm_tiled4"
-        } else {
-            "lstm_tiled"
+        let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
+            (4, true) => "lstm_sg4",
+            (4, false) => "lstm_tiled4",
+            _ => "lstm_tiled",
         };
         assert!(
             g.ops.iter().all(|o| o.entry == entry),
@@ -352,6 +352,31 @@ fn lstm_cell_uniform_one_pixel() {
 #[test]
 fn lstm_cell_uniform_four_pixels() {
     lstm_case_tuned("lstm_7x37", Tuning::for_device_type(wgpu::DeviceType::Cpu));
+}
+
+/// The subgroup kernel where the adapter has subgroups (lavapipe), else the 4-pixel
+/// one: 8x36 (both image edges in one invocation's row, blocks of 4 hidden channels,
+/// the second partial) and 4x64 with 116 input channels (blocks of 3, the second
+/// partial).
+#[test]
+fn lstm_cell_subgroup_rows_hb4() {
+    let t = common::ctx().tuning();
+    assert_eq!(
+        t.lstm_pixels, 4,
+        "CPU adapter expected (lavapipe / llvmpipe)"
+    );
+    lstm_case_tuned("lstm_8x36", t);
+}
+
+#[test]
+fn lstm_cell_subgroup_rows_hb3() {
+    lstm_case_tuned("lstm_4x64_hb3", common::ctx().tuning());
+}
+
+/// The 4-pixel kernel without subgroups (what llvmpipe-GL runs) on the same rows.
+#[test]
+fn lstm_cell_rows_without_subgroups() {
+    lstm_case_tuned("lstm_8x36", Tuning::for_device_type(wgpu::DeviceType::Cpu));
 }
 
 fn attention_case(name: &str) {

@@ -53,9 +53,13 @@ pub struct BenchArgs {
 
 fn tuning(name: &str, ctx: &crate::Context) -> Result<crate::Tuning> {
     match name {
-        "auto" => Ok(crate::Tuning::for_device_type(ctx.info().device_type)),
+        "auto" => Ok(ctx.tuning()),
         "gpu" => Ok(crate::Tuning::default()),
-        "cpu" => Ok(crate::Tuning::for_device_type(wgpu::DeviceType::Cpu)),
+        "cpu" => Ok(crate::Tuning::for_device(
+            wgpu::DeviceType::Cpu,
+            ctx.features(),
+            ctx.info(),
+        )),
         other => Err(Error::Input(format!(
             "--tuning {other}: expected auto, gpu or cpu"
         ))),

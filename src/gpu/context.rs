@@ -123,7 +123,10 @@ impl Context {
             return Err(Error::NoAdapter(format!("{what}; {list}")));
         };
         let info = adapter.get_info();
-        let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
+        // Timestamps for per-stage times; subgroups for the CPU adapters' LSTM kernel
+        // (plan::graph::Tuning::subgroups), both only where offered.
+        let features =
+            adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP);
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("atppnet"),
@@ -189,6 +192,16 @@ impl Context {
     /// The device's limits.
     pub fn limits(&self) -> wgpu::Limits {
         self.inner.device.limits()
+    }
+
+    /// The device's enabled features (on a caller's device, what the caller asked for).
+    pub fn features(&self) -> wgpu::Features {
+        self.inner.device.features()
+    }
+
+    /// The kernel choices for this device ([`crate::Tuning::for_device`]).
+    pub fn tuning(&self) -> crate::Tuning {
+        crate::Tuning::for_device(self.info().device_type, self.features(), self.info())
     }
 
     /// Whether the device can write GPU timestamps (for per-stage timing).

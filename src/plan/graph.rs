@@ -66,6 +66,10 @@ pub struct Tuning {
     /// 1 (`conv_tiled`, plain `convt`) or 4 (`conv_tiled4`, `convt_tiled4`); other
     /// values mean 1.
     pub conv_pixels: u32,
+    /// The device runs subgroup operations with at least 8 lanes: with 4-pixel LSTMs,
+    /// rows whose width is a multiple of 4 use `lstm_sg4`, which spreads the weight
+    /// loads over the subgroup (see shaders/lstm_sg.wgsl).
+    pub subgroups: bool,
 }
 
 impl Default for Tuning {
@@ -74,6 +78,7 @@ impl Default for Tuning {
         Self {
             lstm_pixels: 1,
             conv_pixels: 1,
+            subgroups: false,
         }
     }
 }
@@ -107,9 +112,25 @@ impl Tuning {
             wgpu::DeviceType::Cpu => Self {
                 lstm_pixels: 4,
                 conv_pixels: 4,
+                subgroups: false,
             },
             _ => Self::default(),
         }
+    }
+
+    /// [`Tuning::for_device_type`] plus what this device can do: `subgroups` where the
+    /// device has [`wgpu::Features::SUBGROUP`] with subgroups of at least 8 lanes (on
+    /// CPU adapters only, as only the 4-pixel kernels use them).
+    pub fn for_device(
+        t: wgpu::DeviceType,
+        features: wgpu::Features,
+        info: &wgpu::AdapterInfo,
+    ) -> Self {
+        let mut s = Self::for_device_type(t);
+        s.subgroups = s.lstm_px() == 4
+            && features.contains(wgpu::Features::SUBGROUP)
+            && info.subgroup_min_size >= 8;
+        s
     }
 }
 

@@ -490,6 +490,8 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             } else {
                 64
             };
+            // Subgroup form: 4 pixels of one row per invocation (needs w % 4 == 0).
+            let sg = px == 4 && g.tuning.subgroups && ww % 4 == 0;
             for (k, &off) in blocks.iter().enumerate() {
                 let mut q = p;
                 // The tiled kernel's struct ends with ch0, blk_off, blk_stride where the
@@ -499,17 +501,26 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 q._pad = 0;
                 let mut bindings = storage.clone();
                 bindings.push((6, Res::WeightsUniform(off)));
-                bindings.push((8, Res::Weights));
+                if !sg {
+                    bindings.push((8, Res::Weights));
+                }
                 let n = (*hb).min(hid - k * hb);
+                let (file, entry) = match (sg, px) {
+                    (true, _) => ("lstm_sg.wgsl", "lstm_sg4"),
+                    (false, 4) => ("lstm_tiled.wgsl", "lstm_tiled4"),
+                    _ => ("lstm_tiled.wgsl", "lstm_tiled"),
+                };
                 g.push(OpDesc {
-                    file: "lstm_tiled.wgsl",
-                    entry: if px == 4 { "lstm_tiled4" } else { "lstm_tiled" },
+                    file,
+                    entry,
                     bindings,
                     uniform_binding: 7,
                     params: bytes(&q),
                     groups: [(h * ww).div_ceil(wg * px) as u32, 1, frames as u32],
                     stage: String::new(),
-                    constants: if px == 4 {
+                    constants: if sg {
+                        vec![("HB", *hb as u64), ("WG", wg as u64)]
+                    } else if px == 4 {
                         vec![("HB", *hb as u64), ("STORAGE", 0), ("WG", wg as u64)]
                     } else {
                         vec![("HB", *hb as u64), ("STORAGE", 0)]

@@ -399,6 +399,12 @@ def make_ops():
     # invocation), 5 hidden channels (a partial second block); its own generator, so the
     # cases after it keep their draws.
     lstm("lstm_7x37", 1, 5, 3, 7, 37, g=np.random.default_rng(20261213))
+    # The subgroup kernel (lstm_sg4, 4 pixels of one row): widths a multiple of 4, both
+    # image edges inside one invocation's row; 4 hidden channels per block with a
+    # partial second block (6 = 4 + 2), and 3 per block (116 input channels fill the
+    # 64 KiB window at 3; 4 = 3 + 1).
+    lstm("lstm_8x36", 1, 6, 5, 8, 36, g=np.random.default_rng(20261215))
+    lstm("lstm_4x64_hb3", 1, 4, 112, 4, 64, g=np.random.default_rng(20261216))
 
     # attention blocks
     def attention(name, N, M, C, h, w):

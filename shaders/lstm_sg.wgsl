@@ -1,0 +1,179 @@
+// Conv-LSTM cell step for CPU adapters with subgroups: 4 pixels of one row per
+// invocation, HB hidden channels x 4 gates, weights from the same uniform window as
+// lstm_tiled4 ([cin][tap][HB] x vec4(i, f, g, o), then HB bias vec4s).
+//
+// Why (lavapipe, read off its JIT output): a uniform-buffer read whose index depends on
+// a loop counter is not "always uniform" to llvmpipe and becomes an 8-lane gather
+// (8 scalar loads), the same for every lane; a storage read is a per-lane loop with a
+// bounds check (about 17 instructions a lane). So here each lane loads a *different*
+// weight vec4 and subgroupBroadcast hands it to all lanes (an extract and a splat), and
+// the 3 taps of a row share 6 input loads instead of 12.
+
+override HB: u32 = 4u;
+override WG: u32 = 64u;
+
+struct LstmT {
+    frames: u32, hid: u32, h: u32, w: u32,
+    a_ch: u32, a_off: u32, a_fs: u32, b_ch: u32,
+    b_off: u32, b_fs: u32, h_off: u32, h_fs: u32,
+    has_h: u32, c_off: u32, c_fs: u32, has_c: u32,
+    o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
+    has_o2: u32, ch0: u32, blk_off: u32, blk_stride: u32,
+    nblk: u32, _q0: u32, _q1: u32, _q2: u32,
+}
+
+@group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
+@group(0) @binding(1) var<storage, read_write> src_b: array<f32>;
+@group(0) @binding(2) var<storage, read_write> src_h: array<f32>;
+@group(0) @binding(3) var<storage, read_write> cell: array<f32>;
+@group(0) @binding(4) var<storage, read_write> out_h: array<f32>;
+@group(0) @binding(5) var<storage, read_write> out_h2: array<f32>;
+@group(0) @binding(6) var<uniform> wb: array<vec4<f32>, 4096>;
+@group(0) @binding(7) var<uniform> p: LstmT;
+
+
+fn sigmoid(x: f32) -> f32 {
+    return 1.0 / (1.0 + exp(-x));
+}
+
+// Gate math and stores for one pixel's HB hidden channels (accumulators a_j = the
+// (i, f, g, o) pre-activations of hidden channel ch_first + j).
+fn cell_out(pix: u32, f: u32, ch_first: u32, bias0: u32,
+            a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
+    let hw = p.h * p.w;
+    for (var j = 0u; j < HB; j++) {
+        let ch = ch_first + j;
+        if (ch >= p.hid) {
+            break;
+        }
+        var z = a0;
+        if (j == 1u) { z = a1; }
+        if (j == 2u) { z = a2; }
+        if (j == 3u) { z = a3; }
+        z += wb[bias0 + j];
+        let ci_idx = p.c_off + f * p.c_fs + ch * hw + pix;
+        var c_old = 0.0;
+        if (p.has_c != 0u) {
+            c_old = cell[ci_idx];
+        }
+        let c_new = sigmoid(z.y) * c_old + sigmoid(z.x) * clamp(z.z, 0.0, 6.0);
+        let h_new = sigmoid(z.w) * clamp(c_new, 0.0, 6.0);
+        cell[ci_idx] = c_new;
+        out_h[p.o_off + f * p.o_fs + ch * hw + pix] = h_new;
+        if (p.has_o2 != 0u) {
+            out_h2[p.o2_off + f * p.o2_fs + ch * hw + pix] = h_new;
+        }
+    }
+}
+
+
+// acc (columns = the 4 pixels) += the 3 taps of one row: w_t times pixel q + t of
+// e0..e5 (the row's values at x0-1 .. x0+4). One blend per column per row in the
+// SIMD code, not one per tap.
+fn row3(a: mat4x4<f32>, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, lo: vec4<f32>, e4: f32, e5: f32) -> mat4x4<f32> {
+    return mat4x4<f32>(
+        fma(w2, vec4<f32>(lo.z), fma(w1, vec4<f32>(lo.y), fma(w0, vec4<f32>(lo.x), a[0]))),
+        fma(w2, vec4<f32>(lo.w), fma(w1, vec4<f32>(lo.z), fma(w0, vec4<f32>(lo.y), a[1]))),
+        fma(w2, vec4<f32>(e4), fma(w1, vec4<f32>(lo.w), fma(w0, vec4<f32>(lo.z), a[2]))),
+        fma(w2, vec4<f32>(e5), fma(w1, vec4<f32>(e4), fma(w0, vec4<f32>(lo.w), a[3]))));
+}
+
+var<private> acc0: mat4x4<f32>;
+var<private> acc1: mat4x4<f32>;
+var<private> acc2: mat4x4<f32>;
+var<private> acc3: mat4x4<f32>;
+var<private> lane: u32;
+
+// One input channel's row: the weights of its 3 taps x HB channels (3*HB vec4s starting
+// at `wi`), spread over the subgroup and broadcast back, applied to the row values.
+fn chan_row(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    // Lane l holds vec4 wi + l and wi + 8 + l (clamped into the window: lanes past
+    // 3*HB read a neighbour that is never broadcast).
+    let l0 = wb[min(wi + lane, 4095u)];
+    let l1 = wb[min(wi + 8u + lane, 4095u)];
+    // Weight of tap t, channel j = vec4 number t*HB + j.
+    if (HB == 4u) {
+        acc0 = row3(acc0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l1, 0u), lo, e4, e5);
+        acc1 = row3(acc1, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 1u), lo, e4, e5);
+        acc2 = row3(acc2, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 6u), subgroupBroadcast(l1, 2u), lo, e4, e5);
+        acc3 = row3(acc3, subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 7u), subgroupBroadcast(l1, 3u), lo, e4, e5);
+    } else if (HB == 3u) {
+        acc0 = row3(acc0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 6u), lo, e4, e5);
+        acc1 = row3(acc1, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l0, 7u), lo, e4, e5);
+        acc2 = row3(acc2, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 0u), lo, e4, e5);
+    } else if (HB == 2u) {
+        acc0 = row3(acc0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 4u), lo, e4, e5);
+        acc1 = row3(acc1, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 5u), lo, e4, e5);
+    } else {
+        acc0 = row3(acc0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 2u), lo, e4, e5);
+    }
+}
+
+@compute @workgroup_size(WG)
+fn lstm_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+            @builtin(subgroup_invocation_id) sid: u32) {
+    lane = sid & 7u;
+    let hw = p.h * p.w;
+    // Requires w % 4 == 0 (the planner checks): the 4 pixels share a row. Invocations
+    // past the image compute the last group again and store nothing; none returns
+    // early, as every lane of a subgroup takes part in the broadcasts.
+    let pix_raw = (wid.x * WG + lid) * 4u;
+    let pix = min(pix_raw, hw - 4u);
+    let f = wid.z;
+    let oy = i32(pix / p.w);
+    let x0 = pix % p.w;
+    let left = x0 > 0u;
+    let right = x0 + 4u < p.w;
+    let xl = select(0u, x0 - 1u, left);
+    let xr = select(p.w - 1u, x0 + 4u, right);
+    acc0 = mat4x4<f32>();
+    acc1 = mat4x4<f32>();
+    acc2 = mat4x4<f32>();
+    acc3 = mat4x4<f32>();
+    let cb = p.a_ch;
+    let chh = p.a_ch + p.b_ch;
+    for (var ky = 0; ky < 3; ky++) {
+        let iy = oy + ky - 1;
+        let vy = iy >= 0 && iy < i32(p.h);
+        let row = u32(clamp(iy, 0, i32(p.h) - 1)) * p.w;
+        let mrow = select(0.0, 1.0, vy);
+        let ml = select(0.0, mrow, left);
+        let mr = select(0.0, mrow, right);
+        let tap0 = u32(ky * 3);
+        let ab = p.a_off + f * p.a_fs + row;
+        for (var ci = 0u; ci < p.a_ch; ci++) {
+            let o = ab + ci * hw;
+            let lo = clamp(vec4<f32>(src_a[o + xl], src_a[o + x0], src_a[o + x0 + 1u], src_a[o + x0 + 2u]), vec4<f32>(0.0), vec4<f32>(6.0)) * vec4<f32>(ml, mrow, mrow, mrow);
+            let e4 = clamp(src_a[o + x0 + 3u], 0.0, 6.0) * mrow;
+            let e5 = clamp(src_a[o + xr], 0.0, 6.0) * mr;
+            chan_row((ci * 9u + tap0) * HB, lo, e4, e5);
+        }
+        let bb = p.b_off + f * p.b_fs + row;
+        for (var ci = 0u; ci < p.b_ch; ci++) {
+            let o = bb + ci * hw;
+            let lo = clamp(vec4<f32>(src_b[o + xl], src_b[o + x0], src_b[o + x0 + 1u], src_b[o + x0 + 2u]), vec4<f32>(0.0), vec4<f32>(6.0)) * vec4<f32>(ml, mrow, mrow, mrow);
+            let e4 = clamp(src_b[o + x0 + 3u], 0.0, 6.0) * mrow;
+            let e5 = clamp(src_b[o + xr], 0.0, 6.0) * mr;
+            chan_row(((cb + ci) * 9u + tap0) * HB, lo, e4, e5);
+        }
+        if (p.has_h != 0u) {
+            let hb = p.h_off + f * p.h_fs + row;
+            for (var ci = 0u; ci < p.hid; ci++) {
+                let o = hb + ci * hw;
+                let lo = vec4<f32>(src_h[o + xl], src_h[o + x0], src_h[o + x0 + 1u], src_h[o + x0 + 2u]) * vec4<f32>(ml, mrow, mrow, mrow);
+                let e4 = src_h[o + x0 + 3u] * mrow;
+                let e5 = src_h[o + xr] * mr;
+                chan_row(((chh + ci) * 9u + tap0) * HB, lo, e4, e5);
+            }
+        }
+    }
+    if (pix_raw >= hw) {
+        return;
+    }
+    let bias0 = (chh + p.hid) * 9u * HB;
+    let ch_first = p.ch0;
+    cell_out(pix, f, ch_first, bias0, acc0[0], acc1[0], acc2[0], acc3[0]);
+    cell_out(pix + 1u, f, ch_first, bias0, acc0[1], acc1[1], acc2[1], acc3[1]);
+    cell_out(pix + 2u, f, ch_first, bias0, acc0[2], acc1[2], acc2[2], acc3[2]);
+    cell_out(pix + 3u, f, ch_first, bias0, acc0[3], acc1[3], acc2[3], acc3[3]);
+}
