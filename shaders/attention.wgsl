@@ -1,5 +1,5 @@
-// The attention block's own kernels (its 1x1 / dilated convs run through conv.wgsl and
-// its instance norms through norm.wgsl).
+// The attention block's own kernels (its 1x1 convs W_l, W_g and the gate convs run through
+// the conv kernels, its instance norms through norm.wgsl).
 //
 // Frames are window slots x batch: frame f = slot * B + b, slot-major, so the window
 // [M * B, C, h, w] is one contiguous tensor and the context sum is order-free over
@@ -16,47 +16,6 @@ struct Att {
 @group(0) @binding(1) var<storage, read_write> dst: array<f32>;
 @group(0) @binding(2) var<storage, read> wts: array<f32>;
 @group(0) @binding(3) var<uniform> p: Att;
-
-// j = relu(concat(W_l l, W_g g)) for every window frame: [frames, 2C, hw].
-// 4 output channels per invocation; dispatch (hw/64, 2C/4, frames).
-@compute @workgroup_size(64)
-fn att_proj(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let pix = wid.x * 64u + lid;
-    if (pix >= p.hw) {
-        return;
-    }
-    let f = wid.z;
-    let oc0 = wid.y * 4u;
-    let c = p.c;
-    var base: u32;
-    var w_off: u32;
-    var b_off: u32;
-    var o0: u32;
-    if (oc0 < c) {
-        base = p.l_off + f * c * p.hw;
-        w_off = p.wl_off;
-        b_off = p.bl_off;
-        o0 = oc0;
-    } else {
-        base = p.g_off + (f % p.batch) * c * p.hw;
-        w_off = p.wg_off;
-        b_off = p.bg_off;
-        o0 = oc0 - c;
-    }
-    var acc = vec4<f32>(0.0);
-    for (var ci = 0u; ci < c; ci++) {
-        let v = win[base + ci * p.hw + pix];
-        let wi = w_off + o0 * c + ci;
-        acc += v * vec4<f32>(wts[wi], wts[wi + c], wts[wi + 2u * c], wts[wi + 3u * c]);
-    }
-    let ob = p.o_off + f * 2u * c * p.hw + pix;
-    for (var j = 0u; j < 4u; j++) {
-        let o = o0 + j;
-        if (o < c) {
-            dst[ob + (oc0 + j) * p.hw] = max(acc[j] + wts[b_off + o], 0.0);
-        }
-    }
-}
 
 var<workgroup> red: array<f32, 256>;
 var<workgroup> gate: array<f32, 1024>;

@@ -277,6 +277,29 @@ impl Session {
         Ok(total)
     }
 
+    /// Per-kernel host-side timing (one submission per dispatch), summed over chunks;
+    /// see [`Plan::profile_kernels`].
+    pub fn profile_kernels(&self, past: &[f32]) -> Result<Vec<crate::plan::KernelTime>> {
+        self.check_input(past)?;
+        let mut total: Vec<crate::plan::KernelTime> = Vec::new();
+        for c in 0..self.chunks() {
+            for k in self.plan.profile_kernels(&[&self.chunk_input(past, c)])? {
+                match total
+                    .iter_mut()
+                    .find(|t| t.stage == k.stage && t.kernel == k.kernel)
+                {
+                    Some(t) => {
+                        t.count += k.count;
+                        t.ms += k.ms;
+                        t.flops += k.flops;
+                    }
+                    None => total.push(k),
+                }
+            }
+        }
+        Ok(total)
+    }
+
     /// Async [`Session::predict`]: awaits the GPU instead of blocking the thread.
     pub async fn predict_async(&mut self, past: &[f32]) -> Result<Prediction> {
         self.check_input(past)?;

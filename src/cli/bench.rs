@@ -45,6 +45,10 @@ pub struct BenchArgs {
     /// Points per cloud for --chamfer.
     #[arg(long, default_value_t = 120_000)]
     pub points: usize,
+    /// Also time every dispatch on its own and print the time per kernel and stage
+    /// (host-timed, each with one submission's overhead; JSON field `kernels`).
+    #[arg(long)]
+    pub kernels: bool,
     /// Kernel choices: `auto` (by adapter type), `gpu` (one pixel per invocation) or
     /// `cpu` (four), to compare them on one adapter.
     #[arg(long, default_value = "auto")]
@@ -170,6 +174,11 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
     } else {
         stages = sess.profile_stages(&past)?;
     }
+    let kernels = if a.kernels {
+        sess.profile_kernels(&past)?
+    } else {
+        Vec::new()
+    };
     lat.sort_by(|x, y| x.total_cmp(y));
     let median = percentile(&lat, 0.5);
     let p95 = percentile(&lat, 0.95);
@@ -192,7 +201,7 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
             "width": w,
             "batch": a.batch,
             "chunk": sess.chunk(),
-            "tuning": {"lstm_pixels": tuning.lstm_pixels, "conv_pixels": tuning.conv_pixels},
+            "tuning": {"lstm_pixels": tuning.lstm_pixels, "conv_pixels": tuning.conv_pixels, "subgroups": tuning.subgroups},
             "iters": a.iters,
             "latency_ms": {"median": median, "p95": p95, "all": lat},
             "gflop_per_sample": gflop_per_sample,
@@ -201,6 +210,10 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
             "dispatches": sess.dispatch_count(),
             "stage_timing": if gpu_ts { "gpu-timestamps" } else { "host-per-stage-submission" },
             "stages": st,
+            "kernels": kernels.iter().map(|k| serde_json::json!({
+                "stage": k.stage, "kernel": k.kernel, "dispatches": k.count,
+                "ms": k.ms, "gflop": k.flops as f64 / 1e9,
+            })).collect::<Vec<_>>(),
             "weights": a.weights.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "random-kitti".into()),
         });
         println!("{js}");
@@ -237,6 +250,19 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
         );
         for (k, v) in &stages {
             println!("  {k:<12} {v:>10.1} ms");
+        }
+        if !kernels.is_empty() {
+            println!("kernels (host timing, one submission per dispatch)");
+            for k in &kernels {
+                println!(
+                    "  {:<10} {:<32} {:>5} x {:>9.1} ms {:>7.2} GFLOP/s",
+                    k.stage,
+                    k.kernel,
+                    k.count,
+                    k.ms,
+                    k.flops as f64 / 1e6 / k.ms.max(1e-9)
+                );
+            }
         }
     }
     Ok(())

@@ -24,6 +24,24 @@ struct Dispatch {
     pipeline: Arc<wgpu::ComputePipeline>,
     bind_group: wgpu::BindGroup,
     groups: [u32; 3],
+    /// `file:entry`, for [`Plan::profile_kernels`].
+    kernel: String,
+    flops: u64,
+}
+
+/// Host-timed totals of one kernel in one stage ([`Plan::profile_kernels`]).
+#[derive(Clone, Debug)]
+pub struct KernelTime {
+    /// Stage name.
+    pub stage: String,
+    /// `shader file:entry point`.
+    pub kernel: String,
+    /// Dispatches per run.
+    pub count: usize,
+    /// Summed milliseconds (each dispatch submitted and waited for on its own).
+    pub ms: f64,
+    /// Summed floating-point operations.
+    pub flops: u64,
 }
 
 /// A stage of the pass: consecutive dispatches recorded into one compute pass.
@@ -198,6 +216,8 @@ impl Plan {
                 pipeline,
                 bind_group,
                 groups: op.groups,
+                kernel: format!("{}:{}", op.file, op.entry),
+                flops: op.flops,
             });
         }
         let mut stages: Vec<Stage> = Vec::new();
@@ -294,6 +314,71 @@ impl Plan {
     /// submitted on its own and waited for, so the numbers include submission overhead
     /// and are for profiling, not for latency (use [`Plan::run`] for that).
     pub fn profile_stages(&self, inputs: &[&[f32]]) -> Result<Vec<(String, f64)>> {
+        self.upload_for_profile(inputs)?;
+        let mut out = Vec::new();
+        for stage in &self.stages {
+            let t = std::time::Instant::now();
+            self.submit_and_wait(&stage.name, &self.dispatches[stage.range.clone()])?;
+            out.push((stage.name.clone(), t.elapsed().as_secs_f64() * 1e3));
+        }
+        Ok(out)
+    }
+
+    /// Host-side time per kernel and stage: every dispatch is submitted and waited for
+    /// on its own (so each includes one submission's overhead), summed by
+    /// `(stage, file:entry)` in first-use order. For finding where the time goes, not
+    /// for latency.
+    pub fn profile_kernels(&self, inputs: &[&[f32]]) -> Result<Vec<KernelTime>> {
+        self.upload_for_profile(inputs)?;
+        let mut out: Vec<KernelTime> = Vec::new();
+        for stage in &self.stages {
+            for d in &self.dispatches[stage.range.clone()] {
+                let t = std::time::Instant::now();
+                self.submit_and_wait(&d.kernel, std::slice::from_ref(d))?;
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                match out
+                    .iter_mut()
+                    .find(|k| k.stage == stage.name && k.kernel == d.kernel)
+                {
+                    Some(k) => {
+                        k.count += 1;
+                        k.ms += ms;
+                        k.flops += d.flops;
+                    }
+                    None => out.push(KernelTime {
+                        stage: stage.name.clone(),
+                        kernel: d.kernel.clone(),
+                        count: 1,
+                        ms,
+                        flops: d.flops,
+                    }),
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    fn submit_and_wait(&self, label: &str, dispatches: &[Dispatch]) -> Result<()> {
+        let ctx = &self.ctx;
+        let mut enc = ctx
+            .device()
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(label),
+                timestamp_writes: None,
+            });
+            for d in dispatches {
+                pass.set_pipeline(&d.pipeline);
+                pass.set_bind_group(0, &d.bind_group, &[]);
+                pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+            }
+        }
+        ctx.queue().submit(Some(enc.finish()));
+        ctx.wait()
+    }
+
+    fn upload_for_profile(&self, inputs: &[&[f32]]) -> Result<()> {
         let ctx = &self.ctx;
         for (&(b, len), data) in self.inputs.iter().zip(inputs) {
             if data.len() != len {
@@ -305,31 +390,7 @@ impl Plan {
             ctx.queue()
                 .write_buffer(&self.buffers[b], 0, bytemuck::cast_slice(data));
         }
-        ctx.wait()?;
-        let mut out = Vec::new();
-        for stage in &self.stages {
-            let t = std::time::Instant::now();
-            let mut enc = ctx
-                .device()
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                    label: Some(&stage.name),
-                });
-            {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some(&stage.name),
-                    timestamp_writes: None,
-                });
-                for d in &self.dispatches[stage.range.clone()] {
-                    pass.set_pipeline(&d.pipeline);
-                    pass.set_bind_group(0, &d.bind_group, &[]);
-                    pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
-                }
-            }
-            ctx.queue().submit(Some(enc.finish()));
-            ctx.wait()?;
-            out.push((stage.name.clone(), t.elapsed().as_secs_f64() * 1e3));
-        }
-        Ok(out)
+        ctx.wait()
     }
 
     /// Runs the pass on `inputs` (one slice per input tensor, in plan order) and returns

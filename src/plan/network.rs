@@ -562,15 +562,45 @@ pub fn attention(
     let d = scr.dims;
     let (c, hw, mb) = (d.c, d.hw, d.frames);
     let r = 2 * c / 8;
-    ops::att_proj(
+    // j = relu(concat(W_l l, W_g g)) as 1x1 convs into the two channel halves, so they
+    // run on the tiled conv kernels (the dedicated att_proj kernel read its weights
+    // from storage: 1.9 GFLOP/s on lavapipe, 1.5 s of a KITTI forward). W_g g is the
+    // same for every window slot; it is written once per slot (frames s*B .. s*B+B-1).
+    let j_fs = (2 * c * hw) as u32;
+    ops::conv(
         g,
-        d,
-        window,
-        g_off as u32,
-        whole(scr.j, 2 * c * hw),
+        src(window, c),
+        None,
+        Slice {
+            t: scr.j,
+            off: 0,
+            fs: j_fs,
+        },
         &att.w_l,
-        &att.w_g,
+        ConvGeom::same2d(mb, h, w, 0, false),
+        Act::Relu,
     );
+    let b = d.batch;
+    let gs = Slice {
+        t: window.t,
+        off: g_off as u32,
+        fs: (c * hw) as u32,
+    };
+    for s in 0..mb / b {
+        ops::conv(
+            g,
+            src(gs, c),
+            None,
+            Slice {
+                t: scr.j,
+                off: ((s * b * 2 * c + c) * hw) as u32,
+                fs: j_fs,
+            },
+            &att.w_g,
+            ConvGeom::same2d(b, h, w, 0, false),
+            Act::Relu,
+        );
+    }
     ops::plane_mean(
         g,
         whole(scr.j, 2 * c * hw),

@@ -17,6 +17,8 @@ pub enum Act {
     None = 0,
     /// LeakyReLU(0.01).
     Leaky = 1,
+    /// ReLU.
+    Relu = 2,
 }
 
 #[repr(C)]
@@ -697,41 +699,6 @@ fn att_params(d: AttDims) -> AttP {
         mc_off: 0,
         _pad: 0,
     }
-}
-
-/// `j = relu(concat(W_l l, W_g g))` for every window frame.
-pub fn att_proj(
-    g: &mut Graph,
-    d: AttDims,
-    window: Slice,
-    g_off: u32,
-    j: Slice,
-    wl: &ConvW,
-    wg: &ConvW,
-) {
-    let mut p = att_params(d);
-    p.l_off = window.off;
-    p.g_off = g_off;
-    p.o_off = j.off;
-    p.wl_off = wl.off;
-    p.bl_off = wl.bias.unwrap_or(0);
-    p.wg_off = wg.off;
-    p.bg_off = wg.bias.unwrap_or(0);
-    g.push(OpDesc {
-        file: "attention.wgsl",
-        entry: "att_proj",
-        bindings: vec![(0, Res::T(window.t)), (1, Res::T(j.t)), (2, Res::Weights)],
-        uniform_binding: 3,
-        params: bytes(&p),
-        groups: [
-            d.hw.div_ceil(64) as u32,
-            (2 * d.c).div_ceil(4) as u32,
-            d.frames as u32,
-        ],
-        stage: String::new(),
-        constants: Vec::new(),
-        flops: (2 * d.frames * 2 * d.c * d.c * d.hw) as u64,
-    });
 }
 
 /// Channel gate `Mc` from the per-channel means of `j` (at `means` in `scratch`).
