@@ -30,6 +30,11 @@ struct LstmT {
 @group(0) @binding(5) var<storage, read_write> out_h2: array<f32>;
 @group(0) @binding(6) var<uniform> wb: array<vec4<f32>, 4096>;
 @group(0) @binding(7) var<uniform> p: LstmT;
+// lstm_sg4q only: the windows of blocks 2-4 (one hidden channel each); lstm_sg4 binds
+// its one window here too.
+@group(0) @binding(9) var<uniform> wb1: array<vec4<f32>, 4096>;
+@group(0) @binding(10) var<uniform> wb2: array<vec4<f32>, 4096>;
+@group(0) @binding(11) var<uniform> wb3: array<vec4<f32>, 4096>;
 
 
 fn sigmoid(x: f32) -> f32 {
@@ -38,10 +43,10 @@ fn sigmoid(x: f32) -> f32 {
 
 // Gate math and stores for one pixel's HB hidden channels (accumulators a_j = the
 // (i, f, g, o) pre-activations of hidden channel ch_first + j).
-fn cell_out(pix: u32, f: u32, ch_first: u32, bias0: u32,
+fn cell_out(pix: u32, f: u32, ch_first: u32, nch: u32,
             a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
     let hw = p.h * p.w;
-    for (var j = 0u; j < HB; j++) {
+    for (var j = 0u; j < nch; j++) {
         let ch = ch_first + j;
         if (ch >= p.hid) {
             break;
@@ -50,7 +55,6 @@ fn cell_out(pix: u32, f: u32, ch_first: u32, bias0: u32,
         if (j == 1u) { z = a1; }
         if (j == 2u) { z = a2; }
         if (j == 3u) { z = a3; }
-        z += wb[bias0 + j];
         let ci_idx = p.c_off + f * p.c_fs + ch * hw + pix;
         var c_old = 0.0;
         if (p.has_c != 0u) {
@@ -84,11 +88,11 @@ var<private> acc2: mat4x4<f32>;
 var<private> acc3: mat4x4<f32>;
 var<private> lane: u32;
 
-// One input channel's row: the weights of its 3 taps x HB channels (3*HB vec4s starting
-// at `wi`), spread over the subgroup and broadcast back, applied to the row values.
+// One input channel's row, one window holding HB hidden channels: the weights of its
+// 3 taps x HB channels (3*HB vec4s from `wi`), spread over the subgroup and broadcast
+// back, applied to the row values. Lane l holds vec4 wi + l and wi + 8 + l (clamped
+// into the window: lanes past 3*HB read a neighbour that is never broadcast).
 fn chan_row(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
-    // Lane l holds vec4 wi + l and wi + 8 + l (clamped into the window: lanes past
-    // 3*HB read a neighbour that is never broadcast).
     let l0 = wb[min(wi + lane, 4095u)];
     let l1 = wb[min(wi + 8u + lane, 4095u)];
     // Weight of tap t, channel j = vec4 number t*HB + j.
@@ -109,9 +113,44 @@ fn chan_row(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
     }
 }
 
+// The same for lstm_sg4q: four windows of one hidden channel each (HB = 1 blocks, the
+// large-input cells whose 4-channel block would not fit 64 KiB), lanes 0-2 holding the
+// 3 taps of each.
+fn chan_row_q(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    let i = min(wi + min(lane, 2u), 4095u);
+    let q0 = wb[i];
+    let q1 = wb1[i];
+    let q2 = wb2[i];
+    let q3 = wb3[i];
+    acc0 = row3(acc0, subgroupBroadcast(q0, 0u), subgroupBroadcast(q0, 1u), subgroupBroadcast(q0, 2u), lo, e4, e5);
+    acc1 = row3(acc1, subgroupBroadcast(q1, 0u), subgroupBroadcast(q1, 1u), subgroupBroadcast(q1, 2u), lo, e4, e5);
+    acc2 = row3(acc2, subgroupBroadcast(q2, 0u), subgroupBroadcast(q2, 1u), subgroupBroadcast(q2, 2u), lo, e4, e5);
+    acc3 = row3(acc3, subgroupBroadcast(q3, 0u), subgroupBroadcast(q3, 1u), subgroupBroadcast(q3, 2u), lo, e4, e5);
+}
+
+fn chan(quad: bool, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    if (quad) {
+        chan_row_q(wi, lo, e4, e5);
+    } else {
+        chan_row(wi, lo, e4, e5);
+    }
+}
+
 @compute @workgroup_size(WG)
 fn lstm_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
             @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step(false, wid, lid, sid);
+}
+
+// Four hidden channels from four one-channel windows (HB = 1), ch0 the first.
+@compute @workgroup_size(WG)
+fn lstm_sg4q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+             @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step(true, wid, lid, sid);
+}
+
+// `quad` is a constant at both call sites, so each entry compiles to one form.
+fn cell_step(quad: bool, wid: vec3<u32>, lid: u32, sid: u32) {
     lane = sid & 7u;
     let hw = p.h * p.w;
     // Requires w % 4 == 0 (the planner checks): the 4 pixels share a row. Invocations
@@ -146,7 +185,7 @@ fn lstm_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
             let lo = clamp(vec4<f32>(src_a[o + xl], src_a[o + x0], src_a[o + x0 + 1u], src_a[o + x0 + 2u]), vec4<f32>(0.0), vec4<f32>(6.0)) * vec4<f32>(ml, mrow, mrow, mrow);
             let e4 = clamp(src_a[o + x0 + 3u], 0.0, 6.0) * mrow;
             let e5 = clamp(src_a[o + xr], 0.0, 6.0) * mr;
-            chan_row((ci * 9u + tap0) * HB, lo, e4, e5);
+            chan(quad, (ci * 9u + tap0) * HB, lo, e4, e5);
         }
         let bb = p.b_off + f * p.b_fs + row;
         for (var ci = 0u; ci < p.b_ch; ci++) {
@@ -154,7 +193,7 @@ fn lstm_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
             let lo = clamp(vec4<f32>(src_b[o + xl], src_b[o + x0], src_b[o + x0 + 1u], src_b[o + x0 + 2u]), vec4<f32>(0.0), vec4<f32>(6.0)) * vec4<f32>(ml, mrow, mrow, mrow);
             let e4 = clamp(src_b[o + x0 + 3u], 0.0, 6.0) * mrow;
             let e5 = clamp(src_b[o + xr], 0.0, 6.0) * mr;
-            chan_row(((cb + ci) * 9u + tap0) * HB, lo, e4, e5);
+            chan(quad, ((cb + ci) * 9u + tap0) * HB, lo, e4, e5);
         }
         if (p.has_h != 0u) {
             let hb = p.h_off + f * p.h_fs + row;
@@ -163,7 +202,7 @@ fn lstm_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
                 let lo = vec4<f32>(src_h[o + xl], src_h[o + x0], src_h[o + x0 + 1u], src_h[o + x0 + 2u]) * vec4<f32>(ml, mrow, mrow, mrow);
                 let e4 = src_h[o + x0 + 3u] * mrow;
                 let e5 = src_h[o + xr] * mr;
-                chan_row(((chh + ci) * 9u + tap0) * HB, lo, e4, e5);
+                chan(quad, ((chh + ci) * 9u + tap0) * HB, lo, e4, e5);
             }
         }
     }
@@ -171,9 +210,24 @@ fn lstm_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
         return;
     }
     let bias0 = (chh + p.hid) * 9u * HB;
+    var nch = HB;
+    var b0 = wb[bias0];
+    var b1 = wb[bias0 + 1u];
+    var b2 = wb[bias0 + 2u];
+    var b3 = wb[bias0 + 3u];
+    if (quad) {
+        nch = 4u;
+        b1 = wb1[bias0];
+        b2 = wb2[bias0];
+        b3 = wb3[bias0];
+    }
+    let z0 = mat4x4<f32>(b0, b0, b0, b0) + acc0;
+    let z1 = mat4x4<f32>(b1, b1, b1, b1) + acc1;
+    let z2 = mat4x4<f32>(b2, b2, b2, b2) + acc2;
+    let z3 = mat4x4<f32>(b3, b3, b3, b3) + acc3;
     let ch_first = p.ch0;
-    cell_out(pix, f, ch_first, bias0, acc0[0], acc1[0], acc2[0], acc3[0]);
-    cell_out(pix + 1u, f, ch_first, bias0, acc0[1], acc1[1], acc2[1], acc3[1]);
-    cell_out(pix + 2u, f, ch_first, bias0, acc0[2], acc1[2], acc2[2], acc3[2]);
-    cell_out(pix + 3u, f, ch_first, bias0, acc0[3], acc1[3], acc2[3], acc3[3]);
+    cell_out(pix, f, ch_first, nch, z0[0], z1[0], z2[0], z3[0]);
+    cell_out(pix + 1u, f, ch_first, nch, z0[1], z1[1], z2[1], z3[1]);
+    cell_out(pix + 2u, f, ch_first, nch, z0[2], z1[2], z2[2], z3[2]);
+    cell_out(pix + 3u, f, ch_first, nch, z0[3], z1[3], z2[3], z3[3]);
 }

@@ -311,7 +311,9 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
     };
     ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
     if hh * ww * n >= ops::SMALL_PIXELS {
+        let hb = cw.tiled.as_ref().map_or(0, |t| t.0);
         let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
+            (4, true) if hb == 1 => "lstm_sg4q",
             (4, true) => "lstm_sg4",
             (4, false) => "lstm_tiled4",
             _ => "lstm_tiled",
@@ -371,6 +373,13 @@ fn lstm_cell_subgroup_rows_hb4() {
 #[test]
 fn lstm_cell_subgroup_rows_hb3() {
     lstm_case_tuned("lstm_4x64_hb3", common::ctx().tuning());
+}
+
+/// 228 input channels: one hidden channel per 64 KiB window, so the subgroup kernel
+/// reads four windows per dispatch (`lstm_sg4q`; 6 = 4 + 2 hidden channels).
+#[test]
+fn lstm_cell_subgroup_four_windows() {
+    lstm_case_tuned("lstm_4x64_quad", common::ctx().tuning());
 }
 
 /// The 4-pixel kernel without subgroups (what llvmpipe-GL runs) on the same rows.

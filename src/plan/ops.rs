@@ -494,22 +494,36 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             };
             // Subgroup form: 4 pixels of one row per invocation (needs w % 4 == 0).
             let sg = px == 4 && g.tuning.subgroups && ww % 4 == 0;
-            for (k, &off) in blocks.iter().enumerate() {
+            // One-channel blocks (inputs too wide for more per 64 KiB window): the
+            // subgroup kernel takes four blocks' windows at once (`lstm_sg4q`).
+            let quad = sg && *hb == 1 && blocks.len() > 1;
+            // Dispatch k covers blocks `per * k ..`, hidden channels from `per * k`.
+            let per = if quad { 4 } else { 1 };
+            for k in 0..blocks.len().div_ceil(per) {
+                let win =
+                    |j: usize| Res::WeightsUniform(blocks[(per * k + j).min(blocks.len() - 1)]);
                 let mut q = p;
                 // The tiled kernel's struct ends with ch0, blk_off, blk_stride where the
                 // plain one has w_off, bias_off, _pad.
-                q.w_off = (k * hb) as u32;
+                q.w_off = (per * k * hb) as u32;
                 q.bias_off = 0;
                 q._pad = 0;
                 let mut bindings = storage.clone();
-                bindings.push((6, Res::WeightsUniform(off)));
-                if !sg {
+                bindings.push((6, win(0)));
+                if sg {
+                    // lstm_sg.wgsl's entries share one layout: 3 more windows (the same
+                    // one again for lstm_sg4).
+                    for (b, j) in [(9, 1), (10, 2), (11, 3)] {
+                        bindings.push((b, win(if quad { j } else { 0 })));
+                    }
+                } else {
                     bindings.push((8, Res::Weights));
                 }
-                let n = (*hb).min(hid - k * hb);
-                let (file, entry) = match (sg, px) {
-                    (true, _) => ("lstm_sg.wgsl", "lstm_sg4"),
-                    (false, 4) => ("lstm_tiled.wgsl", "lstm_tiled4"),
+                let n = (per * hb).min(hid - per * k * hb);
+                let (file, entry) = match (sg, quad, px) {
+                    (true, true, _) => ("lstm_sg.wgsl", "lstm_sg4q"),
+                    (true, false, _) => ("lstm_sg.wgsl", "lstm_sg4"),
+                    (false, _, 4) => ("lstm_tiled.wgsl", "lstm_tiled4"),
                     _ => ("lstm_tiled.wgsl", "lstm_tiled"),
                 };
                 g.push(OpDesc {

@@ -327,9 +327,10 @@ def build_case(name, spec, stats=False):
 # per-kernel cases
 # --------------------------------------------------------------------------
 
-def _save_op(name, tensors, meta):
+def _save_op(name, tensors, meta, half=()):
     os.makedirs(os.path.join(OUT, "ops"), exist_ok=True)
-    t = {k: v.detach().float().contiguous() for k, v in tensors.items()}
+    t = {k: (v.detach().half() if k in half else v.detach().float()).contiguous()
+         for k, v in tensors.items()}
     save_file(t, os.path.join(OUT, "ops", f"{name}.safetensors"),
               metadata={k: str(v) for k, v in meta.items()})
 
@@ -376,20 +377,25 @@ def make_ops():
     names.append("convt2d_basic")
 
     # conv-LSTM cells
-    def lstm(name, N, C, Cx, H, W, g=None):
+    def lstm(name, N, C, Cx, H, W, g=None, f16=False):
         g = rng if g is None else g
         x = _rand(g, (N, Cx, H, W), -3.0, 9.0)      # negatives and > 6
         h = _rand(g, (N, C, H, W), 0.0, 1.5)
         c = _rand(g, (N, C, H, W), -3.0, 3.0)
         w = _rand(g, (4 * C, Cx + C, 3, 3)) * (1.2 * math.sqrt(3.0 / ((Cx + C) * 9)))
         b = _rand(g, (4 * C,), -0.5, 0.5)
+        if f16:
+            # Halves the file: x and the weights are rounded to f16 first, so the stored
+            # f16 values are exactly what the reference computed with.
+            x, w = x.half().float(), w.half().float()
         cell = ar.ConvLSTMCell(Cx, C)
         with torch.no_grad():
             cell.conv.weight.copy_(w)
             cell.conv.bias.copy_(b)
             ho, co = cell(F.relu6(x), h, c)
-        _save_op(name, {"x": x, "h": h, "c": c, "weight": w, "bias": b, "h_out": ho, "c_out": co},
-                 {"relu6_input": "true", "gate_order": "i,f,g,o", "padding": "1,1"})
+        t = {"x": x, "h": h, "c": c, "weight": w, "bias": b, "h_out": ho, "c_out": co}
+        _save_op(name, t, {"relu6_input": "true", "gate_order": "i,f,g,o", "padding": "1,1"},
+                 half=("x", "weight") if f16 else ())
         names.append(name)
 
     lstm("lstm_c5", 2, 5, 3, 3, 6)
@@ -405,6 +411,9 @@ def make_ops():
     # 64 KiB window at 3; 4 = 3 + 1).
     lstm("lstm_8x36", 1, 6, 5, 8, 36, g=np.random.default_rng(20261215))
     lstm("lstm_4x64_hb3", 1, 4, 112, 4, 64, g=np.random.default_rng(20261216))
+    # 228 input channels: one hidden channel per window, four windows per dispatch
+    # (lstm_sg4q), 6 = 4 + 2 hidden channels.
+    lstm("lstm_4x64_quad", 1, 6, 222, 4, 64, g=np.random.default_rng(20261217), f16=True)
 
     # attention blocks
     def attention(name, N, M, C, h, w):
