@@ -138,9 +138,12 @@ fn conv_case(name: &str) {
     };
     // Both forms of the tiled kernel: one output pixel per invocation (GPUs) and four
     // (CPU adapters; these small images end in partial invocations).
+    // And the adapter's own choice (lavapipe: subgroups, so 3x3 "same" convs on widths
+    // that are a multiple of 4 run conv_sg4).
     for tuning in [
         Tuning::default(),
         Tuning::for_device_type(wgpu::DeviceType::Cpu),
+        common::ctx().tuning(),
     ] {
         let mut g = Graph {
             tuning,
@@ -163,10 +166,16 @@ fn conv_case(name: &str) {
             act,
         );
         if cw.tiled.is_some() {
-            let entry = if tuning.conv_pixels == 4 {
-                "conv_tiled4"
-            } else {
-                "conv_tiled"
+            let row = !three_d
+                && (cw.kh, cw.kw) == (3, 3)
+                && geom.stride == (1, 1, 1)
+                && geom.pad == (0, 1, 1)
+                && geom.dil == (1, 1)
+                && y.shape[3] % 4 == 0;
+            let entry = match tuning.conv_pixels {
+                4 if tuning.subgroups && row => "conv_sg4",
+                4 => "conv_tiled4",
+                _ => "conv_tiled",
             };
             assert!(
                 g.ops.iter().all(|o| o.entry == entry),
@@ -181,6 +190,16 @@ fn conv_case(name: &str) {
 #[test]
 fn conv2d_circular_3x3() {
     conv_case("conv2d_circ3x3");
+}
+
+#[test]
+fn conv2d_circular_3x3_rows() {
+    conv_case("conv2d_circ3x3_w8");
+}
+
+#[test]
+fn conv2d_zero_padded_3x3_rows() {
+    conv_case("conv2d_zero3x3_w12");
 }
 
 #[test]

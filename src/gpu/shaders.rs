@@ -20,7 +20,7 @@ pub const ALL: &[(&str, &str)] = &[
         "lstm_tiled.wgsl",
         include_str!("../../shaders/lstm_tiled.wgsl"),
     ),
-    ("lstm_sg.wgsl", include_str!("../../shaders/lstm_sg.wgsl")),
+    ("row_sg.wgsl", include_str!("../../shaders/row_sg.wgsl")),
     (
         "attention.wgsl",
         include_str!("../../shaders/attention.wgsl"),

@@ -68,7 +68,7 @@ pub struct Tuning {
     pub conv_pixels: u32,
     /// The device runs subgroup operations with at least 8 lanes: with 4-pixel LSTMs,
     /// rows whose width is a multiple of 4 use `lstm_sg4`, which spreads the weight
-    /// loads over the subgroup (see shaders/lstm_sg.wgsl).
+    /// loads over the subgroup (see shaders/row_sg.wgsl).
     pub subgroups: bool,
 }
 

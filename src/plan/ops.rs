@@ -213,15 +213,49 @@ pub fn conv(
         }
         Some(t) => {
             let px = g.tuning.conv_px();
+            // 3x3 stride-1 "same" 2D convs on CPU adapters with subgroups: row_sg.wgsl's
+            // conv_sg4 (4 pixels of one row, weights spread over the subgroup).
+            let sg = px == 4
+                && g.tuning.subgroups
+                && (w.kt, w.kh, w.kw) == (1, 3, 3)
+                && geom.input.0 == 1
+                && geom.stride == (1, 1, 1)
+                && geom.dil == (1, 1)
+                && geom.pad == (0, 1, 1)
+                && wout % 4 == 0;
+            // Workgroups of 16 when 64 would leave fewer than 8 (lavapipe spreads a
+            // dispatch over its threads by workgroup).
+            let wg = if npix.div_ceil(4 * 64) < 8 { 16 } else { 64 };
             for k in 0..t.blocks {
                 let mut q = p;
                 // conv_tiled's struct has co0 where conv's has w_off; the rest is padding.
                 q.w_off = k * t.nb * 4;
                 q.bias_off = 0;
                 q.has_bias = 0;
-                let mut bindings = storage.clone();
-                bindings.push((3, Res::WeightsUniform(t.off + k * t.stride)));
+                let window = Res::WeightsUniform(t.off + k * t.stride);
                 let n = (w.cout - (k * t.nb * 4) as usize).min(4 * t.nb as usize);
+                let flops = 2 * (n * macs) as u64;
+                if sg {
+                    g.push(OpDesc {
+                        file: "row_sg.wgsl",
+                        entry: "conv_sg4",
+                        bindings: vec![
+                            (0, Res::T(a.s.t)),
+                            (1, Res::T(b_src.s.t)),
+                            (4, Res::T(dst.t)),
+                            (6, window),
+                        ],
+                        uniform_binding: 12,
+                        params: bytes(&q),
+                        groups: [npix.div_ceil(wg * 4) as u32, 1, geom.frames as u32],
+                        stage: String::new(),
+                        constants: vec![("HB", t.nb as u64), ("WG", wg as u64)],
+                        flops,
+                    });
+                    continue;
+                }
+                let mut bindings = storage.clone();
+                bindings.push((3, window));
                 g.push(OpDesc {
                     file: "conv_tiled.wgsl",
                     entry: if px == 4 { "conv_tiled4" } else { "conv_tiled" },
@@ -231,7 +265,7 @@ pub fn conv(
                     groups: [npix.div_ceil(64 * px) as u32, 1, geom.frames as u32],
                     stage: String::new(),
                     constants: vec![("NB", t.nb as u64)],
-                    flops: 2 * (n * macs) as u64,
+                    flops,
                 });
             }
         }
@@ -511,7 +545,7 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 let mut bindings = storage.clone();
                 bindings.push((6, win(0)));
                 if sg {
-                    // lstm_sg.wgsl's entries share one layout: 3 more windows (the same
+                    // row_sg.wgsl's LSTM entries share one layout: 3 more windows (the same
                     // one again for lstm_sg4).
                     for (b, j) in [(9, 1), (10, 2), (11, 3)] {
                         bindings.push((b, win(if quad { j } else { 0 })));
@@ -521,8 +555,8 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 }
                 let n = (per * hb).min(hid - per * k * hb);
                 let (file, entry) = match (sg, quad, px) {
-                    (true, true, _) => ("lstm_sg.wgsl", "lstm_sg4q"),
-                    (true, false, _) => ("lstm_sg.wgsl", "lstm_sg4"),
+                    (true, true, _) => ("row_sg.wgsl", "lstm_sg4q"),
+                    (true, false, _) => ("row_sg.wgsl", "lstm_sg4"),
                     (false, _, 4) => ("lstm_tiled.wgsl", "lstm_tiled4"),
                     _ => ("lstm_tiled.wgsl", "lstm_tiled"),
                 };

@@ -348,11 +348,12 @@ def make_ops():
     names = []
 
     def conv2d(name, N, Cin, Cout, H, W, k, stride=(1, 1), pad=(0, 0), dil=(1, 1),
-               circ=False, act="none", bias=False):
-        x = _rand(rng, (N, Cin, H, W), -2, 2)
+               circ=False, act="none", bias=False, g=None):
+        g = rng if g is None else g
+        x = _rand(g, (N, Cin, H, W), -2, 2)
         fan = Cin * k[0] * k[1]
-        w = _rand(rng, (Cout, Cin) + tuple(k)) * math.sqrt(3.0 / fan)
-        b = _rand(rng, (Cout,), -0.5, 0.5) if bias else None
+        w = _rand(g, (Cout, Cin) + tuple(k)) * math.sqrt(3.0 / fan)
+        b = _rand(g, (Cout,), -0.5, 0.5) if bias else None
         y = ar.conv2d_ref(x, w, b, stride, pad, dil, circ)
         if act == "leaky_relu":
             y = ar.lrelu(y)
@@ -366,6 +367,13 @@ def make_ops():
     conv2d("conv2d_circ3x3", 2, 3, 5, 3, 6, (3, 3), pad=(1, 1), circ=True, act="leaky_relu")
     conv2d("conv2d_circ3x3_1x1", 2, 3, 5, 1, 1, (3, 3), pad=(1, 1), circ=True, act="leaky_relu")
     conv2d("conv2d_dil4", 1, 2, 3, 5, 7, (3, 3), pad=(4, 4), dil=(4, 4), bias=True)
+    # Widths a multiple of 4 (the subgroup row kernel conv_sg4): circular with the wrap
+    # inside one invocation's row, and zero-padded with a partial channel block (9 of
+    # 16); their own generators, so the cases after them keep their draws.
+    conv2d("conv2d_circ3x3_w8", 2, 5, 6, 3, 8, (3, 3), pad=(1, 1), circ=True, act="leaky_relu",
+           g=np.random.default_rng(20261218))
+    conv2d("conv2d_zero3x3_w12", 1, 7, 9, 4, 12, (3, 3), pad=(1, 1), bias=True,
+           g=np.random.default_rng(20261219))
     conv2d("conv2d_down", 2, 3, 6, 4, 8, (2, 4), stride=(2, 4))
     conv2d("conv2d_1x1_bias", 1, 1, 5, 3, 5, (1, 1), bias=True)
 

@@ -1,11 +1,13 @@
-// Conv-LSTM cell step for CPU adapters with subgroups: 4 pixels of one row per
-// invocation, HB hidden channels x 4 gates, weights from the same uniform window as
-// lstm_tiled4 ([cin][tap][HB] x vec4(i, f, g, o), then HB bias vec4s).
+// Row kernels for CPU adapters with subgroups: 3x3 stride-1 convolutions computed 4
+// pixels of one row per invocation, weights from a 64 KiB uniform window laid out
+// [cin][tap][HB] x vec4 then HB bias vec4s: the Conv-LSTM cell (lstm_sg4, lstm_sg4q;
+// vec4 = the gates i, f, g, o of one hidden channel) and the direct conv (conv_sg4;
+// vec4 = 4 output channels).
 //
 // Why (lavapipe, read off its JIT output): a uniform-buffer read whose index depends on
 // a loop counter is not "always uniform" to llvmpipe and becomes an 8-lane gather
 // (8 scalar loads), the same for every lane; a storage read is a per-lane loop with a
-// bounds check (about 17 instructions a lane). So here each lane loads a *different*
+// bounds check (about 20 instructions a lane). So here each lane loads a *different*
 // weight vec4 and subgroupBroadcast hands it to all lanes (an extract and a splat), and
 // the 3 taps of a row share 6 input loads instead of 12.
 
@@ -30,6 +32,21 @@ struct LstmT {
 @group(0) @binding(5) var<storage, read_write> out_h2: array<f32>;
 @group(0) @binding(6) var<uniform> wb: array<vec4<f32>, 4096>;
 @group(0) @binding(7) var<uniform> p: LstmT;
+// conv_sg4's parameters (plan::ops::conv's ConvP, as conv_tiled.wgsl reads them); it
+// reads src_a / src_b, writes out_h and takes its weights from wb.
+struct ConvT {
+    frames: u32, cout: u32, tin: u32, hin: u32,
+    win: u32, tout: u32, hout: u32, wout: u32,
+    kt: u32, kh: u32, kw: u32, st: u32,
+    sh: u32, sw: u32, pt: u32, ph: u32,
+    pw: u32, dh: u32, dw: u32, circular: u32,
+    act: u32, a_ch: u32, a_off: u32, a_fs: u32,
+    relu6_a: u32, b_ch: u32, b_off: u32, b_fs: u32,
+    relu6_b: u32, o_off: u32, o_fs: u32, co0: u32,
+    _p0: u32, _p1: u32, _p2: u32, _p3: u32,
+}
+@group(0) @binding(12) var<uniform> cp: ConvT;
+
 // lstm_sg4q only: the windows of blocks 2-4 (one hidden channel each); lstm_sg4 binds
 // its one window here too.
 @group(0) @binding(9) var<uniform> wb1: array<vec4<f32>, 4096>;
@@ -230,4 +247,126 @@ fn cell_step(quad: bool, wid: vec3<u32>, lid: u32, sid: u32) {
     cell_out(pix + 1u, f, ch_first, nch, z0[1], z1[1], z2[1], z3[1]);
     cell_out(pix + 2u, f, ch_first, nch, z0[2], z1[2], z2[2], z3[2]);
     cell_out(pix + 3u, f, ch_first, nch, z0[3], z1[3], z2[3], z3[3]);
+}
+
+// The 6 values of one input row around x0 .. x0+3 (x0-1 and x0+4 masked or wrapped
+// by the caller's xl / xr and masks), optionally clamped to [0, 6] (ReLU6 input).
+struct Row6 {
+    lo: vec4<f32>,
+    e4: f32,
+    e5: f32,
+}
+
+fn conv_row(a: bool, o: u32, x0: u32, xl: u32, xr: u32, relu6: bool, m: vec4<f32>, mr: f32) -> Row6 {
+    var lo: vec4<f32>;
+    var e4: f32;
+    var e5: f32;
+    if (a) {
+        lo = vec4<f32>(src_a[o + xl], src_a[o + x0], src_a[o + x0 + 1u], src_a[o + x0 + 2u]);
+        e4 = src_a[o + x0 + 3u];
+        e5 = src_a[o + xr];
+    } else {
+        lo = vec4<f32>(src_b[o + xl], src_b[o + x0], src_b[o + x0 + 1u], src_b[o + x0 + 2u]);
+        e4 = src_b[o + x0 + 3u];
+        e5 = src_b[o + xr];
+    }
+    if (relu6) {
+        lo = clamp(lo, vec4<f32>(0.0), vec4<f32>(6.0));
+        e4 = clamp(e4, 0.0, 6.0);
+        e5 = clamp(e5, 0.0, 6.0);
+    }
+    return Row6(lo * m, e4 * m.y, e5 * mr);
+}
+
+fn conv_act(v: f32) -> f32 {
+    if (cp.act == 1u) {
+        return select(0.01 * v, v, v >= 0.0); // LeakyReLU(0.01)
+    }
+    if (cp.act == 2u) {
+        return max(v, 0.0);
+    }
+    return v;
+}
+
+// Bias, activation and stores of one pixel's 4 x HB output channels (z_j: channels
+// co0 + 4j .. +3).
+fn conv_store(f: u32, pix: u32, npix: u32, z0: vec4<f32>, z1: vec4<f32>, z2: vec4<f32>, z3: vec4<f32>) {
+    let obase = cp.o_off + f * cp.o_fs + pix;
+    for (var j = 0u; j < HB; j++) {
+        var z = z0;
+        if (j == 1u) { z = z1; }
+        if (j == 2u) { z = z2; }
+        if (j == 3u) { z = z3; }
+        for (var q = 0u; q < 4u; q++) {
+            let co = cp.co0 + j * 4u + q;
+            if (co < cp.cout) {
+                out_h[obase + co * npix] = conv_act(z[q]);
+            }
+        }
+    }
+}
+
+// 3x3 stride-1 pad-1 conv (circular or zero in W, zero in H), 2D (tin = 1), output
+// width a multiple of 4 (the planner checks): 4 pixels of one row x 4*HB channels.
+@compute @workgroup_size(WG)
+fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+            @builtin(subgroup_invocation_id) sid: u32) {
+    lane = sid & 7u;
+    let w = cp.wout;
+    let npix = cp.hout * w;
+    let pix_raw = (wid.x * WG + lid) * 4u;
+    let pix = min(pix_raw, npix - 4u);
+    let f = wid.z;
+    let oy = i32(pix / w);
+    let x0 = pix % w;
+    let circ = cp.circular != 0u;
+    let left = x0 > 0u;
+    let right = x0 + 4u < w;
+    var xl = select(0u, x0 - 1u, left);
+    var xr = select(w - 1u, x0 + 4u, right);
+    if (circ) {
+        xl = select(w - 1u, x0 - 1u, left);
+        xr = select(0u, x0 + 4u, right);
+    }
+    acc0 = mat4x4<f32>();
+    acc1 = mat4x4<f32>();
+    acc2 = mat4x4<f32>();
+    acc3 = mat4x4<f32>();
+    let hw = npix;
+    for (var ky = 0; ky < 3; ky++) {
+        let iy = oy + ky - 1;
+        let vy = iy >= 0 && iy < i32(cp.hout);
+        let row = u32(clamp(iy, 0, i32(cp.hout) - 1)) * w;
+        let mrow = select(0.0, 1.0, vy);
+        let ml = select(0.0, mrow, left || circ);
+        let mr = select(0.0, mrow, right || circ);
+        let m = vec4<f32>(ml, mrow, mrow, mrow);
+        let tap0 = u32(ky * 3);
+        let ab = cp.a_off + f * cp.a_fs + row;
+        for (var ci = 0u; ci < cp.a_ch; ci++) {
+            let r = conv_row(true, ab + ci * hw, x0, xl, xr, cp.relu6_a != 0u, m, mr);
+            chan_row((ci * 9u + tap0) * HB, r.lo, r.e4, r.e5);
+        }
+        let bb = cp.b_off + f * cp.b_fs + row;
+        for (var ci = 0u; ci < cp.b_ch; ci++) {
+            let r = conv_row(false, bb + ci * hw, x0, xl, xr, cp.relu6_b != 0u, m, mr);
+            chan_row(((cp.a_ch + ci) * 9u + tap0) * HB, r.lo, r.e4, r.e5);
+        }
+    }
+    if (pix_raw >= npix) {
+        return;
+    }
+    let bias0 = (cp.a_ch + cp.b_ch) * 9u * HB;
+    let b0 = wb[bias0];
+    let b1 = wb[bias0 + 1u];
+    let b2 = wb[bias0 + 2u];
+    let b3 = wb[bias0 + 3u];
+    let z0 = mat4x4<f32>(b0, b0, b0, b0) + acc0;
+    let z1 = mat4x4<f32>(b1, b1, b1, b1) + acc1;
+    let z2 = mat4x4<f32>(b2, b2, b2, b2) + acc2;
+    let z3 = mat4x4<f32>(b3, b3, b3, b3) + acc3;
+    conv_store(f, pix, npix, z0[0], z1[0], z2[0], z3[0]);
+    conv_store(f, pix + 1u, npix, z0[1], z1[1], z2[1], z3[1]);
+    conv_store(f, pix + 2u, npix, z0[2], z1[2], z2[2], z3[2]);
+    conv_store(f, pix + 3u, npix, z0[3], z1[3], z2[3], z3[3]);
 }
