@@ -103,31 +103,61 @@ var<private> acc0: mat4x4<f32>;
 var<private> acc1: mat4x4<f32>;
 var<private> acc2: mat4x4<f32>;
 var<private> acc3: mat4x4<f32>;
+// lstm_sg8 only: the second window's channels.
+var<private> acc4: mat4x4<f32>;
+var<private> acc5: mat4x4<f32>;
+var<private> acc6: mat4x4<f32>;
+var<private> acc7: mat4x4<f32>;
 var<private> lane: u32;
 
-// One input channel's row, one window holding HB hidden channels: the weights of its
-// 3 taps x HB channels (3*HB vec4s from `wi`), spread over the subgroup and broadcast
-// back, applied to the row values. Lane l holds vec4 wi + l and wi + 8 + l (clamped
-// into the window: lanes past 3*HB read a neighbour that is never broadcast).
-fn chan_row(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
-    let l0 = wb[min(wi + lane, 4095u)];
-    let l1 = wb[min(wi + 8u + lane, 4095u)];
-    // Weight of tap t, channel j = vec4 number t*HB + j.
-    if (HB == 4u) {
-        acc0 = row3(acc0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l1, 0u), lo, e4, e5);
-        acc1 = row3(acc1, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 1u), lo, e4, e5);
-        acc2 = row3(acc2, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 6u), subgroupBroadcast(l1, 2u), lo, e4, e5);
-        acc3 = row3(acc3, subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 7u), subgroupBroadcast(l1, 3u), lo, e4, e5);
-    } else if (HB == 3u) {
-        acc0 = row3(acc0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 6u), lo, e4, e5);
-        acc1 = row3(acc1, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l0, 7u), lo, e4, e5);
-        acc2 = row3(acc2, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 0u), lo, e4, e5);
-    } else if (HB == 2u) {
-        acc0 = row3(acc0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 4u), lo, e4, e5);
-        acc1 = row3(acc1, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 5u), lo, e4, e5);
-    } else {
-        acc0 = row3(acc0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 2u), lo, e4, e5);
+// acc_s += the row's 3 taps with weights w0..w2 (s a constant at every call site, so
+// the switch folds away).
+fn add_ch(s: u32, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, lo: vec4<f32>, e4: f32, e5: f32) {
+    switch s {
+        case 0u: { acc0 = row3(acc0, w0, w1, w2, lo, e4, e5); }
+        case 1u: { acc1 = row3(acc1, w0, w1, w2, lo, e4, e5); }
+        case 2u: { acc2 = row3(acc2, w0, w1, w2, lo, e4, e5); }
+        case 3u: { acc3 = row3(acc3, w0, w1, w2, lo, e4, e5); }
+        case 4u: { acc4 = row3(acc4, w0, w1, w2, lo, e4, e5); }
+        case 5u: { acc5 = row3(acc5, w0, w1, w2, lo, e4, e5); }
+        case 6u: { acc6 = row3(acc6, w0, w1, w2, lo, e4, e5); }
+        default: { acc7 = row3(acc7, w0, w1, w2, lo, e4, e5); }
     }
+}
+
+// One input channel's row against one window holding HB channels: the weights of its
+// 3 taps x HB channels (3*HB vec4s, lane l holding vec4 l and 8 + l of them: lanes
+// past 3*HB hold a neighbour that is never broadcast), broadcast back from the lanes
+// and applied to accumulators s0 .. s0+HB-1. Weight of tap t, channel j = vec4 t*HB + j.
+fn apply_window(s0: u32, l0: vec4<f32>, l1: vec4<f32>, lo: vec4<f32>, e4: f32, e5: f32) {
+    if (HB == 4u) {
+        add_ch(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l1, 0u), lo, e4, e5);
+        add_ch(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 1u), lo, e4, e5);
+        add_ch(s0 + 2u, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 6u), subgroupBroadcast(l1, 2u), lo, e4, e5);
+        add_ch(s0 + 3u, subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 7u), subgroupBroadcast(l1, 3u), lo, e4, e5);
+    } else if (HB == 3u) {
+        add_ch(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 6u), lo, e4, e5);
+        add_ch(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l0, 7u), lo, e4, e5);
+        add_ch(s0 + 2u, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 0u), lo, e4, e5);
+    } else if (HB == 2u) {
+        add_ch(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 4u), lo, e4, e5);
+        add_ch(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 5u), lo, e4, e5);
+    } else {
+        add_ch(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 2u), lo, e4, e5);
+    }
+}
+
+// One input channel's row, weights from `wb` (HB channels: lstm_sg4, conv_sg4).
+fn chan_row(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    apply_window(0u, wb[min(wi + lane, 4095u)], wb[min(wi + 8u + lane, 4095u)], lo, e4, e5);
+}
+
+// The same from two windows, `wb` and `wb1` (2 x HB channels: lstm_sg8).
+fn chan_row_pair(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    let i0 = min(wi + lane, 4095u);
+    let i1 = min(wi + 8u + lane, 4095u);
+    apply_window(0u, wb[i0], wb[i1], lo, e4, e5);
+    apply_window(4u, wb1[i0], wb1[i1], lo, e4, e5);
 }
 
 // The same for lstm_sg4q: four windows of one hidden channel each (HB = 1 blocks, the
@@ -145,9 +175,13 @@ fn chan_row_q(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
     acc3 = row3(acc3, subgroupBroadcast(q3, 0u), subgroupBroadcast(q3, 1u), subgroupBroadcast(q3, 2u), lo, e4, e5);
 }
 
-fn chan(quad: bool, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
-    if (quad) {
+// Windows per dispatch (`mode`, a constant at each entry): 1 (HB channels), 2 (2 x HB)
+// or 4 (4 x 1).
+fn chan(mode: u32, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    if (mode == 4u) {
         chan_row_q(wi, lo, e4, e5);
+    } else if (mode == 2u) {
+        chan_row_pair(wi, lo, e4, e5);
     } else {
         chan_row(wi, lo, e4, e5);
     }
@@ -156,18 +190,28 @@ fn chan(quad: bool, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
 @compute @workgroup_size(WG)
 fn lstm_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
             @builtin(subgroup_invocation_id) sid: u32) {
-    cell_step(false, wid, lid, sid);
+    cell_step(1u, wid, lid, sid);
+}
+
+// 2 x HB hidden channels from two blocks' windows (blocks ch0 / HB and the next).
+// Wider blocks would not fit one 64 KiB window; more channels per input row loaded is
+// the win (level-0 cell: the second group of channels costs a quarter of the first).
+@compute @workgroup_size(WG)
+fn lstm_sg8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+            @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step(2u, wid, lid, sid);
 }
 
 // Four hidden channels from four one-channel windows (HB = 1), ch0 the first.
 @compute @workgroup_size(WG)
 fn lstm_sg4q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
              @builtin(subgroup_invocation_id) sid: u32) {
-    cell_step(true, wid, lid, sid);
+    cell_step(4u, wid, lid, sid);
 }
 
-// `quad` is a constant at both call sites, so each entry compiles to one form.
-fn cell_step(quad: bool, wid: vec3<u32>, lid: u32, sid: u32) {
+// `mode` (windows per dispatch) is a constant at each call site, so each entry
+// compiles to one form.
+fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
     lane = sid & 7u;
     let hw = p.h * p.w;
     // Requires w % 4 == 0 (the planner checks): the 4 pixels share a row. Invocations
@@ -186,6 +230,10 @@ fn cell_step(quad: bool, wid: vec3<u32>, lid: u32, sid: u32) {
     acc1 = mat4x4<f32>();
     acc2 = mat4x4<f32>();
     acc3 = mat4x4<f32>();
+    acc4 = mat4x4<f32>();
+    acc5 = mat4x4<f32>();
+    acc6 = mat4x4<f32>();
+    acc7 = mat4x4<f32>();
     let cb = p.a_ch;
     let chh = p.a_ch + p.b_ch;
     for (var ky = 0; ky < 3; ky++) {
@@ -202,7 +250,7 @@ fn cell_step(quad: bool, wid: vec3<u32>, lid: u32, sid: u32) {
             let lo = clamp(vec4<f32>(src_a[o + xl], src_a[o + x0], src_a[o + x0 + 1u], src_a[o + x0 + 2u]), vec4<f32>(0.0), vec4<f32>(6.0)) * vec4<f32>(ml, mrow, mrow, mrow);
             let e4 = clamp(src_a[o + x0 + 3u], 0.0, 6.0) * mrow;
             let e5 = clamp(src_a[o + xr], 0.0, 6.0) * mr;
-            chan(quad, (ci * 9u + tap0) * HB, lo, e4, e5);
+            chan(mode, (ci * 9u + tap0) * HB, lo, e4, e5);
         }
         let bb = p.b_off + f * p.b_fs + row;
         for (var ci = 0u; ci < p.b_ch; ci++) {
@@ -210,7 +258,7 @@ fn cell_step(quad: bool, wid: vec3<u32>, lid: u32, sid: u32) {
             let lo = clamp(vec4<f32>(src_b[o + xl], src_b[o + x0], src_b[o + x0 + 1u], src_b[o + x0 + 2u]), vec4<f32>(0.0), vec4<f32>(6.0)) * vec4<f32>(ml, mrow, mrow, mrow);
             let e4 = clamp(src_b[o + x0 + 3u], 0.0, 6.0) * mrow;
             let e5 = clamp(src_b[o + xr], 0.0, 6.0) * mr;
-            chan(quad, ((cb + ci) * 9u + tap0) * HB, lo, e4, e5);
+            chan(mode, ((cb + ci) * 9u + tap0) * HB, lo, e4, e5);
         }
         if (p.has_h != 0u) {
             let hb = p.h_off + f * p.h_fs + row;
@@ -219,7 +267,7 @@ fn cell_step(quad: bool, wid: vec3<u32>, lid: u32, sid: u32) {
                 let lo = vec4<f32>(src_h[o + xl], src_h[o + x0], src_h[o + x0 + 1u], src_h[o + x0 + 2u]) * vec4<f32>(ml, mrow, mrow, mrow);
                 let e4 = src_h[o + x0 + 3u] * mrow;
                 let e5 = src_h[o + xr] * mr;
-                chan(quad, ((chh + ci) * 9u + tap0) * HB, lo, e4, e5);
+                chan(mode, ((chh + ci) * 9u + tap0) * HB, lo, e4, e5);
             }
         }
     }
@@ -232,17 +280,29 @@ fn cell_step(quad: bool, wid: vec3<u32>, lid: u32, sid: u32) {
     var b1 = wb[bias0 + 1u];
     var b2 = wb[bias0 + 2u];
     var b3 = wb[bias0 + 3u];
-    if (quad) {
+    if (mode == 4u) {
         nch = 4u;
         b1 = wb1[bias0];
         b2 = wb2[bias0];
         b3 = wb3[bias0];
     }
-    let z0 = mat4x4<f32>(b0, b0, b0, b0) + acc0;
-    let z1 = mat4x4<f32>(b1, b1, b1, b1) + acc1;
-    let z2 = mat4x4<f32>(b2, b2, b2, b2) + acc2;
-    let z3 = mat4x4<f32>(b3, b3, b3, b3) + acc3;
     let ch_first = p.ch0;
+    cell_out4(pix, f, ch_first, nch, b0, b1, b2, b3, acc0, acc1, acc2, acc3);
+    if (mode == 2u) {
+        cell_out4(pix, f, ch_first + HB, HB, wb1[bias0], wb1[bias0 + 1u], wb1[bias0 + 2u],
+                  wb1[bias0 + 3u], acc4, acc5, acc6, acc7);
+    }
+}
+
+// Bias, gates and stores of the 4 pixels' channels ch_first .. +nch-1 (accumulator j:
+// channel ch_first + j, column q: pixel pix + q).
+fn cell_out4(pix: u32, f: u32, ch_first: u32, nch: u32, b0: vec4<f32>, b1: vec4<f32>,
+             b2: vec4<f32>, b3: vec4<f32>, a0: mat4x4<f32>, a1: mat4x4<f32>,
+             a2: mat4x4<f32>, a3: mat4x4<f32>) {
+    let z0 = mat4x4<f32>(b0, b0, b0, b0) + a0;
+    let z1 = mat4x4<f32>(b1, b1, b1, b1) + a1;
+    let z2 = mat4x4<f32>(b2, b2, b2, b2) + a2;
+    let z3 = mat4x4<f32>(b3, b3, b3, b3) + a3;
     cell_out(pix, f, ch_first, nch, z0[0], z1[0], z2[0], z3[0]);
     cell_out(pix + 1u, f, ch_first, nch, z0[1], z1[1], z2[1], z3[1]);
     cell_out(pix + 2u, f, ch_first, nch, z0[2], z1[2], z2[2], z3[2]);

@@ -330,9 +330,10 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
     };
     ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
     if hh * ww * n >= ops::SMALL_PIXELS {
-        let hb = cw.tiled.as_ref().map_or(0, |t| t.0);
+        let (hb, nblk) = cw.tiled.as_ref().map_or((0, 0), |t| (t.0, t.1.len()));
         let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
-            (4, true) if hb == 1 => "lstm_sg4q",
+            (4, true) if nblk > 1 && hb == 1 => "lstm_sg4q",
+            (4, true) if nblk > 1 => "lstm_sg8",
             (4, true) => "lstm_sg4",
             (4, false) => "lstm_tiled4",
             _ => "lstm_tiled",
@@ -377,8 +378,8 @@ fn lstm_cell_uniform_four_pixels() {
 
 /// The subgroup kernel where the adapter has subgroups (lavapipe), else the 4-pixel
 /// one: 8x36 (both image edges in one invocation's row, blocks of 4 hidden channels,
-/// the second partial) and 4x64 with 116 input channels (blocks of 3, the second
-/// partial).
+/// the second partial: two windows in one dispatch, `lstm_sg8`) and 4x64 with 116
+/// input channels (blocks of 3, the second partial).
 #[test]
 fn lstm_cell_subgroup_rows_hb4() {
     let t = common::ctx().tuning();
@@ -387,6 +388,12 @@ fn lstm_cell_subgroup_rows_hb4() {
         "CPU adapter expected (lavapipe / llvmpipe)"
     );
     lstm_case_tuned("lstm_8x36", t);
+}
+
+/// One block of 3 hidden channels: one window per dispatch (`lstm_sg4`).
+#[test]
+fn lstm_cell_subgroup_rows_one_block() {
+    lstm_case_tuned("lstm_8x32_c3", common::ctx().tuning());
 }
 
 #[test]

@@ -531,8 +531,14 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             // One-channel blocks (inputs too wide for more per 64 KiB window): the
             // subgroup kernel takes four blocks' windows at once (`lstm_sg4q`).
             let quad = sg && *hb == 1 && blocks.len() > 1;
-            // Dispatch k covers blocks `per * k ..`, hidden channels from `per * k`.
-            let per = if quad { 4 } else { 1 };
+            // Wider blocks: two windows per dispatch, 2 x hb channels (`lstm_sg8`).
+            let pair = sg && *hb > 1 && blocks.len() > 1;
+            // Dispatch k covers blocks `per * k ..`, hidden channels from `per * k * hb`.
+            let per = match (quad, pair) {
+                (true, _) => 4,
+                (_, true) => 2,
+                _ => 1,
+            };
             for k in 0..blocks.len().div_ceil(per) {
                 let win =
                     |j: usize| Res::WeightsUniform(blocks[(per * k + j).min(blocks.len() - 1)]);
@@ -548,15 +554,16 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                     // row_sg.wgsl's LSTM entries share one layout: 3 more windows (the same
                     // one again for lstm_sg4).
                     for (b, j) in [(9, 1), (10, 2), (11, 3)] {
-                        bindings.push((b, win(if quad { j } else { 0 })));
+                        bindings.push((b, win(if j < per { j } else { 0 })));
                     }
                 } else {
                     bindings.push((8, Res::Weights));
                 }
                 let n = (per * hb).min(hid - per * k * hb);
-                let (file, entry) = match (sg, quad, px) {
-                    (true, true, _) => ("row_sg.wgsl", "lstm_sg4q"),
-                    (true, false, _) => ("row_sg.wgsl", "lstm_sg4"),
+                let (file, entry) = match (sg, per, px) {
+                    (true, 4, _) => ("row_sg.wgsl", "lstm_sg4q"),
+                    (true, 2, _) => ("row_sg.wgsl", "lstm_sg8"),
+                    (true, _, _) => ("row_sg.wgsl", "lstm_sg4"),
                     (false, _, 4) => ("lstm_tiled.wgsl", "lstm_tiled4"),
                     _ => ("lstm_tiled.wgsl", "lstm_tiled"),
                 };
