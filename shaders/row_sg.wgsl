@@ -1,6 +1,6 @@
 // Row kernels for CPU adapters with subgroups: 3x3 stride-1 convolutions computed 4
 // pixels of one row per invocation, weights from a 64 KiB uniform window laid out
-// [cin][tap][HB] x vec4 then HB bias vec4s: the Conv-LSTM cell (lstm_sg4, lstm_sg4q;
+// [cin][tap][HB] x vec4 then HB bias vec4s: the Conv-LSTM cell (lstm_sg4/8/8q;
 // vec4 = the gates i, f, g, o of one hidden channel) and the direct conv (conv_sg4;
 // vec4 = 4 output channels).
 //
@@ -47,11 +47,16 @@ struct ConvT {
 }
 @group(0) @binding(12) var<uniform> cp: ConvT;
 
-// lstm_sg4q only: the windows of blocks 2-4 (one hidden channel each); lstm_sg4 binds
-// its one window here too.
+// lstm_sg8 / lstm_sg8q: the windows of blocks 2-4 (entries reading fewer windows get
+// window 0 again here).
 @group(0) @binding(9) var<uniform> wb1: array<vec4<f32>, 4096>;
 @group(0) @binding(10) var<uniform> wb2: array<vec4<f32>, 4096>;
 @group(0) @binding(11) var<uniform> wb3: array<vec4<f32>, 4096>;
+// lstm_sg8q only: blocks 5-8.
+@group(0) @binding(13) var<uniform> wb4: array<vec4<f32>, 4096>;
+@group(0) @binding(14) var<uniform> wb5: array<vec4<f32>, 4096>;
+@group(0) @binding(15) var<uniform> wb6: array<vec4<f32>, 4096>;
+@group(0) @binding(16) var<uniform> wb7: array<vec4<f32>, 4096>;
 
 
 fn sigmoid(x: f32) -> f32 {
@@ -160,9 +165,9 @@ fn chan_row_pair(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
     apply_window(4u, wb1[i0], wb1[i1], lo, e4, e5);
 }
 
-// The same for lstm_sg4q: four windows of one hidden channel each (HB = 1 blocks, the
-// large-input cells whose 4-channel block would not fit 64 KiB), lanes 0-2 holding the
-// 3 taps of each.
+// lstm_sg8q, blocks 1-4 of its eight windows of one hidden channel each (HB = 1 blocks:
+// the large-input cells whose 2-channel block would not fit 64 KiB), lanes 0-2
+// holding the 3 taps of each.
 fn chan_row_q(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
     let i = min(wi + min(lane, 2u), 4095u);
     let q0 = wb[i];
@@ -175,11 +180,25 @@ fn chan_row_q(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
     acc3 = row3(acc3, subgroupBroadcast(q3, 0u), subgroupBroadcast(q3, 1u), subgroupBroadcast(q3, 2u), lo, e4, e5);
 }
 
+// Blocks 5-8 of lstm_sg8q into accumulators 4-7.
+fn chan_row_q8(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    let i = min(wi + min(lane, 2u), 4095u);
+    let q4 = wb4[i];
+    let q5 = wb5[i];
+    let q6 = wb6[i];
+    let q7 = wb7[i];
+    add_ch(4u, subgroupBroadcast(q4, 0u), subgroupBroadcast(q4, 1u), subgroupBroadcast(q4, 2u), lo, e4, e5);
+    add_ch(5u, subgroupBroadcast(q5, 0u), subgroupBroadcast(q5, 1u), subgroupBroadcast(q5, 2u), lo, e4, e5);
+    add_ch(6u, subgroupBroadcast(q6, 0u), subgroupBroadcast(q6, 1u), subgroupBroadcast(q6, 2u), lo, e4, e5);
+    add_ch(7u, subgroupBroadcast(q7, 0u), subgroupBroadcast(q7, 1u), subgroupBroadcast(q7, 2u), lo, e4, e5);
+}
+
 // Windows per dispatch (`mode`, a constant at each entry): 1 (HB channels), 2 (2 x HB)
-// or 4 (4 x 1).
+// or 8 (8 x 1).
 fn chan(mode: u32, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
-    if (mode == 4u) {
+    if (mode == 8u) {
         chan_row_q(wi, lo, e4, e5);
+        chan_row_q8(wi, lo, e4, e5);
     } else if (mode == 2u) {
         chan_row_pair(wi, lo, e4, e5);
     } else {
@@ -202,11 +221,11 @@ fn lstm_sg8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
     cell_step(2u, wid, lid, sid);
 }
 
-// Four hidden channels from four one-channel windows (HB = 1), ch0 the first.
+// Eight hidden channels from eight one-channel windows (HB = 1), ch0 the first.
 @compute @workgroup_size(WG)
-fn lstm_sg4q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+fn lstm_sg8q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
              @builtin(subgroup_invocation_id) sid: u32) {
-    cell_step(4u, wid, lid, sid);
+    cell_step(8u, wid, lid, sid);
 }
 
 // `mode` (windows per dispatch) is a constant at each call site, so each entry
@@ -280,7 +299,7 @@ fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
     var b1 = wb[bias0 + 1u];
     var b2 = wb[bias0 + 2u];
     var b3 = wb[bias0 + 3u];
-    if (mode == 4u) {
+    if (mode == 8u) {
         nch = 4u;
         b1 = wb1[bias0];
         b2 = wb2[bias0];
@@ -291,6 +310,10 @@ fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
     if (mode == 2u) {
         cell_out4(pix, f, ch_first + HB, HB, wb1[bias0], wb1[bias0 + 1u], wb1[bias0 + 2u],
                   wb1[bias0 + 3u], acc4, acc5, acc6, acc7);
+    }
+    if (mode == 8u) {
+        cell_out4(pix, f, ch_first + 4u, 4u, wb4[bias0], wb5[bias0], wb6[bias0], wb7[bias0],
+                  acc4, acc5, acc6, acc7);
     }
 }
 

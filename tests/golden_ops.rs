@@ -332,7 +332,7 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
     if hh * ww * n >= ops::SMALL_PIXELS {
         let (hb, nblk) = cw.tiled.as_ref().map_or((0, 0), |t| (t.0, t.1.len()));
         let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
-            (4, true) if nblk > 1 && hb == 1 => "lstm_sg4q",
+            (4, true) if nblk > 1 && hb == 1 => "lstm_sg8q",
             (4, true) if nblk > 1 => "lstm_sg8",
             (4, true) => "lstm_sg4",
             (4, false) => "lstm_tiled4",
@@ -402,10 +402,11 @@ fn lstm_cell_subgroup_rows_hb3() {
 }
 
 /// 228 input channels: one hidden channel per 64 KiB window, so the subgroup kernel
-/// reads four windows per dispatch (`lstm_sg4q`; 6 = 4 + 2 hidden channels).
+/// reads eight windows per dispatch (`lstm_sg8q`; 9 hidden channels: one full
+/// dispatch, then one whose last 7 windows repeat the ninth and store nothing).
 #[test]
-fn lstm_cell_subgroup_four_windows() {
-    lstm_case_tuned("lstm_4x64_quad", common::ctx().tuning());
+fn lstm_cell_subgroup_eight_windows() {
+    lstm_case_tuned("lstm_4x64_hb1", common::ctx().tuning());
 }
 
 /// The 4-pixel kernel without subgroups (what llvmpipe-GL runs) on the same rows.

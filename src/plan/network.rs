@@ -565,7 +565,8 @@ pub fn attention(
     // j = relu(concat(W_l l, W_g g)) as 1x1 convs into the two channel halves, so they
     // run on the tiled conv kernels (the dedicated att_proj kernel read its weights
     // from storage: 1.9 GFLOP/s on lavapipe, 1.5 s of a KITTI forward). W_g g is the
-    // same for every window slot; it is written once per slot (frames s*B .. s*B+B-1).
+    // same for every window slot: one conv per batch element b over the M slots
+    // (frames s*B + b), reading g's frame b with frame stride 0.
     let j_fs = (2 * c * hw) as u32;
     ops::conv(
         g,
@@ -580,24 +581,24 @@ pub fn attention(
         ConvGeom::same2d(mb, h, w, 0, false),
         Act::Relu,
     );
-    let b = d.batch;
-    let gs = Slice {
-        t: window.t,
-        off: g_off as u32,
-        fs: (c * hw) as u32,
-    };
-    for s in 0..mb / b {
+    let nb = d.batch;
+    for b in 0..nb {
+        let gs = Slice {
+            t: window.t,
+            off: (g_off + b * c * hw) as u32,
+            fs: 0,
+        };
         ops::conv(
             g,
             src(gs, c),
             None,
             Slice {
                 t: scr.j,
-                off: ((s * b * 2 * c + c) * hw) as u32,
-                fs: j_fs,
+                off: ((b * 2 * c + c) * hw) as u32,
+                fs: j_fs * nb as u32,
             },
             &att.w_g,
-            ConvGeom::same2d(b, h, w, 0, false),
+            ConvGeom::same2d(mb / nb, h, w, 0, false),
             Act::Relu,
         );
     }

@@ -529,13 +529,14 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             // Subgroup form: 4 pixels of one row per invocation (needs w % 4 == 0).
             let sg = px == 4 && g.tuning.subgroups && ww % 4 == 0;
             // One-channel blocks (inputs too wide for more per 64 KiB window): the
-            // subgroup kernel takes four blocks' windows at once (`lstm_sg4q`).
-            let quad = sg && *hb == 1 && blocks.len() > 1;
+            // subgroup kernel takes eight blocks' windows at once (`lstm_sg8q`; a
+            // partial last group repeats the last block and stores nothing of it).
+            let eight = sg && *hb == 1 && blocks.len() > 1;
             // Wider blocks: two windows per dispatch, 2 x hb channels (`lstm_sg8`).
             let pair = sg && *hb > 1 && blocks.len() > 1;
             // Dispatch k covers blocks `per * k ..`, hidden channels from `per * k * hb`.
-            let per = match (quad, pair) {
-                (true, _) => 4,
+            let per = match (eight, pair) {
+                (true, _) => 8,
                 (_, true) => 2,
                 _ => 1,
             };
@@ -551,9 +552,9 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 let mut bindings = storage.clone();
                 bindings.push((6, win(0)));
                 if sg {
-                    // row_sg.wgsl's LSTM entries share one layout: 3 more windows (the same
-                    // one again for lstm_sg4).
-                    for (b, j) in [(9, 1), (10, 2), (11, 3)] {
+                    // row_sg.wgsl's LSTM entries share one layout: 7 more windows (window 0
+                    // again where an entry reads fewer).
+                    for (b, j) in [(9, 1), (10, 2), (11, 3), (13, 4), (14, 5), (15, 6), (16, 7)] {
                         bindings.push((b, win(if j < per { j } else { 0 })));
                     }
                 } else {
@@ -561,7 +562,7 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 }
                 let n = (per * hb).min(hid - per * k * hb);
                 let (file, entry) = match (sg, per, px) {
-                    (true, 4, _) => ("row_sg.wgsl", "lstm_sg4q"),
+                    (true, 8, _) => ("row_sg.wgsl", "lstm_sg8q"),
                     (true, 2, _) => ("row_sg.wgsl", "lstm_sg8"),
                     (true, _, _) => ("row_sg.wgsl", "lstm_sg4"),
                     (false, _, 4) => ("lstm_tiled.wgsl", "lstm_tiled4"),

@@ -421,9 +421,9 @@ def make_ops():
     lstm("lstm_4x64_hb3", 1, 4, 112, 4, 64, g=np.random.default_rng(20261216))
     # One block (3 hidden channels): the single-window subgroup kernel, lstm_sg4.
     lstm("lstm_8x32_c3", 1, 3, 4, 8, 32, g=np.random.default_rng(20261220))
-    # 228 input channels: one hidden channel per window, four windows per dispatch
-    # (lstm_sg4q), 6 = 4 + 2 hidden channels.
-    lstm("lstm_4x64_quad", 1, 6, 222, 4, 64, g=np.random.default_rng(20261217), f16=True)
+    # 228 input channels: one hidden channel per window, eight windows per dispatch
+    # (lstm_sg8q), 9 = 8 + 1 hidden channels.
+    lstm("lstm_4x64_hb1", 1, 9, 219, 4, 64, g=np.random.default_rng(20261217), f16=True)
 
     # attention blocks
     def attention(name, N, M, C, h, w):
