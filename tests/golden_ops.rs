@@ -172,8 +172,16 @@ fn conv_case(name: &str) {
                 && geom.pad == (0, 1, 1)
                 && geom.dil == (1, 1)
                 && y.shape[3] % 4 == 0;
+            let npix: usize = y.shape[2..].iter().product();
+            let one = (cw.kt, cw.kh, cw.kw) == (1, 1, 1)
+                && geom.stride == (1, 1, 1)
+                && geom.pad == (0, 0, 0)
+                && npix % 4 == 0;
+            let blocks = cw.tiled.as_ref().map_or(0, |t| t.blocks);
             let entry = match tuning.conv_pixels {
                 4 if tuning.subgroups && row => "conv_sg4",
+                4 if tuning.subgroups && one && blocks > 1 => "conv1_sg8",
+                4 if tuning.subgroups && one => "conv1_sg4",
                 4 => "conv_tiled4",
                 _ => "conv_tiled",
             };
@@ -190,6 +198,11 @@ fn conv_case(name: &str) {
 #[test]
 fn conv2d_circular_3x3() {
     conv_case("conv2d_circ3x3");
+}
+
+#[test]
+fn conv2d_1x1_rows() {
+    conv_case("conv2d_1x1_w8");
 }
 
 #[test]

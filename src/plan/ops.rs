@@ -223,9 +223,45 @@ pub fn conv(
                 && geom.dil == (1, 1)
                 && geom.pad == (0, 1, 1)
                 && wout % 4 == 0;
-            // Workgroups of 16 when 64 would leave fewer than 8 (lavapipe spreads a
-            // dispatch over its threads by workgroup).
-            let wg = if npix.div_ceil(4 * 64) < 8 { 16 } else { 64 };
+            // 1x1 stride-1 convs likewise: conv1_sg4 / conv1_sg8 (4 consecutive pixels,
+            // two blocks per invocation where there are two).
+            let one = px == 4
+                && g.tuning.subgroups
+                && (w.kt, w.kh, w.kw) == (1, 1, 1)
+                && geom.stride == (1, 1, 1)
+                && geom.pad == (0, 0, 0)
+                && npix % 4 == 0;
+            let wg = workgroup_for(npix);
+            if one {
+                let nblk = t.blocks as usize;
+                let per = if nblk > 1 { 2 } else { 1 };
+                let win = |k: usize| Res::WeightsUniform(t.off + k.min(nblk - 1) as u32 * t.stride);
+                for k in (0..nblk).step_by(per) {
+                    let mut q = p;
+                    q.w_off = k as u32 * t.nb * 4;
+                    q.bias_off = 0;
+                    q.has_bias = 0;
+                    let n = (w.cout - k * t.nb as usize * 4).min(per * 4 * t.nb as usize);
+                    g.push(OpDesc {
+                        file: "row_sg.wgsl",
+                        entry: if per == 2 { "conv1_sg8" } else { "conv1_sg4" },
+                        bindings: vec![
+                            (0, Res::T(a.s.t)),
+                            (1, Res::T(b_src.s.t)),
+                            (4, Res::T(dst.t)),
+                            (6, win(k)),
+                            (9, win(k + 1)),
+                        ],
+                        uniform_binding: 12,
+                        params: bytes(&q),
+                        groups: [npix.div_ceil(wg * 4) as u32, 1, geom.frames as u32],
+                        stage: String::new(),
+                        constants: vec![("HB", t.nb as u64), ("WG", wg as u64)],
+                        flops: 2 * (n * macs) as u64,
+                    });
+                }
+                return;
+            }
             for k in 0..t.blocks {
                 let mut q = p;
                 // conv_tiled's struct has co0 where conv's has w_off; the rest is padding.
@@ -521,11 +557,7 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             }
             let px = g.tuning.lstm_px();
             // 4-pixel kernel: workgroups of 16 when 64 would leave fewer than 8 of them.
-            let wg = if px == 4 && (h * ww).div_ceil(4 * 64) < 8 {
-                16
-            } else {
-                64
-            };
+            let wg = if px == 4 { workgroup_for(h * ww) } else { 64 };
             // Subgroup form: 4 pixels of one row per invocation (needs w % 4 == 0).
             let sg = px == 4 && g.tuning.subgroups && ww % 4 == 0;
             // One-channel blocks (inputs too wide for more per 64 KiB window): the
@@ -588,6 +620,19 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             }
         }
     }
+}
+
+/// Workgroup size of the 4-pixel kernels over `pixels`: 64, or smaller so a dispatch has
+/// at least 16 workgroups. Lavapipe spreads a dispatch over its threads by workgroup;
+/// measured (`benches/kernels.rs lstm sg4`): the level-1 cell (512 invocations) 41.8
+/// ms with 8 workgroups of 64, 32.9 with 16 of 32; level 0 (4096) is the same with 64,
+/// 32 or 128. Never below 16 (the old rule for small levels: fewer than 8 of 64).
+fn workgroup_for(pixels: usize) -> usize {
+    let inv = pixels.div_ceil(4);
+    [64, 32, 16]
+        .into_iter()
+        .find(|&wg| inv.div_ceil(wg) >= 16)
+        .unwrap_or(16)
 }
 
 #[repr(C)]

@@ -376,6 +376,9 @@ def make_ops():
            g=np.random.default_rng(20261219))
     conv2d("conv2d_down", 2, 3, 6, 4, 8, (2, 4), stride=(2, 4))
     conv2d("conv2d_1x1_bias", 1, 1, 5, 3, 5, (1, 1), bias=True)
+    # 1x1 on 16 pixels (the subgroup kernel, conv1_sg8): 20 output channels = one block
+    # of 16 and a partial second; its own generator.
+    conv2d("conv2d_1x1_w8", 2, 6, 20, 2, 8, (1, 1), bias=True, g=np.random.default_rng(20261221))
 
     # transposed conv 2d
     x = _rand(rng, (2, 3, 1, 3), -2, 2)
