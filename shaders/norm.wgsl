@@ -74,3 +74,59 @@ fn plane_mean(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         dst[p.dst_off + plane] = total / f32(p.hw);
     }
 }
+
+// The same two statistics for small planes on CPU adapters (plan::ops picks these when
+// hw <= SEQ_HW there): one invocation per plane, summed sequentially in 4 partial sums.
+// A 256-wide tree reduction pays a workgroup barrier per level, and on lavapipe a
+// barrier switches every invocation of the workgroup (KITTI level 2: 1280 planes of
+// 256 pixels, 11 ms per plane_mean dispatch).
+fn plane_sum(base: u32, n: u32, mu: f32, squares: bool) -> f32 {
+    var s = vec4<f32>(0.0);
+    var i = 0u;
+    for (; i + 4u <= n; i += 4u) {
+        var v = vec4<f32>(buf[base + i], buf[base + i + 1u], buf[base + i + 2u], buf[base + i + 3u]) - vec4<f32>(mu);
+        if (squares) {
+            v *= v;
+        }
+        s += v;
+    }
+    for (; i < n; i++) {
+        var v = buf[base + i] - mu;
+        if (squares) {
+            v *= v;
+        }
+        s.x += v;
+    }
+    return (s.x + s.y) + (s.z + s.w);
+}
+
+fn seq_plane(wid: vec3<u32>, lid: u32) -> u32 {
+    return (wid.x + wid.y * 65535u) * 64u + lid;
+}
+
+@compute @workgroup_size(64)
+fn instance_norm_seq(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let plane = seq_plane(wid, lid);
+    if (plane >= p.planes) {
+        return;
+    }
+    let base = p.src_off + plane * p.hw;
+    let mu = plane_sum(base, p.hw, 0.0, false) / f32(p.hw);
+    let inv = inverseSqrt(plane_sum(base, p.hw, mu, true) / f32(p.hw) + 1e-5);
+    for (var i = 0u; i < p.hw; i++) {
+        var v = (buf[base + i] - mu) * inv;
+        if (p.relu != 0u) {
+            v = max(v, 0.0);
+        }
+        buf[base + i] = v;
+    }
+}
+
+@compute @workgroup_size(64)
+fn plane_mean_seq(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let plane = seq_plane(wid, lid);
+    if (plane >= p.planes) {
+        return;
+    }
+    dst[p.dst_off + plane] = plane_sum(p.src_off + plane * p.hw, p.hw, 0.0, false) / f32(p.hw);
+}

@@ -461,10 +461,33 @@ fn attention_case(name: &str) {
         }
         win[(m * b + bi) * chw..][..chw].copy_from_slice(&q.data[bi * chw..][..chw]);
     }
-    let mut g = Graph::default();
+    // GPU choices and the adapter's own (lavapipe: the 1x1 subgroup convs and the
+    // one-invocation-per-plane reductions).
+    for tuning in [Tuning::default(), common::ctx().tuning()] {
+        attention_run(name, &att, &win, &want, (m, b, c, h, w), tuning, &pack);
+    }
+}
+
+fn attention_run(
+    name: &str,
+    att: &AttentionW,
+    win: &[f32],
+    want: &Tensor,
+    (m, b, c, h, w): (usize, usize, usize, usize, usize),
+    tuning: Tuning,
+    pack: &Pack,
+) {
+    let chw = c * h * w;
+    let mut pack = Pack {
+        data: pack.data.clone(),
+    };
+    let mut g = Graph {
+        tuning,
+        ..Graph::default()
+    };
     let tw = g.pinned(win.len(), "window");
     let scr = AttScratch::new(&mut g, m, b, c, h * w, "att");
-    network::attention(&mut g, &att, &scr, whole(tw, chw), m * b * chw, h, w);
+    network::attention(&mut g, att, &scr, whole(tw, chw), m * b * chw, h, w);
     // Copy the context out through a 1x1 identity conv so it is a pinned output.
     let out = g.pinned(b * chw, "context");
     let mut eye = vec![0f32; c * c];
@@ -486,8 +509,8 @@ fn attention_case(name: &str) {
         ConvGeom::same2d(b, h, w, 0, false),
         Act::None,
     );
-    let r = run(&g, &pack, &[(tw, &win)], &[out]);
-    check(name, &r[0], &want);
+    let r = run(&g, &pack, &[(tw, win)], &[out]);
+    check(&format!("{name} ({tuning:?})"), &r[0], want);
 }
 
 #[test]

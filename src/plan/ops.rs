@@ -646,6 +646,14 @@ struct StatP {
     _p: [u32; 7],
 }
 
+/// Planes of at most this many pixels are reduced one invocation per plane on CPU
+/// adapters (`norm.wgsl`'s `*_seq` entries).
+pub const SEQ_HW: usize = 1024;
+
+fn seq_planes(g: &Graph, hw: usize) -> bool {
+    g.tuning.conv_px() == 4 && hw <= SEQ_HW
+}
+
 fn plane_groups(planes: usize) -> [u32; 3] {
     let x = planes.min(65535);
     [x as u32, planes.div_ceil(65535) as u32, 1]
@@ -661,13 +669,22 @@ pub fn instance_norm(g: &mut Graph, s: Slice, planes: usize, hw: usize, relu: bo
         relu: relu as u32,
         _p: [0; 7],
     };
+    let seq = seq_planes(g, hw);
     g.push(OpDesc {
         file: "norm.wgsl",
-        entry: "instance_norm",
+        entry: if seq {
+            "instance_norm_seq"
+        } else {
+            "instance_norm"
+        },
         bindings: vec![(0, Res::T(s.t))],
         uniform_binding: 2,
         params: bytes(&p),
-        groups: plane_groups(planes),
+        groups: if seq {
+            plane_groups(planes.div_ceil(64))
+        } else {
+            plane_groups(planes)
+        },
         stage: String::new(),
         constants: Vec::new(),
         flops: (5 * planes * hw) as u64,
@@ -676,6 +693,7 @@ pub fn instance_norm(g: &mut Graph, s: Slice, planes: usize, hw: usize, relu: bo
 
 /// Mean of each of `planes` planes of `src` into `dst` (one value per plane).
 pub fn plane_mean(g: &mut Graph, src: Slice, dst: Slice, planes: usize, hw: usize) {
+    let seq = seq_planes(g, hw);
     let p = StatP {
         planes: planes as u32,
         hw: hw as u32,
@@ -686,11 +704,15 @@ pub fn plane_mean(g: &mut Graph, src: Slice, dst: Slice, planes: usize, hw: usiz
     };
     g.push(OpDesc {
         file: "norm.wgsl",
-        entry: "plane_mean",
+        entry: if seq { "plane_mean_seq" } else { "plane_mean" },
         bindings: vec![(0, Res::T(src.t)), (1, Res::T(dst.t))],
         uniform_binding: 2,
         params: bytes(&p),
-        groups: plane_groups(planes),
+        groups: if seq {
+            plane_groups(planes.div_ceil(64))
+        } else {
+            plane_groups(planes)
+        },
         stage: String::new(),
         constants: Vec::new(),
         flops: (planes * hw) as u64,
