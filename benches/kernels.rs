@@ -1,8 +1,10 @@
 //! Per-kernel throughput on the current adapter, printed as numbers (median of runs):
-//! the Conv-LSTM cell and the 3x3 circular conv at the KITTI level-0 sizes, and a
-//! whole forward at 16x128. `cargo bench --bench kernels [-- --quick] [-- NAME]`, NAME one
-//! of `forward`, `lstm`, `conv`, `tiled4`, `tiled`, `plain` to run only those (`tiled4`:
-//! 4 pixels per invocation, what CPU adapters run; `tiled`: 1, what GPUs run).
+//! the Conv-LSTM cell at the three KITTI level sizes, the 3x3 circular conv and the
+//! transposed conv, and a whole forward at 16x128. `cargo bench --bench kernels [--
+//! --quick] [-- NAME...]`: a benchmark (`forward`, `lstm`, `conv`, `convt`) and/or a
+//! kernel form (`sg4`: the subgroup row kernels CPU adapters with subgroups run;
+//! `tiled4`: 4 pixels per invocation without subgroups; `tiled`: 1, what GPUs run;
+//! `plain`: weights from storage), both given meaning both (`lstm sg4`).
 
 use std::time::Instant;
 
@@ -308,12 +310,13 @@ fn main() {
     }
     let kinds = [Kind::Tiled(4), Kind::Tiled(1), Kind::Plain];
     let sg = ctx.features().contains(wgpu::Features::SUBGROUP);
-    let lstm_kinds = if sg {
+    // The subgroup forms exist for the LSTM and the 3x3 / 1x1 convs.
+    let forms = if sg {
         vec![Kind::Sg, Kind::Tiled(4), Kind::Tiled(1), Kind::Plain]
     } else {
         kinds.to_vec()
     };
-    for kind in lstm_kinds {
+    for kind in forms.iter().copied() {
         if want("lstm", &kind.name()) {
             lstm(&ctx, 32, 32, h0, w0, 4, kind);
             lstm(&ctx, 64, 64, h0 / 2, w0 / 4, 4, kind);
@@ -326,7 +329,7 @@ fn main() {
             convt(&ctx, 64, 32, 5, h0 / 2, w0 / 4, kind);
         }
     }
-    for kind in kinds {
+    for kind in forms.iter().copied() {
         if want("conv", &kind.name()) {
             conv(&ctx, 32, 32, 5, h0, w0, kind);
             conv(&ctx, 16, 16, 5, h0 * 2, w0 * 4, kind);

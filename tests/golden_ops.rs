@@ -342,7 +342,8 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
         out2: None,
     };
     ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
-    if hh * ww * n >= ops::SMALL_PIXELS {
+    let sg = tuning.lstm_pixels == 4 && tuning.subgroups && ww % 4 == 0;
+    if hh * ww * n >= ops::SMALL_PIXELS || sg {
         let (hb, nblk) = cw.tiled.as_ref().map_or((0, 0), |t| (t.0, t.1.len()));
         let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
             (4, true) if nblk > 1 && hb == 1 => "lstm_sg8q",
@@ -401,6 +402,13 @@ fn lstm_cell_subgroup_rows_hb4() {
         "CPU adapter expected (lavapipe / llvmpipe)"
     );
     lstm_case_tuned("lstm_8x36", t);
+}
+
+/// 2 frames of 2x8 pixels: below SMALL_PIXELS, where the other kernels switch to
+/// weights from storage; the subgroup kernel takes it as it is (`lstm_sg8`).
+#[test]
+fn lstm_cell_subgroup_small_image() {
+    lstm_case_tuned("lstm_2x8_small", common::ctx().tuning());
 }
 
 /// One block of 3 hidden channels: one window per dispatch (`lstm_sg4`).

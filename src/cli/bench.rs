@@ -49,8 +49,9 @@ pub struct BenchArgs {
     /// (host-timed, each with one submission's overhead; JSON field `kernels`).
     #[arg(long)]
     pub kernels: bool,
-    /// Kernel choices: `auto` (by adapter type), `gpu` (one pixel per invocation) or
-    /// `cpu` (four), to compare them on one adapter.
+    /// Kernel choices: `auto` (by adapter), `gpu` (one pixel per invocation), `cpu`
+    /// (four, with the subgroup row kernels where the device has subgroups) or
+    /// `cpu-nosg` (four, without them), to compare them on one adapter.
     #[arg(long, default_value = "auto")]
     pub tuning: String,
 }
@@ -64,8 +65,9 @@ fn tuning(name: &str, ctx: &crate::Context) -> Result<crate::Tuning> {
             ctx.features(),
             ctx.info(),
         )),
+        "cpu-nosg" => Ok(crate::Tuning::for_device_type(wgpu::DeviceType::Cpu)),
         other => Err(Error::Input(format!(
-            "--tuning {other}: expected auto, gpu or cpu"
+            "--tuning {other}: expected auto, gpu, cpu or cpu-nosg"
         ))),
     }
 }

@@ -528,7 +528,11 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 0
             };
             let uniform_stride = blocks.windows(2).all(|w| w[1] - w[0] == stride);
-            if h * ww * frames < SMALL_PIXELS && uniform_stride {
+            // The subgroup row kernels take small images too: storage-mode weights are
+            // per-lane gathers on CPU adapters (nuScenes level 2, 4x16: 1514 ms of a
+            // 2712 ms forward on lavapipe).
+            let sg_ok = g.tuning.lstm_px() == 4 && g.tuning.subgroups && ww % 4 == 0;
+            if h * ww * frames < SMALL_PIXELS && uniform_stride && !sg_ok {
                 // Few pixels: one dispatch for every block (row y), weights from storage.
                 let mut q = p;
                 q.w_off = 0;
@@ -626,13 +630,14 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
 /// at least 16 workgroups. Lavapipe spreads a dispatch over its threads by workgroup;
 /// measured (`benches/kernels.rs lstm sg4`): the level-1 cell (512 invocations) 41.8
 /// ms with 8 workgroups of 64, 32.9 with 16 of 32; level 0 (4096) is the same with 64,
-/// 32 or 128. Never below 16 (the old rule for small levels: fewer than 8 of 64).
+/// 32 or 128. Never below 8, one subgroup on lavapipe (the subgroup kernels need whole
+/// subgroups).
 fn workgroup_for(pixels: usize) -> usize {
     let inv = pixels.div_ceil(4);
-    [64, 32, 16]
+    [64, 32, 16, 8]
         .into_iter()
         .find(|&wg| inv.div_ceil(wg) >= 16)
-        .unwrap_or(16)
+        .unwrap_or(8)
 }
 
 #[repr(C)]

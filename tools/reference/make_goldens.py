@@ -422,6 +422,8 @@ def make_ops():
     # 64 KiB window at 3; 4 = 3 + 1).
     lstm("lstm_8x36", 1, 6, 5, 8, 36, g=np.random.default_rng(20261215))
     lstm("lstm_4x64_hb3", 1, 4, 112, 4, 64, g=np.random.default_rng(20261216))
+    # A small image (2 frames of 2x8: below SMALL_PIXELS) on the subgroup kernels.
+    lstm("lstm_2x8_small", 2, 6, 3, 2, 8, g=np.random.default_rng(20261222))
     # One block (3 hidden channels): the single-window subgroup kernel, lstm_sg4.
     lstm("lstm_8x32_c3", 1, 3, 4, 8, 32, g=np.random.default_rng(20261220))
     # 228 input channels: one hidden channel per window, eight windows per dispatch
