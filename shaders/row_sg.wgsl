@@ -193,12 +193,25 @@ fn chan_row_q8(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
     add_ch(7u, subgroupBroadcast(q7, 0u), subgroupBroadcast(q7, 1u), subgroupBroadcast(q7, 2u), lo, e4, e5);
 }
 
-// Windows per dispatch (`mode`, a constant at each entry): 1 (HB channels), 2 (2 x HB)
-// or 8 (8 x 1).
+// lstm_sg8w: four windows of HB = 2 channels (3 taps x 2 = 6 vec4s, lanes 0-5) into
+// accumulators 0-7, which are then channels ch0 .. ch0+7 in order.
+fn chan_row_quad2(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    let i = min(wi + lane, 4095u);
+    let z = vec4<f32>(0.0);
+    apply_window(0u, wb[i], z, lo, e4, e5);
+    apply_window(2u, wb1[i], z, lo, e4, e5);
+    apply_window(4u, wb2[i], z, lo, e4, e5);
+    apply_window(6u, wb3[i], z, lo, e4, e5);
+}
+
+// Windows per dispatch (`mode`, a constant at each entry): 1 (HB channels), 2 (2 x HB),
+// 4 (4 x 2) or 8 (8 x 1).
 fn chan(mode: u32, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
     if (mode == 8u) {
         chan_row_q(wi, lo, e4, e5);
         chan_row_q8(wi, lo, e4, e5);
+    } else if (mode == 4u) {
+        chan_row_quad2(wi, lo, e4, e5);
     } else if (mode == 2u) {
         chan_row_pair(wi, lo, e4, e5);
     } else {
@@ -219,6 +232,13 @@ fn lstm_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
 fn lstm_sg8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
             @builtin(subgroup_invocation_id) sid: u32) {
     cell_step(2u, wid, lid, sid);
+}
+
+// Eight hidden channels from four two-channel windows (HB = 2), ch0 the first.
+@compute @workgroup_size(WG)
+fn lstm_sg8w(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+             @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step(4u, wid, lid, sid);
 }
 
 // Eight hidden channels from eight one-channel windows (HB = 1), ch0 the first.
@@ -305,6 +325,11 @@ fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
         b2 = wb2[bias0];
         b3 = wb3[bias0];
     }
+    if (mode == 4u) {
+        nch = 4u;
+        b2 = wb1[bias0];
+        b3 = wb1[bias0 + 1u];
+    }
     let ch_first = p.ch0;
     cell_out4(pix, f, ch_first, nch, b0, b1, b2, b3, acc0, acc1, acc2, acc3);
     if (mode == 2u) {
@@ -314,6 +339,10 @@ fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
     if (mode == 8u) {
         cell_out4(pix, f, ch_first + 4u, 4u, wb4[bias0], wb5[bias0], wb6[bias0], wb7[bias0],
                   acc4, acc5, acc6, acc7);
+    }
+    if (mode == 4u) {
+        cell_out4(pix, f, ch_first + 4u, 4u, wb2[bias0], wb2[bias0 + 1u], wb3[bias0],
+                  wb3[bias0 + 1u], acc4, acc5, acc6, acc7);
     }
 }
 

@@ -347,6 +347,7 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
         let (hb, nblk) = cw.tiled.as_ref().map_or((0, 0), |t| (t.0, t.1.len()));
         let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
             (4, true) if nblk > 1 && hb == 1 => "lstm_sg8q",
+            (4, true) if nblk > 1 && hb == 2 => "lstm_sg8w",
             (4, true) if nblk > 1 => "lstm_sg8",
             (4, true) => "lstm_sg4",
             (4, false) => "lstm_tiled4",
@@ -420,6 +421,13 @@ fn lstm_cell_subgroup_rows_one_block() {
 #[test]
 fn lstm_cell_subgroup_rows_hb3() {
     lstm_case_tuned("lstm_4x64_hb3", common::ctx().tuning());
+}
+
+/// 159 input channels: two hidden channels per 64 KiB window, four windows per
+/// dispatch (`lstm_sg8w`; 9 = 8 + 1 hidden channels).
+#[test]
+fn lstm_cell_subgroup_four_windows() {
+    lstm_case_tuned("lstm_4x64_hb2", common::ctx().tuning());
 }
 
 /// 228 input channels: one hidden channel per 64 KiB window, so the subgroup kernel

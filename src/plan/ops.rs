@@ -568,11 +568,14 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             // subgroup kernel takes eight blocks' windows at once (`lstm_sg8q`; a
             // partial last group repeats the last block and stores nothing of it).
             let eight = sg && *hb == 1 && blocks.len() > 1;
-            // Wider blocks: two windows per dispatch, 2 x hb channels (`lstm_sg8`).
+            // Wider blocks: several windows per dispatch, up to 8 channels.
             let pair = sg && *hb > 1 && blocks.len() > 1;
             // Dispatch k covers blocks `per * k ..`, hidden channels from `per * k * hb`.
             let per = match (eight, pair) {
                 (true, _) => 8,
+                // Two-channel blocks (the 192-input decoder cells of level 1): four,
+                // `lstm_sg8w`.
+                (_, true) if *hb == 2 => 4,
                 (_, true) => 2,
                 _ => 1,
             };
@@ -599,6 +602,7 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 let n = (per * hb).min(hid - per * k * hb);
                 let (file, entry) = match (sg, per, px) {
                     (true, 8, _) => ("row_sg.wgsl", "lstm_sg8q"),
+                    (true, 4, _) => ("row_sg.wgsl", "lstm_sg8w"),
                     (true, 2, _) => ("row_sg.wgsl", "lstm_sg8"),
                     (true, _, _) => ("row_sg.wgsl", "lstm_sg4"),
                     (false, _, 4) => ("lstm_tiled.wgsl", "lstm_tiled4"),

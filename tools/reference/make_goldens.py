@@ -426,6 +426,9 @@ def make_ops():
     lstm("lstm_2x8_small", 2, 6, 3, 2, 8, g=np.random.default_rng(20261222))
     # One block (3 hidden channels): the single-window subgroup kernel, lstm_sg4.
     lstm("lstm_8x32_c3", 1, 3, 4, 8, 32, g=np.random.default_rng(20261220))
+    # 159 input channels: 2 hidden channels per window, four windows per dispatch
+    # (lstm_sg8w), 9 = 8 + 1 hidden channels.
+    lstm("lstm_4x64_hb2", 1, 9, 150, 4, 64, g=np.random.default_rng(20261223), f16=True)
     # 228 input channels: one hidden channel per window, eight windows per dispatch
     # (lstm_sg8q), 9 = 8 + 1 hidden channels.
     lstm("lstm_4x64_hb1", 1, 9, 219, 4, 64, g=np.random.default_rng(20261217), f16=True)
