@@ -1,6 +1,6 @@
 // Row kernels for CPU adapters with subgroups: 3x3 stride-1 convolutions computed 4
 // pixels of one row per invocation, weights from a 64 KiB uniform window laid out
-// [cin][tap][HB] x vec4 then HB bias vec4s: the Conv-LSTM cell (lstm_sg4/8/8q;
+// [cin][tap][HB] x vec4 then HB bias vec4s: the Conv-LSTM cell (lstm_sg_w1/2/4/8;
 // vec4 = the gates i, f, g, o of one hidden channel) and the direct conv (conv_sg4;
 // vec4 = 4 output channels).
 //
@@ -47,12 +47,12 @@ struct ConvT {
 }
 @group(0) @binding(12) var<uniform> cp: ConvT;
 
-// lstm_sg8 / lstm_sg8q: the windows of blocks 2-4 (entries reading fewer windows get
-// window 0 again here).
+// The LSTM entries' windows 2-4 (entries reading fewer windows get window 0 again
+// here).
 @group(0) @binding(9) var<uniform> wb1: array<vec4<f32>, 4096>;
 @group(0) @binding(10) var<uniform> wb2: array<vec4<f32>, 4096>;
 @group(0) @binding(11) var<uniform> wb3: array<vec4<f32>, 4096>;
-// lstm_sg8q only: blocks 5-8.
+// Windows 5-8 (lstm_sg_w8).
 @group(0) @binding(13) var<uniform> wb4: array<vec4<f32>, 4096>;
 @group(0) @binding(14) var<uniform> wb5: array<vec4<f32>, 4096>;
 @group(0) @binding(15) var<uniform> wb6: array<vec4<f32>, 4096>;
@@ -104,15 +104,24 @@ fn row3(a: mat4x4<f32>, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, lo: vec4<f3
         fma(w2, vec4<f32>(e5), fma(w1, vec4<f32>(e4), fma(w0, vec4<f32>(lo.w), a[3]))));
 }
 
+// Accumulator s: channel ch0 + s (LSTM: window s / HB, its channel s % HB; conv: the 4
+// output channels co0 + 4s ..).
 var<private> acc0: mat4x4<f32>;
 var<private> acc1: mat4x4<f32>;
 var<private> acc2: mat4x4<f32>;
 var<private> acc3: mat4x4<f32>;
-// lstm_sg8 only: the second window's channels.
 var<private> acc4: mat4x4<f32>;
 var<private> acc5: mat4x4<f32>;
 var<private> acc6: mat4x4<f32>;
 var<private> acc7: mat4x4<f32>;
+var<private> acc8: mat4x4<f32>;
+var<private> acc9: mat4x4<f32>;
+var<private> acc10: mat4x4<f32>;
+var<private> acc11: mat4x4<f32>;
+var<private> acc12: mat4x4<f32>;
+var<private> acc13: mat4x4<f32>;
+var<private> acc14: mat4x4<f32>;
+var<private> acc15: mat4x4<f32>;
 var<private> lane: u32;
 
 // acc_s += the row's 3 taps with weights w0..w2 (s a constant at every call site, so
@@ -126,7 +135,15 @@ fn add_ch(s: u32, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, lo: vec4<f32>, e4
         case 4u: { acc4 = row3(acc4, w0, w1, w2, lo, e4, e5); }
         case 5u: { acc5 = row3(acc5, w0, w1, w2, lo, e4, e5); }
         case 6u: { acc6 = row3(acc6, w0, w1, w2, lo, e4, e5); }
-        default: { acc7 = row3(acc7, w0, w1, w2, lo, e4, e5); }
+        case 7u: { acc7 = row3(acc7, w0, w1, w2, lo, e4, e5); }
+        case 8u: { acc8 = row3(acc8, w0, w1, w2, lo, e4, e5); }
+        case 9u: { acc9 = row3(acc9, w0, w1, w2, lo, e4, e5); }
+        case 10u: { acc10 = row3(acc10, w0, w1, w2, lo, e4, e5); }
+        case 11u: { acc11 = row3(acc11, w0, w1, w2, lo, e4, e5); }
+        case 12u: { acc12 = row3(acc12, w0, w1, w2, lo, e4, e5); }
+        case 13u: { acc13 = row3(acc13, w0, w1, w2, lo, e4, e5); }
+        case 14u: { acc14 = row3(acc14, w0, w1, w2, lo, e4, e5); }
+        default: { acc15 = row3(acc15, w0, w1, w2, lo, e4, e5); }
     }
 }
 
@@ -152,105 +169,88 @@ fn apply_window(s0: u32, l0: vec4<f32>, l1: vec4<f32>, lo: vec4<f32>, e4: f32, e
     }
 }
 
-// One input channel's row, weights from `wb` (HB channels: lstm_sg4, conv_sg4).
+// Window w's vec4 i (w a constant at every call site).
+fn win_load(w: u32, i: u32) -> vec4<f32> {
+    switch w {
+        case 0u: { return wb[i]; }
+        case 1u: { return wb1[i]; }
+        case 2u: { return wb2[i]; }
+        case 3u: { return wb3[i]; }
+        case 4u: { return wb4[i]; }
+        case 5u: { return wb5[i]; }
+        case 6u: { return wb6[i]; }
+        default: { return wb7[i]; }
+    }
+}
+
+// Window w's part of one input channel's row: its HB channels into accumulators
+// w*HB .. (the second vec4 of each lane is needed only when 3*HB > 8).
+fn apply_w(w: u32, i0: u32, i1: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    var l1 = vec4<f32>(0.0);
+    if (HB > 2u) {
+        l1 = win_load(w, i1);
+    }
+    apply_window(w * HB, win_load(w, i0), l1, lo, e4, e5);
+}
+
+// One input channel's row against W windows (W a constant per entry: 1, 2, 4 or 8;
+// W * HB <= 16 channels).
+fn chan(W: u32, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    let i0 = min(wi + lane, 4095u);
+    let i1 = min(wi + 8u + lane, 4095u);
+    apply_w(0u, i0, i1, lo, e4, e5);
+    if (W > 1u) {
+        apply_w(1u, i0, i1, lo, e4, e5);
+    }
+    if (W > 2u) {
+        apply_w(2u, i0, i1, lo, e4, e5);
+        apply_w(3u, i0, i1, lo, e4, e5);
+    }
+    if (W > 4u) {
+        apply_w(4u, i0, i1, lo, e4, e5);
+        apply_w(5u, i0, i1, lo, e4, e5);
+        apply_w(6u, i0, i1, lo, e4, e5);
+        apply_w(7u, i0, i1, lo, e4, e5);
+    }
+}
+
+// conv_sg4: window 0 only, read directly (through win_load every window would count
+// as used and belong in conv_sg4's bind group layout).
 fn chan_row(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
     apply_window(0u, wb[min(wi + lane, 4095u)], wb[min(wi + 8u + lane, 4095u)], lo, e4, e5);
 }
 
-// The same from two windows, `wb` and `wb1` (2 x HB channels: lstm_sg8).
-fn chan_row_pair(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
-    let i0 = min(wi + lane, 4095u);
-    let i1 = min(wi + 8u + lane, 4095u);
-    apply_window(0u, wb[i0], wb[i1], lo, e4, e5);
-    apply_window(4u, wb1[i0], wb1[i1], lo, e4, e5);
-}
-
-// lstm_sg8q, blocks 1-4 of its eight windows of one hidden channel each (HB = 1 blocks:
-// the large-input cells whose 2-channel block would not fit 64 KiB), lanes 0-2
-// holding the 3 taps of each.
-fn chan_row_q(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
-    let i = min(wi + min(lane, 2u), 4095u);
-    let q0 = wb[i];
-    let q1 = wb1[i];
-    let q2 = wb2[i];
-    let q3 = wb3[i];
-    acc0 = row3(acc0, subgroupBroadcast(q0, 0u), subgroupBroadcast(q0, 1u), subgroupBroadcast(q0, 2u), lo, e4, e5);
-    acc1 = row3(acc1, subgroupBroadcast(q1, 0u), subgroupBroadcast(q1, 1u), subgroupBroadcast(q1, 2u), lo, e4, e5);
-    acc2 = row3(acc2, subgroupBroadcast(q2, 0u), subgroupBroadcast(q2, 1u), subgroupBroadcast(q2, 2u), lo, e4, e5);
-    acc3 = row3(acc3, subgroupBroadcast(q3, 0u), subgroupBroadcast(q3, 1u), subgroupBroadcast(q3, 2u), lo, e4, e5);
-}
-
-// Blocks 5-8 of lstm_sg8q into accumulators 4-7.
-fn chan_row_q8(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
-    let i = min(wi + min(lane, 2u), 4095u);
-    let q4 = wb4[i];
-    let q5 = wb5[i];
-    let q6 = wb6[i];
-    let q7 = wb7[i];
-    add_ch(4u, subgroupBroadcast(q4, 0u), subgroupBroadcast(q4, 1u), subgroupBroadcast(q4, 2u), lo, e4, e5);
-    add_ch(5u, subgroupBroadcast(q5, 0u), subgroupBroadcast(q5, 1u), subgroupBroadcast(q5, 2u), lo, e4, e5);
-    add_ch(6u, subgroupBroadcast(q6, 0u), subgroupBroadcast(q6, 1u), subgroupBroadcast(q6, 2u), lo, e4, e5);
-    add_ch(7u, subgroupBroadcast(q7, 0u), subgroupBroadcast(q7, 1u), subgroupBroadcast(q7, 2u), lo, e4, e5);
-}
-
-// lstm_sg8w: four windows of HB = 2 channels (3 taps x 2 = 6 vec4s, lanes 0-5) into
-// accumulators 0-7, which are then channels ch0 .. ch0+7 in order.
-fn chan_row_quad2(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
-    let i = min(wi + lane, 4095u);
-    let z = vec4<f32>(0.0);
-    apply_window(0u, wb[i], z, lo, e4, e5);
-    apply_window(2u, wb1[i], z, lo, e4, e5);
-    apply_window(4u, wb2[i], z, lo, e4, e5);
-    apply_window(6u, wb3[i], z, lo, e4, e5);
-}
-
-// Windows per dispatch (`mode`, a constant at each entry): 1 (HB channels), 2 (2 x HB),
-// 4 (4 x 2) or 8 (8 x 1).
-fn chan(mode: u32, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
-    if (mode == 8u) {
-        chan_row_q(wi, lo, e4, e5);
-        chan_row_q8(wi, lo, e4, e5);
-    } else if (mode == 4u) {
-        chan_row_quad2(wi, lo, e4, e5);
-    } else if (mode == 2u) {
-        chan_row_pair(wi, lo, e4, e5);
-    } else {
-        chan_row(wi, lo, e4, e5);
-    }
-}
-
+// Conv-LSTM cells: W blocks' windows per dispatch, W * HB hidden channels from ch0.
+// More channels per loaded input row is the win while the accumulators last (level-0
+// cell, 4 pixels x 16 channels: the second 8 channels cost 0.8 of the first), so the
+// planner takes the most windows with W * HB <= 16 (and W <= blocks).
 @compute @workgroup_size(WG)
-fn lstm_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
-            @builtin(subgroup_invocation_id) sid: u32) {
+fn lstm_sg_w1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+              @builtin(subgroup_invocation_id) sid: u32) {
     cell_step(1u, wid, lid, sid);
 }
 
-// 2 x HB hidden channels from two blocks' windows (blocks ch0 / HB and the next).
-// Wider blocks would not fit one 64 KiB window; more channels per input row loaded is
-// the win (level-0 cell: the second group of channels costs a quarter of the first).
 @compute @workgroup_size(WG)
-fn lstm_sg8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
-            @builtin(subgroup_invocation_id) sid: u32) {
+fn lstm_sg_w2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+              @builtin(subgroup_invocation_id) sid: u32) {
     cell_step(2u, wid, lid, sid);
 }
 
-// Eight hidden channels from four two-channel windows (HB = 2), ch0 the first.
 @compute @workgroup_size(WG)
-fn lstm_sg8w(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
-             @builtin(subgroup_invocation_id) sid: u32) {
+fn lstm_sg_w4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+              @builtin(subgroup_invocation_id) sid: u32) {
     cell_step(4u, wid, lid, sid);
 }
 
-// Eight hidden channels from eight one-channel windows (HB = 1), ch0 the first.
 @compute @workgroup_size(WG)
-fn lstm_sg8q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
-             @builtin(subgroup_invocation_id) sid: u32) {
+fn lstm_sg_w8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+              @builtin(subgroup_invocation_id) sid: u32) {
     cell_step(8u, wid, lid, sid);
 }
 
-// `mode` (windows per dispatch) is a constant at each call site, so each entry
-// compiles to one form.
-fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
+// `W` (windows per dispatch) is a constant at each call site, so each entry compiles
+// to one form.
+fn cell_step(W: u32, wid: vec3<u32>, lid: u32, sid: u32) {
     lane = sid & 7u;
     let hw = p.h * p.w;
     // Requires w % 4 == 0 (the planner checks): the 4 pixels share a row. Invocations
@@ -273,6 +273,14 @@ fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
     acc5 = mat4x4<f32>();
     acc6 = mat4x4<f32>();
     acc7 = mat4x4<f32>();
+    acc8 = mat4x4<f32>();
+    acc9 = mat4x4<f32>();
+    acc10 = mat4x4<f32>();
+    acc11 = mat4x4<f32>();
+    acc12 = mat4x4<f32>();
+    acc13 = mat4x4<f32>();
+    acc14 = mat4x4<f32>();
+    acc15 = mat4x4<f32>();
     let cb = p.a_ch;
     let chh = p.a_ch + p.b_ch;
     for (var ky = 0; ky < 3; ky++) {
@@ -289,7 +297,7 @@ fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
             let lo = clamp(vec4<f32>(src_a[o + xl], src_a[o + x0], src_a[o + x0 + 1u], src_a[o + x0 + 2u]), vec4<f32>(0.0), vec4<f32>(6.0)) * vec4<f32>(ml, mrow, mrow, mrow);
             let e4 = clamp(src_a[o + x0 + 3u], 0.0, 6.0) * mrow;
             let e5 = clamp(src_a[o + xr], 0.0, 6.0) * mr;
-            chan(mode, (ci * 9u + tap0) * HB, lo, e4, e5);
+            chan(W, (ci * 9u + tap0) * HB, lo, e4, e5);
         }
         let bb = p.b_off + f * p.b_fs + row;
         for (var ci = 0u; ci < p.b_ch; ci++) {
@@ -297,7 +305,7 @@ fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
             let lo = clamp(vec4<f32>(src_b[o + xl], src_b[o + x0], src_b[o + x0 + 1u], src_b[o + x0 + 2u]), vec4<f32>(0.0), vec4<f32>(6.0)) * vec4<f32>(ml, mrow, mrow, mrow);
             let e4 = clamp(src_b[o + x0 + 3u], 0.0, 6.0) * mrow;
             let e5 = clamp(src_b[o + xr], 0.0, 6.0) * mr;
-            chan(mode, ((cb + ci) * 9u + tap0) * HB, lo, e4, e5);
+            chan(W, ((cb + ci) * 9u + tap0) * HB, lo, e4, e5);
         }
         if (p.has_h != 0u) {
             let hb = p.h_off + f * p.h_fs + row;
@@ -306,7 +314,7 @@ fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
                 let lo = vec4<f32>(src_h[o + xl], src_h[o + x0], src_h[o + x0 + 1u], src_h[o + x0 + 2u]) * vec4<f32>(ml, mrow, mrow, mrow);
                 let e4 = src_h[o + x0 + 3u] * mrow;
                 let e5 = src_h[o + xr] * mr;
-                chan(mode, ((chh + ci) * 9u + tap0) * HB, lo, e4, e5);
+                chan(W, ((chh + ci) * 9u + tap0) * HB, lo, e4, e5);
             }
         }
     }
@@ -314,36 +322,28 @@ fn cell_step(mode: u32, wid: vec3<u32>, lid: u32, sid: u32) {
         return;
     }
     let bias0 = (chh + p.hid) * 9u * HB;
-    var nch = HB;
-    var b0 = wb[bias0];
-    var b1 = wb[bias0 + 1u];
-    var b2 = wb[bias0 + 2u];
-    var b3 = wb[bias0 + 3u];
-    if (mode == 8u) {
-        nch = 4u;
-        b1 = wb1[bias0];
-        b2 = wb2[bias0];
-        b3 = wb3[bias0];
+    let n = W * HB;
+    let c0 = p.ch0;
+    cell_out4(pix, f, c0, min(n, 4u), slot_bias(0u, bias0), slot_bias(1u, bias0),
+              slot_bias(2u, bias0), slot_bias(3u, bias0), acc0, acc1, acc2, acc3);
+    if (n > 4u) {
+        cell_out4(pix, f, c0 + 4u, min(n - 4u, 4u), slot_bias(4u, bias0), slot_bias(5u, bias0),
+                  slot_bias(6u, bias0), slot_bias(7u, bias0), acc4, acc5, acc6, acc7);
     }
-    if (mode == 4u) {
-        nch = 4u;
-        b2 = wb1[bias0];
-        b3 = wb1[bias0 + 1u];
+    if (n > 8u) {
+        cell_out4(pix, f, c0 + 8u, min(n - 8u, 4u), slot_bias(8u, bias0), slot_bias(9u, bias0),
+                  slot_bias(10u, bias0), slot_bias(11u, bias0), acc8, acc9, acc10, acc11);
     }
-    let ch_first = p.ch0;
-    cell_out4(pix, f, ch_first, nch, b0, b1, b2, b3, acc0, acc1, acc2, acc3);
-    if (mode == 2u) {
-        cell_out4(pix, f, ch_first + HB, HB, wb1[bias0], wb1[bias0 + 1u], wb1[bias0 + 2u],
-                  wb1[bias0 + 3u], acc4, acc5, acc6, acc7);
+    if (n > 12u) {
+        cell_out4(pix, f, c0 + 12u, n - 12u, slot_bias(12u, bias0), slot_bias(13u, bias0),
+                  slot_bias(14u, bias0), slot_bias(15u, bias0), acc12, acc13, acc14, acc15);
     }
-    if (mode == 8u) {
-        cell_out4(pix, f, ch_first + 4u, 4u, wb4[bias0], wb5[bias0], wb6[bias0], wb7[bias0],
-                  acc4, acc5, acc6, acc7);
-    }
-    if (mode == 4u) {
-        cell_out4(pix, f, ch_first + 4u, 4u, wb2[bias0], wb2[bias0 + 1u], wb3[bias0],
-                  wb3[bias0 + 1u], acc4, acc5, acc6, acc7);
-    }
+}
+
+// The gate biases of accumulator s (window s / HB, its channel s % HB; slots past
+// W * HB read something harmless and are not stored).
+fn slot_bias(s: u32, bias0: u32) -> vec4<f32> {
+    return win_load(s / HB, bias0 + s % HB);
 }
 
 // Bias, gates and stores of the 4 pixels' channels ch_first .. +nch-1 (accumulator j:

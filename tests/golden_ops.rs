@@ -346,10 +346,12 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
     if hh * ww * n >= ops::SMALL_PIXELS || sg {
         let (hb, nblk) = cw.tiled.as_ref().map_or((0, 0), |t| (t.0, t.1.len()));
         let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
-            (4, true) if nblk > 1 && hb == 1 => "lstm_sg8q",
-            (4, true) if nblk > 1 && hb == 2 => "lstm_sg8w",
-            (4, true) if nblk > 1 => "lstm_sg8",
-            (4, true) => "lstm_sg4",
+            (4, true) => match ops::sg_windows(hb, nblk) {
+                8 => "lstm_sg_w8",
+                4 => "lstm_sg_w4",
+                2 => "lstm_sg_w2",
+                _ => "lstm_sg_w1",
+            },
             (4, false) => "lstm_tiled4",
             _ => "lstm_tiled",
         };
@@ -393,7 +395,7 @@ fn lstm_cell_uniform_four_pixels() {
 
 /// The subgroup kernel where the adapter has subgroups (lavapipe), else the 4-pixel
 /// one: 8x36 (both image edges in one invocation's row, blocks of 4 hidden channels,
-/// the second partial: two windows in one dispatch, `lstm_sg8`) and 4x64 with 116
+/// the second partial: two windows in one dispatch, `lstm_sg_w2`) and 4x64 with 116
 /// input channels (blocks of 3, the second partial).
 #[test]
 fn lstm_cell_subgroup_rows_hb4() {
@@ -405,14 +407,21 @@ fn lstm_cell_subgroup_rows_hb4() {
     lstm_case_tuned("lstm_8x36", t);
 }
 
+/// 17 hidden channels in blocks of 4: four windows per dispatch (`lstm_sg_w4`, 16
+/// channels per invocation), then one partial block.
+#[test]
+fn lstm_cell_subgroup_sixteen_channels() {
+    lstm_case_tuned("lstm_4x64_c17", common::ctx().tuning());
+}
+
 /// 2 frames of 2x8 pixels: below SMALL_PIXELS, where the other kernels switch to
-/// weights from storage; the subgroup kernel takes it as it is (`lstm_sg8`).
+/// weights from storage; the subgroup kernel takes it as it is (`lstm_sg_w2`).
 #[test]
 fn lstm_cell_subgroup_small_image() {
     lstm_case_tuned("lstm_2x8_small", common::ctx().tuning());
 }
 
-/// One block of 3 hidden channels: one window per dispatch (`lstm_sg4`).
+/// One block of 3 hidden channels: one window per dispatch (`lstm_sg_w1`).
 #[test]
 fn lstm_cell_subgroup_rows_one_block() {
     lstm_case_tuned("lstm_8x32_c3", common::ctx().tuning());
@@ -423,15 +432,15 @@ fn lstm_cell_subgroup_rows_hb3() {
     lstm_case_tuned("lstm_4x64_hb3", common::ctx().tuning());
 }
 
-/// 159 input channels: two hidden channels per 64 KiB window, four windows per
-/// dispatch (`lstm_sg8w`; 9 = 8 + 1 hidden channels).
+/// 159 input channels: two hidden channels per 64 KiB window, eight windows per
+/// dispatch (`lstm_sg_w8`; 17 = 16 + 1 hidden channels).
 #[test]
 fn lstm_cell_subgroup_four_windows() {
     lstm_case_tuned("lstm_4x64_hb2", common::ctx().tuning());
 }
 
 /// 228 input channels: one hidden channel per 64 KiB window, so the subgroup kernel
-/// reads eight windows per dispatch (`lstm_sg8q`; 9 hidden channels: one full
+/// reads eight windows per dispatch (`lstm_sg_w8`; 9 hidden channels: one full
 /// dispatch, then one whose last 7 windows repeat the ninth and store nothing).
 #[test]
 fn lstm_cell_subgroup_eight_windows() {

@@ -67,7 +67,7 @@ pub struct Tuning {
     /// values mean 1.
     pub conv_pixels: u32,
     /// The device runs subgroup operations with at least 8 lanes: with 4-pixel LSTMs,
-    /// rows whose width is a multiple of 4 use `lstm_sg4`, which spreads the weight
+    /// rows whose width is a multiple of 4 use `lstm_sg_w*`, which spread the weight
     /// loads over the subgroup (see shaders/row_sg.wgsl).
     pub subgroups: bool,
 }

@@ -564,21 +564,10 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             let wg = if px == 4 { workgroup_for(h * ww) } else { 64 };
             // Subgroup form: 4 pixels of one row per invocation (needs w % 4 == 0).
             let sg = px == 4 && g.tuning.subgroups && ww % 4 == 0;
-            // One-channel blocks (inputs too wide for more per 64 KiB window): the
-            // subgroup kernel takes eight blocks' windows at once (`lstm_sg8q`; a
-            // partial last group repeats the last block and stores nothing of it).
-            let eight = sg && *hb == 1 && blocks.len() > 1;
-            // Wider blocks: several windows per dispatch, up to 8 channels.
-            let pair = sg && *hb > 1 && blocks.len() > 1;
-            // Dispatch k covers blocks `per * k ..`, hidden channels from `per * k * hb`.
-            let per = match (eight, pair) {
-                (true, _) => 8,
-                // Two-channel blocks (the 192-input decoder cells of level 1): four,
-                // `lstm_sg8w`.
-                (_, true) if *hb == 2 => 4,
-                (_, true) => 2,
-                _ => 1,
-            };
+            // Several blocks' windows per dispatch (`lstm_sg_w{1,2,4,8}`): the most with
+            // at most 16 channels and no more windows than blocks (a partial last
+            // group repeats the last block and stores nothing of it).
+            let per = if sg { sg_windows(*hb, blocks.len()) } else { 1 };
             for k in 0..blocks.len().div_ceil(per) {
                 let win =
                     |j: usize| Res::WeightsUniform(blocks[(per * k + j).min(blocks.len() - 1)]);
@@ -601,10 +590,10 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 }
                 let n = (per * hb).min(hid - per * k * hb);
                 let (file, entry) = match (sg, per, px) {
-                    (true, 8, _) => ("row_sg.wgsl", "lstm_sg8q"),
-                    (true, 4, _) => ("row_sg.wgsl", "lstm_sg8w"),
-                    (true, 2, _) => ("row_sg.wgsl", "lstm_sg8"),
-                    (true, _, _) => ("row_sg.wgsl", "lstm_sg4"),
+                    (true, 8, _) => ("row_sg.wgsl", "lstm_sg_w8"),
+                    (true, 4, _) => ("row_sg.wgsl", "lstm_sg_w4"),
+                    (true, 2, _) => ("row_sg.wgsl", "lstm_sg_w2"),
+                    (true, _, _) => ("row_sg.wgsl", "lstm_sg_w1"),
                     (false, _, 4) => ("lstm_tiled.wgsl", "lstm_tiled4"),
                     _ => ("lstm_tiled.wgsl", "lstm_tiled"),
                 };
@@ -628,6 +617,15 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             }
         }
     }
+}
+
+/// Windows per dispatch of the subgroup LSTM for `blocks` blocks of `hb` channels: the
+/// most of 8, 4, 2, 1 with at most 16 channels and no more than there are blocks.
+pub fn sg_windows(hb: usize, blocks: usize) -> usize {
+    [8, 4, 2, 1]
+        .into_iter()
+        .find(|&w| w <= blocks && w * hb <= 16)
+        .unwrap_or(1)
 }
 
 /// Workgroup size of the 4-pixel kernels over `pixels`: 64, or smaller so a dispatch has

@@ -416,7 +416,7 @@ def make_ops():
     # invocation), 5 hidden channels (a partial second block); its own generator, so the
     # cases after it keep their draws.
     lstm("lstm_7x37", 1, 5, 3, 7, 37, g=np.random.default_rng(20261213))
-    # The subgroup kernel (lstm_sg4, 4 pixels of one row): widths a multiple of 4, both
+    # The subgroup kernels (lstm_sg_w*, 4 pixels of one row): widths a multiple of 4, both
     # image edges inside one invocation's row; 4 hidden channels per block with a
     # partial second block (6 = 4 + 2), and 3 per block (116 input channels fill the
     # 64 KiB window at 3; 4 = 3 + 1).
@@ -424,13 +424,15 @@ def make_ops():
     lstm("lstm_4x64_hb3", 1, 4, 112, 4, 64, g=np.random.default_rng(20261216))
     # A small image (2 frames of 2x8: below SMALL_PIXELS) on the subgroup kernels.
     lstm("lstm_2x8_small", 2, 6, 3, 2, 8, g=np.random.default_rng(20261222))
-    # One block (3 hidden channels): the single-window subgroup kernel, lstm_sg4.
+    # One block (3 hidden channels): the single-window subgroup kernel, lstm_sg_w1.
     lstm("lstm_8x32_c3", 1, 3, 4, 8, 32, g=np.random.default_rng(20261220))
-    # 159 input channels: 2 hidden channels per window, four windows per dispatch
-    # (lstm_sg8w), 9 = 8 + 1 hidden channels.
-    lstm("lstm_4x64_hb2", 1, 9, 150, 4, 64, g=np.random.default_rng(20261223), f16=True)
+    # 159 input channels: 2 hidden channels per window, eight windows per dispatch
+    # (lstm_sg_w8), 17 = 16 + 1 hidden channels.
+    lstm("lstm_4x64_hb2", 1, 17, 142, 4, 64, g=np.random.default_rng(20261223), f16=True)
+    # 17 hidden channels in blocks of 4: four windows per dispatch (lstm_sg_w4).
+    lstm("lstm_4x64_c17", 1, 17, 20, 4, 64, g=np.random.default_rng(20261224))
     # 228 input channels: one hidden channel per window, eight windows per dispatch
-    # (lstm_sg8q), 9 = 8 + 1 hidden channels.
+    # (lstm_sg_w8), 9 = 8 + 1 hidden channels.
     lstm("lstm_4x64_hb1", 1, 9, 219, 4, 64, g=np.random.default_rng(20261217), f16=True)
 
     # attention blocks
