@@ -1,9 +1,9 @@
 // Direct convolution, the fast path: like conv.wgsl (same slices, circular W padding,
 // two channel-concatenated sources, fused bias + activation), but the weights of a
 // block of NB x 4 output channels come from a 64 KiB uniform window laid out
-// [cin][tap][NB] x vec4 (4 output channels), then NB bias vec4s. A uniform read with a
-// lane-invariant index is a broadcast on CPU adapters, where a storage read is a gather;
-// each input value read then feeds 4*NB FMAs. Taps are branch-free (clamped address,
+// [cin][tap][NB] x vec4 (4 output channels), then NB bias vec4s. On CPU adapters a
+// uniform read is an 8-lane gather (a broadcast on GPUs), cheaper than a storage read's
+// per-lane loop; each input value read then feeds 4*NB FMAs. Taps are branch-free (clamped address,
 // zero weight factor) so every lane runs the same instruction stream.
 
 override NB: u32 = 4u;
@@ -134,7 +134,7 @@ fn outer4(w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
 }
 
 // Four output pixels per invocation (CPU adapters, see plan::graph::Tuning): each
-// uniform weight read (a broadcast into every SIMD lane on lavapipe) feeds 4 pixels.
+// uniform weight read (an 8-lane gather of one address on lavapipe) feeds 4 pixels.
 // Accumulator j (a mat4x4) holds output channels co0 + 4j .. +3: column q is pixel q.
 @compute @workgroup_size(64)
 fn conv_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {

@@ -67,7 +67,8 @@ fn convt(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
 // block of 4 x NB output channels in a 64 KiB uniform window, laid out like
 // conv_tiled.wgsl's ([cin][kz * 8 + tap][NB] x vec4, then NB bias vec4s). Workgroup
 // row y is the spatial tap (dy, dx) = (y / 4, y % 4), the same for every lane, so each
-// weight read is a broadcast; each invocation takes 4 consecutive (output time, input
+// weight read is one address for all lanes (a broadcast on GPUs; on lavapipe an 8-lane
+// gather of it); each invocation takes 4 consecutive (output time, input
 // pixel) pairs and writes their output pixel (2 iy + dy, 4 ix + dx). `w_off` carries
 // the block's first output channel.
 override NB: u32 = 4u;

@@ -2,10 +2,11 @@
 // one block of HB hidden channels, laid out [cin][tap][HB] x vec4(i, f, g, o), then HB
 // bias vec4s. Same semantics as lstm.wgsl (see there).
 //
-// Why: on CPU adapters (lavapipe/llvmpipe) lanes are pixels; a storage read that is the
-// same for every lane still becomes a gather, while a uniform-buffer read with a
-// lane-invariant index is one scalar load broadcast to all lanes. Each input value read
-// (a gather) then feeds 4*HB FMAs. On GPUs uniform reads are broadcast too.
+// Why: on CPU adapters (lavapipe/llvmpipe) lanes are pixels; a storage read, even of
+// one address for every lane, is a per-lane loop, while a uniform-buffer read is an
+// 8-lane gather without the loop (llvmpipe broadcasts it only when the index is built
+// from constants, not from a loop counter as here; row_sg.wgsl goes further). Each
+// input value read then feeds 4*HB FMAs. On GPUs uniform reads are broadcast.
 
 override HB: u32 = 4u;
 // Small images: one dispatch for all blocks of a cell (workgroup row y = block), the
@@ -155,8 +156,8 @@ fn cell_out(pix: u32, f: u32, ch_first: u32, bias0: u32,
 
 // Four pixels per invocation (uniform mode, chosen for CPU adapters by
 // plan::graph::Tuning): every weight vec4 read from the uniform window feeds 4 pixels
-// instead of 1. On lavapipe a uniform read is a scalar load plus a broadcast to every
-// lane, and those were half the inner loop (making the 4 reads one halved the time);
+// instead of 1. On lavapipe each uniform read is an 8-lane gather of one address, and
+// those were half the inner loop (making the 4 reads one halved the time);
 // at the KITTI level sizes this kernel runs the cells 2.0x (32x512, C=32), 2.1x (16x128,
 // C=64) and 1.25x (8x32, C=128, one hidden channel per block) faster. Accumulator k (a
 // mat4x4) holds hidden channel ch_first + k: column q is pixel q's (i, f, g, o).

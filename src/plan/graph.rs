@@ -103,8 +103,8 @@ impl Tuning {
     }
 
     /// The choices for an adapter of this type. CPU adapters (lavapipe, llvmpipe) get
-    /// 4 pixels per LSTM invocation: there a uniform read costs a broadcast into every
-    /// SIMD lane, and sharing it across 4 pixels ran the KITTI cells 1.25-2.1x faster
+    /// 4 pixels per LSTM invocation: there a uniform read costs an 8-lane gather, and
+    /// sharing it across 4 pixels ran the KITTI cells 1.25-2.1x faster
     /// (`benches/kernels.rs`); GPUs keep 1, which has 4x the threads for the same cell
     /// (unmeasured on hardware: no GPU was available to this project).
     pub fn for_device_type(t: wgpu::DeviceType) -> Self {
