@@ -14,24 +14,8 @@ override HB: u32 = 4u;
 // cost per dispatch that dominates when a cell has few pixels and many blocks.
 override STORAGE: bool = false;
 
-struct LstmT {
-    frames: u32, hid: u32, h: u32, w: u32,
-    a_ch: u32, a_off: u32, a_fs: u32, b_ch: u32,
-    b_off: u32, b_fs: u32, h_off: u32, h_fs: u32,
-    has_h: u32, c_off: u32, c_fs: u32, has_c: u32,
-    o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
-    has_o2: u32, ch0: u32, blk_off: u32, blk_stride: u32,
-    nblk: u32, _q0: u32, _q1: u32, _q2: u32,
-}
+//! include lstm_common.wgsl
 
-@group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
-@group(0) @binding(1) var<storage, read_write> src_b: array<f32>;
-@group(0) @binding(2) var<storage, read_write> src_h: array<f32>;
-@group(0) @binding(3) var<storage, read_write> cell: array<f32>;
-@group(0) @binding(4) var<storage, read_write> out_h: array<f32>;
-@group(0) @binding(5) var<storage, read_write> out_h2: array<f32>;
-@group(0) @binding(6) var<uniform> wb: array<vec4<f32>, 4096>;
-@group(0) @binding(7) var<uniform> p: LstmT;
 @group(0) @binding(8) var<storage, read> wbs: array<vec4<f32>>;
 
 var<private> wbase: u32;
@@ -41,10 +25,6 @@ fn w4(i: u32) -> vec4<f32> {
         return wbs[wbase + i];
     }
     return wb[i];
-}
-
-fn sigmoid(x: f32) -> f32 {
-    return 1.0 / (1.0 + exp(-x));
 }
 
 @compute @workgroup_size(64)
@@ -121,38 +101,10 @@ fn lstm_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         }
     }
     let bias0 = (chh + p.hid) * 9u * HB;
-    cell_out(pix, f, ch_first, bias0, a0, a1, a2, a3);
+    cell_out(pix, f, ch_first, HB, a0 + w4(bias0), a1 + w4(bias0 + 1u), a2 + w4(bias0 + 2u),
+             a3 + w4(bias0 + 3u));
 }
 
-// Gate math and stores for one pixel's HB hidden channels (accumulators a_j = the
-// (i, f, g, o) pre-activations of hidden channel ch_first + j).
-fn cell_out(pix: u32, f: u32, ch_first: u32, bias0: u32,
-            a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
-    let hw = p.h * p.w;
-    for (var j = 0u; j < HB; j++) {
-        let ch = ch_first + j;
-        if (ch >= p.hid) {
-            break;
-        }
-        var z = a0;
-        if (j == 1u) { z = a1; }
-        if (j == 2u) { z = a2; }
-        if (j == 3u) { z = a3; }
-        z += w4(bias0 + j);
-        let ci_idx = p.c_off + f * p.c_fs + ch * hw + pix;
-        var c_old = 0.0;
-        if (p.has_c != 0u) {
-            c_old = cell[ci_idx];
-        }
-        let c_new = sigmoid(z.y) * c_old + sigmoid(z.x) * clamp(z.z, 0.0, 6.0);
-        let h_new = sigmoid(z.w) * clamp(c_new, 0.0, 6.0);
-        cell[ci_idx] = c_new;
-        out_h[p.o_off + f * p.o_fs + ch * hw + pix] = h_new;
-        if (p.has_o2 != 0u) {
-            out_h2[p.o2_off + f * p.o2_fs + ch * hw + pix] = h_new;
-        }
-    }
-}
 
 // Four pixels per invocation (uniform mode, chosen for CPU adapters by
 // plan::graph::Tuning): every weight vec4 read from the uniform window feeds 4 pixels
@@ -246,8 +198,14 @@ fn lstm_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     let bias0 = (chh + p.hid) * 9u * HB;
     let ch_first = p.ch0;
     // Constant column indices: a loop index here would force the accumulators into memory.
-    cell_out(pix, f, ch_first, bias0, a0[0], a1[0], a2[0], a3[0]);
-    if (pix + 1u < hw) { cell_out(pix + 1u, f, ch_first, bias0, a0[1], a1[1], a2[1], a3[1]); }
-    if (pix + 2u < hw) { cell_out(pix + 2u, f, ch_first, bias0, a0[2], a1[2], a2[2], a3[2]); }
-    if (pix + 3u < hw) { cell_out(pix + 3u, f, ch_first, bias0, a0[3], a1[3], a2[3], a3[3]); }
+    // Through w4 like the 1-pixel entry, so both share one bind group layout
+    // (binding 8 included).
+    let b0 = w4(bias0);
+    let b1 = w4(bias0 + 1u);
+    let b2 = w4(bias0 + 2u);
+    let b3 = w4(bias0 + 3u);
+    cell_out(pix, f, ch_first, HB, a0[0] + b0, a1[0] + b1, a2[0] + b2, a3[0] + b3);
+    if (pix + 1u < hw) { cell_out(pix + 1u, f, ch_first, HB, a0[1] + b0, a1[1] + b1, a2[1] + b2, a3[1] + b3); }
+    if (pix + 2u < hw) { cell_out(pix + 2u, f, ch_first, HB, a0[2] + b0, a1[2] + b1, a2[2] + b2, a3[2] + b3); }
+    if (pix + 3u < hw) { cell_out(pix + 3u, f, ch_first, HB, a0[3] + b0, a1[3] + b1, a2[3] + b2, a3[3] + b3); }
 }

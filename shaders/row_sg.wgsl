@@ -14,37 +14,11 @@
 override HB: u32 = 4u;
 override WG: u32 = 64u;
 
-struct LstmT {
-    frames: u32, hid: u32, h: u32, w: u32,
-    a_ch: u32, a_off: u32, a_fs: u32, b_ch: u32,
-    b_off: u32, b_fs: u32, h_off: u32, h_fs: u32,
-    has_h: u32, c_off: u32, c_fs: u32, has_c: u32,
-    o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
-    has_o2: u32, ch0: u32, blk_off: u32, blk_stride: u32,
-    nblk: u32, _q0: u32, _q1: u32, _q2: u32,
-}
+//! include lstm_common.wgsl
+//! include conv_params.wgsl
 
-@group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
-@group(0) @binding(1) var<storage, read_write> src_b: array<f32>;
-@group(0) @binding(2) var<storage, read_write> src_h: array<f32>;
-@group(0) @binding(3) var<storage, read_write> cell: array<f32>;
-@group(0) @binding(4) var<storage, read_write> out_h: array<f32>;
-@group(0) @binding(5) var<storage, read_write> out_h2: array<f32>;
-@group(0) @binding(6) var<uniform> wb: array<vec4<f32>, 4096>;
-@group(0) @binding(7) var<uniform> p: LstmT;
 // conv_sg4's parameters (plan::ops::conv's ConvP, as conv_tiled.wgsl reads them); it
 // reads src_a / src_b, writes out_h and takes its weights from wb.
-struct ConvT {
-    frames: u32, cout: u32, tin: u32, hin: u32,
-    win: u32, tout: u32, hout: u32, wout: u32,
-    kt: u32, kh: u32, kw: u32, st: u32,
-    sh: u32, sw: u32, pt: u32, ph: u32,
-    pw: u32, dh: u32, dw: u32, circular: u32,
-    act: u32, a_ch: u32, a_off: u32, a_fs: u32,
-    relu6_a: u32, b_ch: u32, b_off: u32, b_fs: u32,
-    relu6_b: u32, o_off: u32, o_fs: u32, co0: u32,
-    _p0: u32, _p1: u32, _p2: u32, _p3: u32,
-}
 @group(0) @binding(12) var<uniform> cp: ConvT;
 
 // The LSTM entries' windows 2-4 (entries reading fewer windows get window 0 again
@@ -57,41 +31,6 @@ struct ConvT {
 @group(0) @binding(14) var<uniform> wb5: array<vec4<f32>, 4096>;
 @group(0) @binding(15) var<uniform> wb6: array<vec4<f32>, 4096>;
 @group(0) @binding(16) var<uniform> wb7: array<vec4<f32>, 4096>;
-
-
-fn sigmoid(x: f32) -> f32 {
-    return 1.0 / (1.0 + exp(-x));
-}
-
-// Gate math and stores for one pixel's HB hidden channels (accumulators a_j = the
-// (i, f, g, o) pre-activations of hidden channel ch_first + j).
-fn cell_out(pix: u32, f: u32, ch_first: u32, nch: u32,
-            a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
-    let hw = p.h * p.w;
-    for (var j = 0u; j < nch; j++) {
-        let ch = ch_first + j;
-        if (ch >= p.hid) {
-            break;
-        }
-        var z = a0;
-        if (j == 1u) { z = a1; }
-        if (j == 2u) { z = a2; }
-        if (j == 3u) { z = a3; }
-        let ci_idx = p.c_off + f * p.c_fs + ch * hw + pix;
-        var c_old = 0.0;
-        if (p.has_c != 0u) {
-            c_old = cell[ci_idx];
-        }
-        let c_new = sigmoid(z.y) * c_old + sigmoid(z.x) * clamp(z.z, 0.0, 6.0);
-        let h_new = sigmoid(z.w) * clamp(c_new, 0.0, 6.0);
-        cell[ci_idx] = c_new;
-        out_h[p.o_off + f * p.o_fs + ch * hw + pix] = h_new;
-        if (p.has_o2 != 0u) {
-            out_h2[p.o2_off + f * p.o2_fs + ch * hw + pix] = h_new;
-        }
-    }
-}
-
 
 // acc (columns = the 4 pixels) += the 3 taps of one row: w_t times pixel q + t of
 // e0..e5 (the row's values at x0-1 .. x0+4). One blend per column per row in the

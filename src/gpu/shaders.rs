@@ -9,6 +9,14 @@ use crate::error::{Error, Result};
 /// `(file name under shaders/, WGSL source)` for every kernel family.
 pub const ALL: &[(&str, &str)] = &[
     ("util.wgsl", include_str!("../../shaders/util.wgsl")),
+    (
+        "conv_params.wgsl",
+        include_str!("../../shaders/conv_params.wgsl"),
+    ),
+    (
+        "lstm_common.wgsl",
+        include_str!("../../shaders/lstm_common.wgsl"),
+    ),
     ("conv.wgsl", include_str!("../../shaders/conv.wgsl")),
     (
         "conv_tiled.wgsl",
@@ -46,11 +54,83 @@ pub const ALL: &[(&str, &str)] = &[
     ),
 ];
 
-/// The source of `shaders/<file>`: the embedded one, or, when `ATPPNET_SHADER_DIR` is
-/// set, `<dir>/<file>` read at run time, so a kernel can be edited and re-benchmarked
-/// without rebuilding the crate (lavapipe benchmarks compete with the compiler for
-/// the same cores). The file must exist in the registry either way.
+/// A line `//! include <file>` in a shader is replaced by `shaders/<file>` (one level:
+/// an included file includes nothing), so kernel families share their parameter
+/// structs and bindings. The expansion keeps the included text between marker lines,
+/// which [`locate`] uses to map an error back to the file and line it came from.
+const INCLUDE: &str = "//! include ";
+const OPEN: &str = "// <<< include ";
+const CLOSE: &str = "// >>> include ";
+
+/// The source of `shaders/<file>` with its includes expanded (see [`INCLUDE`]).
 pub fn source(file: &str) -> Result<std::borrow::Cow<'static, str>> {
+    let text = raw_source(file)?;
+    if !text.lines().any(|l| l.starts_with(INCLUDE)) {
+        return Ok(text);
+    }
+    let mut out = String::with_capacity(text.len() * 2);
+    for line in text.lines() {
+        let Some(name) = line.strip_prefix(INCLUDE) else {
+            out.push_str(line);
+            out.push('\n');
+            continue;
+        };
+        let name = name.trim();
+        let body = raw_source(name)?;
+        if body.lines().any(|l| l.starts_with(INCLUDE)) {
+            return Err(Error::Shader {
+                file: format!("shaders/{name}"),
+                line: 0,
+                column: 0,
+                message: format!("included by {file}, and includes in turn (one level only)"),
+            });
+        }
+        out.push_str(&format!("{OPEN}{name}\n"));
+        for l in body.lines() {
+            out.push_str(l);
+            out.push('\n');
+        }
+        out.push_str(&format!("{CLOSE}{name}\n"));
+    }
+    Ok(std::borrow::Cow::Owned(out))
+}
+
+/// `(shaders/<file>, line)` that line `n` (1-based) of `file`'s expanded source came
+/// from: a line of an included file, or of `file` itself.
+pub fn locate(file: &str, src: &str, n: usize) -> (String, usize) {
+    let own = format!("shaders/{file}");
+    let mut outer = 0;
+    let mut inner: Option<(&str, usize)> = None;
+    for (i, line) in src.lines().enumerate() {
+        let here = i + 1 == n;
+        if let Some(name) = line.strip_prefix(OPEN) {
+            // The marker stands where the include line was.
+            outer += 1;
+            inner = Some((name, 0));
+        } else if line.starts_with(CLOSE) {
+            inner = None;
+        } else if let Some((name, k)) = inner.as_mut() {
+            *k += 1;
+            if here {
+                return (format!("shaders/{name}"), *k);
+            }
+            continue;
+        } else {
+            outer += 1;
+        }
+        if here {
+            return (own, outer);
+        }
+    }
+    (own, n)
+}
+
+/// The text of `shaders/<file>` as written: the embedded one, or, when
+/// `ATPPNET_SHADER_DIR` is set, `<dir>/<file>` read at run time, so a kernel can be
+/// edited and re-benchmarked without rebuilding the crate (lavapipe benchmarks compete
+/// with the compiler for the same cores). The file must exist in the registry either
+/// way.
+fn raw_source(file: &str) -> Result<std::borrow::Cow<'static, str>> {
     let embedded = ALL
         .iter()
         .find(|(name, _)| *name == file)
@@ -77,14 +157,20 @@ pub fn source(file: &str) -> Result<std::borrow::Cow<'static, str>> {
     }
 }
 
-/// Parses and validates one WGSL source with naga, mapping errors to file:line:column.
+/// Parses and validates one WGSL source (as [`source`] returns it) with naga, mapping
+/// errors to the file, line and column they come from (an included file's own).
 pub fn validate(file: &str, src: &str) -> Result<naga::Module> {
     let path = format!("shaders/{file}");
+    let at = |line: Option<u32>| match line {
+        Some(l) => locate(file, src, l as usize),
+        None => (path.clone(), 0),
+    };
     let module = naga::front::wgsl::parse_str(src).map_err(|e| {
         let loc = e.location(src);
+        let (f, line) = at(loc.map(|l| l.line_number));
         Error::Shader {
-            file: path.clone(),
-            line: loc.map_or(0, |l| l.line_number as usize),
+            file: f,
+            line,
             column: loc.map_or(0, |l| l.line_position as usize),
             message: e.emit_to_string_with_path(src, &path),
         }
@@ -96,9 +182,10 @@ pub fn validate(file: &str, src: &str) -> Result<naga::Module> {
     .validate(&module)
     .map_err(|e| {
         let loc = e.location(src);
+        let (f, line) = at(loc.map(|l| l.line_number));
         Error::Shader {
-            file: path.clone(),
-            line: loc.map_or(0, |l| l.line_number as usize),
+            file: f,
+            line,
             column: loc.map_or(0, |l| l.line_position as usize),
             message: e.emit_to_string_with_path(src, &path),
         }
@@ -112,11 +199,28 @@ mod tests {
 
     #[test]
     fn every_shader_validates() {
-        for (file, src) in ALL {
-            if let Err(e) = validate(file, src) {
+        for (file, _) in ALL {
+            let src = source(file).unwrap();
+            if let Err(e) = validate(file, &src) {
                 panic!("{e}");
             }
         }
+    }
+
+    #[test]
+    fn lines_of_included_files_map_back() {
+        let src = format!("a\n{OPEN}common.wgsl\nc1\nc2\n{CLOSE}common.wgsl\nb\n");
+        assert_eq!(locate("k.wgsl", &src, 1), ("shaders/k.wgsl".into(), 1));
+        assert_eq!(locate("k.wgsl", &src, 2), ("shaders/k.wgsl".into(), 2));
+        assert_eq!(locate("k.wgsl", &src, 4), ("shaders/common.wgsl".into(), 2));
+        assert_eq!(locate("k.wgsl", &src, 6), ("shaders/k.wgsl".into(), 3));
+    }
+
+    #[test]
+    fn includes_expand() {
+        let src = source("row_sg.wgsl").unwrap();
+        assert!(src.contains("struct LstmT"));
+        assert!(!src.contains(INCLUDE));
     }
 
     #[test]

@@ -1,0 +1,57 @@
+// Shared by the Conv-LSTM kernels (lstm_tiled.wgsl, row_sg.wgsl): the cell's
+// parameters (plan::ops::lstm's LstmP), its bindings, and the gate math and stores.
+// The gates follow the reference's ConvLSTM cell: i, f, g, o from one conv over
+// concat(x, h); c' = sig(f) c + sig(i) relu6(g); h' = sig(o) relu6(c').
+
+struct LstmT {
+    frames: u32, hid: u32, h: u32, w: u32,
+    a_ch: u32, a_off: u32, a_fs: u32, b_ch: u32,
+    b_off: u32, b_fs: u32, h_off: u32, h_fs: u32,
+    has_h: u32, c_off: u32, c_fs: u32, has_c: u32,
+    o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
+    has_o2: u32, ch0: u32, blk_off: u32, blk_stride: u32,
+    nblk: u32, _q0: u32, _q1: u32, _q2: u32,
+}
+
+@group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
+@group(0) @binding(1) var<storage, read_write> src_b: array<f32>;
+@group(0) @binding(2) var<storage, read_write> src_h: array<f32>;
+@group(0) @binding(3) var<storage, read_write> cell: array<f32>;
+@group(0) @binding(4) var<storage, read_write> out_h: array<f32>;
+@group(0) @binding(5) var<storage, read_write> out_h2: array<f32>;
+@group(0) @binding(6) var<uniform> wb: array<vec4<f32>, 4096>;
+@group(0) @binding(7) var<uniform> p: LstmT;
+
+fn sigmoid(x: f32) -> f32 {
+    return 1.0 / (1.0 + exp(-x));
+}
+
+// Gate math and stores for one pixel's hidden channels ch_first .. ch_first+nch-1
+// (a_j = the biased (i, f, g, o) pre-activations of channel ch_first + j; channels
+// past the cell's last are not stored).
+fn cell_out(pix: u32, f: u32, ch_first: u32, nch: u32,
+            a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
+    let hw = p.h * p.w;
+    for (var j = 0u; j < nch; j++) {
+        let ch = ch_first + j;
+        if (ch >= p.hid) {
+            break;
+        }
+        var z = a0;
+        if (j == 1u) { z = a1; }
+        if (j == 2u) { z = a2; }
+        if (j == 3u) { z = a3; }
+        let ci_idx = p.c_off + f * p.c_fs + ch * hw + pix;
+        var c_old = 0.0;
+        if (p.has_c != 0u) {
+            c_old = cell[ci_idx];
+        }
+        let c_new = sigmoid(z.y) * c_old + sigmoid(z.x) * clamp(z.z, 0.0, 6.0);
+        let h_new = sigmoid(z.w) * clamp(c_new, 0.0, 6.0);
+        cell[ci_idx] = c_new;
+        out_h[p.o_off + f * p.o_fs + ch * hw + pix] = h_new;
+        if (p.has_o2 != 0u) {
+            out_h2[p.o2_off + f * p.o2_fs + ch * hw + pix] = h_new;
+        }
+    }
+}
