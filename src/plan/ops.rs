@@ -661,6 +661,16 @@ fn seq_planes(g: &Graph, hw: usize) -> bool {
     g.tuning.conv_px() == 4 && hw <= SEQ_HW
 }
 
+/// Workgroups for `planes` planes: one per plane, or 64 planes each for the `*_seq`
+/// entries.
+fn norm_groups(seq: bool, planes: usize) -> [u32; 3] {
+    if seq {
+        plane_groups(planes.div_ceil(64))
+    } else {
+        plane_groups(planes)
+    }
+}
+
 fn plane_groups(planes: usize) -> [u32; 3] {
     let x = planes.min(65535);
     [x as u32, planes.div_ceil(65535) as u32, 1]
@@ -687,11 +697,7 @@ pub fn instance_norm(g: &mut Graph, s: Slice, planes: usize, hw: usize, relu: bo
         bindings: vec![(0, Res::T(s.t))],
         uniform_binding: 2,
         params: bytes(&p),
-        groups: if seq {
-            plane_groups(planes.div_ceil(64))
-        } else {
-            plane_groups(planes)
-        },
+        groups: norm_groups(seq, planes),
         stage: String::new(),
         constants: Vec::new(),
         flops: (5 * planes * hw) as u64,
@@ -715,11 +721,7 @@ pub fn plane_mean(g: &mut Graph, src: Slice, dst: Slice, planes: usize, hw: usiz
         bindings: vec![(0, Res::T(src.t)), (1, Res::T(dst.t))],
         uniform_binding: 2,
         params: bytes(&p),
-        groups: if seq {
-            plane_groups(planes.div_ceil(64))
-        } else {
-            plane_groups(planes)
-        },
+        groups: norm_groups(seq, planes),
         stage: String::new(),
         constants: Vec::new(),
         flops: (planes * hw) as u64,
