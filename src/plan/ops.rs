@@ -531,8 +531,9 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
             // The subgroup row kernels take small images too: storage-mode weights are
             // per-lane gathers on CPU adapters (nuScenes level 2, 4x16: 1514 ms of a
             // 2712 ms forward on lavapipe).
-            let sg_ok = g.tuning.lstm_px() == 4 && g.tuning.subgroups && ww % 4 == 0;
-            if h * ww * frames < SMALL_PIXELS && uniform_stride && !sg_ok {
+            // Subgroup form: 4 pixels of one row per invocation (needs w % 4 == 0).
+            let sg = g.tuning.lstm_px() == 4 && g.tuning.subgroups && ww % 4 == 0;
+            if h * ww * frames < SMALL_PIXELS && uniform_stride && !sg {
                 // Few pixels: one dispatch for every block (row y), weights from storage.
                 let mut q = p;
                 q.w_off = 0;
@@ -560,10 +561,7 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
                 return;
             }
             let px = g.tuning.lstm_px();
-            // 4-pixel kernel: workgroups of 16 when 64 would leave fewer than 8 of them.
             let wg = if px == 4 { workgroup_for(h * ww) } else { 64 };
-            // Subgroup form: 4 pixels of one row per invocation (needs w % 4 == 0).
-            let sg = px == 4 && g.tuning.subgroups && ww % 4 == 0;
             // Several blocks' windows per dispatch (`lstm_sg_w{1,2,4,8}`): the most with
             // at most 16 channels and no more windows than blocks (a partial last
             // group repeats the last block and stores nothing of it).
