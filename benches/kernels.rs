@@ -308,14 +308,11 @@ fn main() {
     if want("forward", "") {
         forward(&ctx, 16, 128);
     }
-    let kinds = [Kind::Tiled(4), Kind::Tiled(1), Kind::Plain];
-    let sg = ctx.features().contains(wgpu::Features::SUBGROUP);
     // The subgroup forms exist for the LSTM and the 3x3 / 1x1 convs.
-    let forms = if sg {
-        vec![Kind::Sg, Kind::Tiled(4), Kind::Tiled(1), Kind::Plain]
-    } else {
-        kinds.to_vec()
-    };
+    let mut forms = vec![Kind::Tiled(4), Kind::Tiled(1), Kind::Plain];
+    if ctx.features().contains(wgpu::Features::SUBGROUP) {
+        forms.insert(0, Kind::Sg);
+    }
     for kind in forms.iter().copied() {
         if want("lstm", &kind.name()) {
             lstm(&ctx, 32, 32, h0, w0, 4, kind);

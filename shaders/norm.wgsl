@@ -26,6 +26,15 @@ fn reduce_sum(lid: u32, v: f32) -> f32 {
     return r;
 }
 
+// buf[i] = (buf[i] - mu) * inv, then ReLU where asked (both instance-norm entries).
+fn normalize_at(i: u32, mu: f32, inv: f32) {
+    var v = (buf[i] - mu) * inv;
+    if (p.relu != 0u) {
+        v = max(v, 0.0);
+    }
+    buf[i] = v;
+}
+
 // InstanceNorm (no affine, biased variance, eps 1e-5, batch statistics even in eval)
 // then optional ReLU, in place on `buf`; one workgroup per (frame, channel) plane.
 // Two passes over the plane (mean, then squared deviations) keep the variance exact
@@ -49,11 +58,7 @@ fn instance_norm(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     }
     let inv = inverseSqrt(reduce_sum(lid, q) / f32(p.hw) + 1e-5);
     for (var i = lid; i < p.hw; i += 256u) {
-        var v = (buf[base + i] - mu) * inv;
-        if (p.relu != 0u) {
-            v = max(v, 0.0);
-        }
-        buf[base + i] = v;
+        normalize_at(base + i, mu, inv);
     }
 }
 
@@ -114,11 +119,7 @@ fn instance_norm_seq(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invoc
     let mu = plane_sum(base, p.hw, 0.0, false) / f32(p.hw);
     let inv = inverseSqrt(plane_sum(base, p.hw, mu, true) / f32(p.hw) + 1e-5);
     for (var i = 0u; i < p.hw; i++) {
-        var v = (buf[base + i] - mu) * inv;
-        if (p.relu != 0u) {
-            v = max(v, 0.0);
-        }
-        buf[base + i] = v;
+        normalize_at(base + i, mu, inv);
     }
 }
 

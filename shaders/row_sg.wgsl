@@ -229,28 +229,25 @@ fn cell_step(W: u32, wid: vec3<u32>, lid: u32, sid: u32) {
         let mrow = select(0.0, 1.0, vy);
         let ml = select(0.0, mrow, left);
         let mr = select(0.0, mrow, right);
+        let m = vec4<f32>(ml, mrow, mrow, mrow);
         let tap0 = u32(ky * 3);
         let ab = p.a_off + f * p.a_fs + row;
         for (var ci = 0u; ci < p.a_ch; ci++) {
-            let o = ab + ci * hw;
-            let lo = clamp(vec4<f32>(src_a[o + xl], src_a[o + x0], src_a[o + x0 + 1u], src_a[o + x0 + 2u]), vec4<f32>(0.0), vec4<f32>(6.0)) * vec4<f32>(ml, mrow, mrow, mrow);
-            let e4 = clamp(src_a[o + x0 + 3u], 0.0, 6.0) * mrow;
-            let e5 = clamp(src_a[o + xr], 0.0, 6.0) * mr;
-            chan(W, (ci * 9u + tap0) * HB, lo, e4, e5);
+            let r = row6(true, ab + ci * hw, x0, xl, xr, true, m, mr);
+            chan(W, (ci * 9u + tap0) * HB, r.lo, r.e4, r.e5);
         }
         let bb = p.b_off + f * p.b_fs + row;
         for (var ci = 0u; ci < p.b_ch; ci++) {
-            let o = bb + ci * hw;
-            let lo = clamp(vec4<f32>(src_b[o + xl], src_b[o + x0], src_b[o + x0 + 1u], src_b[o + x0 + 2u]), vec4<f32>(0.0), vec4<f32>(6.0)) * vec4<f32>(ml, mrow, mrow, mrow);
-            let e4 = clamp(src_b[o + x0 + 3u], 0.0, 6.0) * mrow;
-            let e5 = clamp(src_b[o + xr], 0.0, 6.0) * mr;
-            chan(W, ((cb + ci) * 9u + tap0) * HB, lo, e4, e5);
+            let r = row6(false, bb + ci * hw, x0, xl, xr, true, m, mr);
+            chan(W, ((cb + ci) * 9u + tap0) * HB, r.lo, r.e4, r.e5);
         }
         if (p.has_h != 0u) {
             let hb = p.h_off + f * p.h_fs + row;
             for (var ci = 0u; ci < p.hid; ci++) {
                 let o = hb + ci * hw;
-                let lo = vec4<f32>(src_h[o + xl], src_h[o + x0], src_h[o + x0 + 1u], src_h[o + x0 + 2u]) * vec4<f32>(ml, mrow, mrow, mrow);
+                // (h is not clamped; read here, not through row6, which would put
+                // src_h into conv_sg4's bind group layout.)
+                let lo = vec4<f32>(src_h[o + xl], src_h[o + x0], src_h[o + x0 + 1u], src_h[o + x0 + 2u]) * m;
                 let e4 = src_h[o + x0 + 3u] * mrow;
                 let e5 = src_h[o + xr] * mr;
                 chan(W, ((chh + ci) * 9u + tap0) * HB, lo, e4, e5);
@@ -300,15 +297,16 @@ fn cell_out4(pix: u32, f: u32, ch_first: u32, nch: u32, b0: vec4<f32>, b1: vec4<
     cell_out(pix + 3u, f, ch_first, nch, z0[3], z1[3], z2[3], z3[3]);
 }
 
-// The 6 values of one input row around x0 .. x0+3 (x0-1 and x0+4 masked or wrapped
-// by the caller's xl / xr and masks), optionally clamped to [0, 6] (ReLU6 input).
+// The 6 values of one row of src_a (`a`) or src_b around x0 .. x0+3 (x0-1 and x0+4
+// masked or wrapped by the caller's xl / xr and masks m = (left, row, row, row), mr),
+// optionally clamped to [0, 6] (ReLU6 input). Shared by the LSTM and conv_sg4.
 struct Row6 {
     lo: vec4<f32>,
     e4: f32,
     e5: f32,
 }
 
-fn conv_row(a: bool, o: u32, x0: u32, xl: u32, xr: u32, relu6: bool, m: vec4<f32>, mr: f32) -> Row6 {
+fn row6(a: bool, o: u32, x0: u32, xl: u32, xr: u32, relu6: bool, m: vec4<f32>, mr: f32) -> Row6 {
     var lo: vec4<f32>;
     var e4: f32;
     var e5: f32;
@@ -395,12 +393,12 @@ fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
         let tap0 = u32(ky * 3);
         let ab = cp.a_off + f * cp.a_fs + row;
         for (var ci = 0u; ci < cp.a_ch; ci++) {
-            let r = conv_row(true, ab + ci * hw, x0, xl, xr, cp.relu6_a != 0u, m, mr);
+            let r = row6(true, ab + ci * hw, x0, xl, xr, cp.relu6_a != 0u, m, mr);
             chan_row((ci * 9u + tap0) * HB, r.lo, r.e4, r.e5);
         }
         let bb = cp.b_off + f * cp.b_fs + row;
         for (var ci = 0u; ci < cp.b_ch; ci++) {
-            let r = conv_row(false, bb + ci * hw, x0, xl, xr, cp.relu6_b != 0u, m, mr);
+            let r = row6(false, bb + ci * hw, x0, xl, xr, cp.relu6_b != 0u, m, mr);
             chan_row(((cp.a_ch + ci) * 9u + tap0) * HB, r.lo, r.e4, r.e5);
         }
     }

@@ -284,17 +284,7 @@ impl Session {
         let mut total: Vec<crate::plan::KernelTime> = Vec::new();
         for c in 0..self.chunks() {
             for k in self.plan.profile_kernels(&[&self.chunk_input(past, c)])? {
-                match total
-                    .iter_mut()
-                    .find(|t| t.stage == k.stage && t.kernel == k.kernel)
-                {
-                    Some(t) => {
-                        t.count += k.count;
-                        t.ms += k.ms;
-                        t.flops += k.flops;
-                    }
-                    None => total.push(k),
-                }
+                crate::plan::add_kernel_time(&mut total, k);
             }
         }
         Ok(total)

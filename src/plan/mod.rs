@@ -71,6 +71,21 @@ pub fn add_stage_times(acc: &mut Vec<(String, f64)>, add: &[(String, f64)]) {
     }
 }
 
+/// Adds `k` into the entry of `acc` with the same stage and kernel (first-use order).
+pub fn add_kernel_time(acc: &mut Vec<KernelTime>, k: KernelTime) {
+    match acc
+        .iter_mut()
+        .find(|t| t.stage == k.stage && t.kernel == k.kernel)
+    {
+        Some(t) => {
+            t.count += k.count;
+            t.ms += k.ms;
+            t.flops += k.flops;
+        }
+        None => acc.push(k),
+    }
+}
+
 /// A planned forward pass bound to GPU buffers.
 pub struct Plan {
     ctx: Context,
@@ -335,24 +350,14 @@ impl Plan {
             for d in &self.dispatches[stage.range.clone()] {
                 let t = std::time::Instant::now();
                 self.submit_and_wait(&d.kernel, std::slice::from_ref(d))?;
-                let ms = t.elapsed().as_secs_f64() * 1e3;
-                match out
-                    .iter_mut()
-                    .find(|k| k.stage == stage.name && k.kernel == d.kernel)
-                {
-                    Some(k) => {
-                        k.count += 1;
-                        k.ms += ms;
-                        k.flops += d.flops;
-                    }
-                    None => out.push(KernelTime {
-                        stage: stage.name.clone(),
-                        kernel: d.kernel.clone(),
-                        count: 1,
-                        ms,
-                        flops: d.flops,
-                    }),
-                }
+                let k = KernelTime {
+                    stage: stage.name.clone(),
+                    kernel: d.kernel.clone(),
+                    count: 1,
+                    ms: t.elapsed().as_secs_f64() * 1e3,
+                    flops: d.flops,
+                };
+                add_kernel_time(&mut out, k);
             }
         }
         Ok(out)

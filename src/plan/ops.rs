@@ -231,27 +231,37 @@ pub fn conv(
                 && geom.stride == (1, 1, 1)
                 && geom.pad == (0, 0, 0)
                 && npix % 4 == 0;
-            let wg = workgroup_for(npix);
-            if one {
+            if sg || one {
+                // One block per dispatch (conv_sg4, conv1_sg4) or two (conv1_sg8; a
+                // partial last pair repeats the last block and stores nothing of it).
                 let nblk = t.blocks as usize;
-                let per = if nblk > 1 { 2 } else { 1 };
+                let per = if one && nblk > 1 { 2 } else { 1 };
                 let win = |k: usize| Res::WeightsUniform(t.off + k.min(nblk - 1) as u32 * t.stride);
+                let wg = workgroup_for(npix);
                 for k in (0..nblk).step_by(per) {
                     let mut q = p;
                     q.w_off = k as u32 * t.nb * 4;
                     q.bias_off = 0;
                     q.has_bias = 0;
                     let n = (w.cout - k * t.nb as usize * 4).min(per * 4 * t.nb as usize);
+                    let mut bindings = vec![
+                        (0, Res::T(a.s.t)),
+                        (1, Res::T(b_src.s.t)),
+                        (4, Res::T(dst.t)),
+                        (6, win(k)),
+                    ];
+                    // Both 1x1 entries' layouts include the second window.
+                    if one {
+                        bindings.push((9, win(k + 1)));
+                    }
                     g.push(OpDesc {
                         file: "row_sg.wgsl",
-                        entry: if per == 2 { "conv1_sg8" } else { "conv1_sg4" },
-                        bindings: vec![
-                            (0, Res::T(a.s.t)),
-                            (1, Res::T(b_src.s.t)),
-                            (4, Res::T(dst.t)),
-                            (6, win(k)),
-                            (9, win(k + 1)),
-                        ],
+                        entry: match (sg, per) {
+                            (true, _) => "conv_sg4",
+                            (false, 2) => "conv1_sg8",
+                            _ => "conv1_sg4",
+                        },
+                        bindings,
                         uniform_binding: 12,
                         params: bytes(&q),
                         groups: [npix.div_ceil(wg * 4) as u32, 1, geom.frames as u32],
@@ -268,30 +278,9 @@ pub fn conv(
                 q.w_off = k * t.nb * 4;
                 q.bias_off = 0;
                 q.has_bias = 0;
-                let window = Res::WeightsUniform(t.off + k * t.stride);
                 let n = (w.cout - (k * t.nb * 4) as usize).min(4 * t.nb as usize);
-                let flops = 2 * (n * macs) as u64;
-                if sg {
-                    g.push(OpDesc {
-                        file: "row_sg.wgsl",
-                        entry: "conv_sg4",
-                        bindings: vec![
-                            (0, Res::T(a.s.t)),
-                            (1, Res::T(b_src.s.t)),
-                            (4, Res::T(dst.t)),
-                            (6, window),
-                        ],
-                        uniform_binding: 12,
-                        params: bytes(&q),
-                        groups: [npix.div_ceil(wg * 4) as u32, 1, geom.frames as u32],
-                        stage: String::new(),
-                        constants: vec![("HB", t.nb as u64), ("WG", wg as u64)],
-                        flops,
-                    });
-                    continue;
-                }
                 let mut bindings = storage.clone();
-                bindings.push((3, window));
+                bindings.push((3, Res::WeightsUniform(t.off + k * t.stride)));
                 g.push(OpDesc {
                     file: "conv_tiled.wgsl",
                     entry: if px == 4 { "conv_tiled4" } else { "conv_tiled" },
@@ -301,7 +290,7 @@ pub fn conv(
                     groups: [npix.div_ceil(64 * px) as u32, 1, geom.frames as u32],
                     stage: String::new(),
                     constants: vec![("NB", t.nb as u64)],
-                    flops,
+                    flops: 2 * (n * macs) as u64,
                 });
             }
         }
