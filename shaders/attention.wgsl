@@ -5,11 +5,12 @@
 // [M * B, C, h, w] is one contiguous tensor and the context sum is order-free over
 // slots (the window is a ring; which slot is oldest does not matter for a sum).
 
+//! include math.wgsl
+
 struct Att {
     frames: u32, batch: u32, c: u32, hw: u32,
-    l_off: u32, g_off: u32, o_off: u32, wl_off: u32,
-    bl_off: u32, wg_off: u32, bg_off: u32, wc_off: u32,
-    bc_off: u32, s_off: u32, mc_off: u32, _pad: u32,
+    l_off: u32, o_off: u32, wc_off: u32, bc_off: u32,
+    s_off: u32, mc_off: u32, _p0: u32, _p1: u32,
 }
 
 @group(0) @binding(0) var<storage, read_write> win: array<f32>;
@@ -68,10 +69,6 @@ fn att_chan_gate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     for (var o = lid; o < c; o += 256u) {
         dst[p.mc_off + f * c + o] = max((gate[o] - mu) * inv, 0.0);
     }
-}
-
-fn sigmoid(x: f32) -> f32 {
-    return 1.0 / (1.0 + exp(-x));
 }
 
 // context[b, c, p] = sum over slots of l * sigmoid(Mc[c] * Ms[p]); dispatch (hw/64, C, B).

@@ -10,35 +10,12 @@
 // Each invocation computes 4 output channels of one output element: every input
 // value is loaded once and used 4 times.
 
-struct Conv {
-    frames: u32, cout: u32, tin: u32, hin: u32,
-    win: u32, tout: u32, hout: u32, wout: u32,
-    kt: u32, kh: u32, kw: u32, st: u32,
-    sh: u32, sw: u32, pt: u32, ph: u32,
-    pw: u32, dh: u32, dw: u32, circular: u32,
-    act: u32, a_ch: u32, a_off: u32, a_fs: u32,
-    relu6_a: u32, b_ch: u32, b_off: u32, b_fs: u32,
-    relu6_b: u32, o_off: u32, o_fs: u32, w_off: u32,
-    bias_off: u32, has_bias: u32, gx: u32, _pad: u32,
-}
+//! include conv_params.wgsl
+//! include math.wgsl
 
-@group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
-@group(0) @binding(1) var<storage, read_write> src_b: array<f32>;
-@group(0) @binding(2) var<storage, read_write> dst: array<f32>;
 @group(0) @binding(3) var<storage, read> wts: array<f32>;
-@group(0) @binding(4) var<uniform> p: Conv;
 
 const WG: u32 = 64u;
-
-fn activate(v: f32, act: u32) -> f32 {
-    if (act == 1u) {
-        return select(0.01 * v, v, v >= 0.0); // LeakyReLU(0.01)
-    }
-    if (act == 2u) {
-        return max(v, 0.0);
-    }
-    return v;
-}
 
 fn wrap(x: i32, n: i32) -> i32 {
     return ((x % n) + n) % n;

@@ -1,7 +1,10 @@
-// The direct conv's parameters (plan::ops::conv's ConvP), shared by conv_tiled.wgsl and
-// row_sg.wgsl's conv_sg4 / conv1_sg*.
+// The direct convolutions' parameters (plan::ops::conv's ConvP, field for field) and
+// the bindings all three direct-conv files share (conv.wgsl, conv_tiled.wgsl,
+// conv_sg.wgsl); each adds its weights at binding 3 (and conv_sg.wgsl a second window
+// at 5). `w_off` / `bias_off` / `has_bias` are read by the plain kernel (weights in
+// the storage layout), `co0` by the tiled ones (the block's first output channel).
 
-struct ConvT {
+struct Conv {
     frames: u32, cout: u32, tin: u32, hin: u32,
     win: u32, tout: u32, hout: u32, wout: u32,
     kt: u32, kh: u32, kw: u32, st: u32,
@@ -9,6 +12,11 @@ struct ConvT {
     pw: u32, dh: u32, dw: u32, circular: u32,
     act: u32, a_ch: u32, a_off: u32, a_fs: u32,
     relu6_a: u32, b_ch: u32, b_off: u32, b_fs: u32,
-    relu6_b: u32, o_off: u32, o_fs: u32, co0: u32,
-    _p0: u32, _p1: u32, _p2: u32, _p3: u32,
+    relu6_b: u32, o_off: u32, o_fs: u32, w_off: u32,
+    bias_off: u32, has_bias: u32, co0: u32, _pad: u32,
 }
+
+@group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
+@group(0) @binding(1) var<storage, read_write> src_b: array<f32>;
+@group(0) @binding(2) var<storage, read_write> dst: array<f32>;
+@group(0) @binding(4) var<uniform> p: Conv;

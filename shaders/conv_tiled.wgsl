@@ -9,22 +9,9 @@
 override NB: u32 = 4u;
 
 //! include conv_params.wgsl
+//! include math.wgsl
 
-@group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
-@group(0) @binding(1) var<storage, read_write> src_b: array<f32>;
-@group(0) @binding(2) var<storage, read_write> dst: array<f32>;
 @group(0) @binding(3) var<uniform> wb: array<vec4<f32>, 4096>;
-@group(0) @binding(4) var<uniform> p: ConvT;
-
-fn activate(v: f32, act: u32) -> f32 {
-    if (act == 1u) {
-        return select(0.01 * v, v, v >= 0.0);
-    }
-    if (act == 2u) {
-        return max(v, 0.0);
-    }
-    return v;
-}
 
 @compute @workgroup_size(64)
 fn conv_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
@@ -117,10 +104,6 @@ fn store_px(f: u32, pix: u32, npix: u32, a0: vec4<f32>, a1: vec4<f32>, a2: vec4<
             }
         }
     }
-}
-
-fn outer4(w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
-    return mat4x4<f32>(w * v.x, w * v.y, w * v.z, w * v.w);
 }
 
 // Four output pixels per invocation (CPU adapters, see plan::graph::Tuning): each

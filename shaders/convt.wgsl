@@ -6,17 +6,22 @@
 // stride is 1 and taps overlap: out(t) sums in(t - kz) over the kt taps.
 // Weight layout is PyTorch's ConvTranspose: [cin, cout, kt, 2, 4].
 
-struct ConvT {
+//! include math.wgsl
+
+// plan::ops::convt's ConvTransposeP, field for field: `w_off` / `bias_off` for the
+// plain kernel (PyTorch layout), `co0` (the block's first output channel) for
+// convt_tiled4.
+struct ConvTranspose {
     frames: u32, cin: u32, cout: u32, tin: u32,
     hin: u32, win: u32, tout: u32, kt: u32,
     in_off: u32, in_fs: u32, o_off: u32, o_fs: u32,
-    w_off: u32, bias_off: u32, act: u32, _pad: u32,
+    w_off: u32, bias_off: u32, act: u32, co0: u32,
 }
 
 @group(0) @binding(0) var<storage, read_write> src: array<f32>;
 @group(0) @binding(1) var<storage, read_write> dst: array<f32>;
 @group(0) @binding(2) var<storage, read> wts: array<f32>;
-@group(0) @binding(3) var<uniform> p: ConvT;
+@group(0) @binding(3) var<uniform> p: ConvTranspose;
 
 @compute @workgroup_size(64)
 fn convt(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
@@ -54,11 +59,7 @@ fn convt(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
     for (var j = 0u; j < 4u; j++) {
         let co = co0 + j;
         if (co < p.cout) {
-            var v = acc[j] + wts[p.bias_off + co];
-            if (p.act == 1u) {
-                v = select(0.01 * v, v, v >= 0.0);
-            }
-            dst[obase + co * npix] = v;
+            dst[obase + co * npix] = activate(acc[j] + wts[p.bias_off + co], p.act);
         }
     }
 }
@@ -69,15 +70,10 @@ fn convt(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
 // row y is the spatial tap (dy, dx) = (y / 4, y % 4), the same for every lane, so each
 // weight read is one address for all lanes (a broadcast on GPUs; on lavapipe an 8-lane
 // gather of it); each invocation takes 4 consecutive (output time, input
-// pixel) pairs and writes their output pixel (2 iy + dy, 4 ix + dx). `w_off` carries
-// the block's first output channel.
+// pixel) pairs and writes their output pixel (2 iy + dy, 4 ix + dx).
 override NB: u32 = 4u;
 
 @group(0) @binding(4) var<uniform> wb: array<vec4<f32>, 4096>;
-
-fn outer4(w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
-    return mat4x4<f32>(w * v.x, w * v.y, w * v.z, w * v.w);
-}
 
 // Bias, activation and stores of the 4 x NB channels of (output time, input pixel) i.
 fn store_t(f: u32, tap: u32, i: u32, a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>) {
@@ -98,13 +94,9 @@ fn store_t(f: u32, tap: u32, i: u32, a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>
         if (j == 3u) { acc = a3; }
         acc += wb[bias0 + j];
         for (var q = 0u; q < 4u; q++) {
-            let co = p.w_off + j * 4u + q;
+            let co = p.co0 + j * 4u + q;
             if (co < p.cout) {
-                var v = acc[q];
-                if (p.act == 1u) {
-                    v = select(0.01 * v, v, v >= 0.0);
-                }
-                dst[obase + co * npix] = v;
+                dst[obase + co * npix] = activate(acc[q], p.act);
             }
         }
     }

@@ -9,27 +9,10 @@
 // h because neighbours still read h. An optional second output writes h' again (the
 // decoder's last layer feeds both the up path and the attention window).
 
-struct Lstm {
-    frames: u32, hid: u32, h: u32, w: u32,
-    a_ch: u32, a_off: u32, a_fs: u32, b_ch: u32,
-    b_off: u32, b_fs: u32, h_off: u32, h_fs: u32,
-    has_h: u32, c_off: u32, c_fs: u32, has_c: u32,
-    o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
-    has_o2: u32, w_off: u32, bias_off: u32, _pad: u32,
-}
+//! include lstm_common.wgsl
+//! include math.wgsl
 
-@group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
-@group(0) @binding(1) var<storage, read_write> src_b: array<f32>;
-@group(0) @binding(2) var<storage, read_write> src_h: array<f32>;
-@group(0) @binding(3) var<storage, read_write> cell: array<f32>;
-@group(0) @binding(4) var<storage, read_write> out_h: array<f32>;
-@group(0) @binding(5) var<storage, read_write> out_h2: array<f32>;
 @group(0) @binding(6) var<storage, read> wts: array<f32>;
-@group(0) @binding(7) var<uniform> p: Lstm;
-
-fn sigmoid(x: f32) -> f32 {
-    return 1.0 / (1.0 + exp(-x));
-}
 
 @compute @workgroup_size(64)
 fn lstm_cell(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
@@ -87,16 +70,5 @@ fn lstm_cell(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
     let zf = acc.y + wts[bo + p.hid];
     let zg = acc.z + wts[bo + 2u * p.hid];
     let zo = acc.w + wts[bo + 3u * p.hid];
-    let ci_idx = p.c_off + f * p.c_fs + ch * hw + pix;
-    var c_old = 0.0;
-    if (p.has_c != 0u) {
-        c_old = cell[ci_idx];
-    }
-    let c_new = sigmoid(zf) * c_old + sigmoid(zi) * clamp(zg, 0.0, 6.0);
-    let h_new = sigmoid(zo) * clamp(c_new, 0.0, 6.0);
-    cell[ci_idx] = c_new;
-    out_h[p.o_off + f * p.o_fs + ch * hw + pix] = h_new;
-    if (p.has_o2 != 0u) {
-        out_h2[p.o2_off + f * p.o2_fs + ch * hw + pix] = h_new;
-    }
+    cell_out(pix, f, ch, 1u, vec4<f32>(zi, zf, zg, zo), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
 }

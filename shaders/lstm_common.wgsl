@@ -1,16 +1,20 @@
-// Shared by the Conv-LSTM kernels (lstm_tiled.wgsl, row_sg.wgsl): the cell's
-// parameters (plan::ops::lstm's LstmP), its bindings, and the gate math and stores.
+// Shared by the Conv-LSTM kernels (lstm.wgsl, lstm_tiled.wgsl, lstm_sg.wgsl): the
+// cell's parameters (plan::ops::lstm's LstmP, field for field), the bindings all of
+// them have (each adds its weights at 6, and more windows or the storage copy), and
+// the gate math and stores. `w_off` / `bias_off` are read by the plain kernel (storage
+// layout), `ch0` (first hidden channel), `blk_off` / `blk_stride` / `nblk` (vec4
+// units; the one-dispatch small-image form) by the tiled ones.
 // The gates follow the reference's ConvLSTM cell: i, f, g, o from one conv over
 // concat(x, h); c' = sig(f) c + sig(i) relu6(g); h' = sig(o) relu6(c').
 
-struct LstmT {
+struct Lstm {
     frames: u32, hid: u32, h: u32, w: u32,
     a_ch: u32, a_off: u32, a_fs: u32, b_ch: u32,
     b_off: u32, b_fs: u32, h_off: u32, h_fs: u32,
     has_h: u32, c_off: u32, c_fs: u32, has_c: u32,
     o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
-    has_o2: u32, ch0: u32, blk_off: u32, blk_stride: u32,
-    nblk: u32, _q0: u32, _q1: u32, _q2: u32,
+    has_o2: u32, w_off: u32, bias_off: u32, ch0: u32,
+    blk_off: u32, blk_stride: u32, nblk: u32, _pad: u32,
 }
 
 @group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
@@ -19,12 +23,7 @@ struct LstmT {
 @group(0) @binding(3) var<storage, read_write> cell: array<f32>;
 @group(0) @binding(4) var<storage, read_write> out_h: array<f32>;
 @group(0) @binding(5) var<storage, read_write> out_h2: array<f32>;
-@group(0) @binding(6) var<uniform> wb: array<vec4<f32>, 4096>;
-@group(0) @binding(7) var<uniform> p: LstmT;
-
-fn sigmoid(x: f32) -> f32 {
-    return 1.0 / (1.0 + exp(-x));
-}
+@group(0) @binding(7) var<uniform> p: Lstm;
 
 // Gate math and stores for one pixel's hidden channels ch_first .. ch_first+nch-1
 // (a_j = the biased (i, f, g, o) pre-activations of channel ch_first + j; channels

@@ -15,7 +15,9 @@ override HB: u32 = 4u;
 override STORAGE: bool = false;
 
 //! include lstm_common.wgsl
+//! include math.wgsl
 
+@group(0) @binding(6) var<uniform> wb: array<vec4<f32>, 4096>;
 @group(0) @binding(8) var<storage, read> wbs: array<vec4<f32>>;
 
 var<private> wbase: u32;
@@ -126,10 +128,6 @@ fn taps4(ky: i32, kx: i32, sp: ptr<function, vec4<u32>>) -> vec4<f32> {
     let ok = iy >= vec4<i32>(0) & iy <= hmax & ix >= vec4<i32>(0) & ix <= wmax;
     *sp = vec4<u32>(clamp(iy, vec4<i32>(0), hmax)) * p.w + vec4<u32>(clamp(ix, vec4<i32>(0), wmax));
     return select(vec4<f32>(0.0), vec4<f32>(1.0), ok);
-}
-
-fn outer4(w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
-    return mat4x4<f32>(w * v.x, w * v.y, w * v.z, w * v.w);
 }
 
 // Invocations per workgroup. Lavapipe spreads a dispatch over its threads by workgroup,

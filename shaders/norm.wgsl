@@ -2,8 +2,7 @@
 
 struct Stat {
     planes: u32, hw: u32, src_off: u32, dst_off: u32,
-    relu: u32, scale_off: u32, frames_per_t: u32, t_count: u32,
-    chw: u32, _p0: u32, _p1: u32, _p2: u32,
+    relu: u32, _p0: u32, _p1: u32, _p2: u32,
 }
 
 @group(0) @binding(0) var<storage, read_write> buf: array<f32>;

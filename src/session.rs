@@ -47,7 +47,7 @@ pub struct SessionOptions {
     /// limit allows, up to the whole batch). Lower it to cap GPU memory: the plan's
     /// activations scale with the chunk, not the batch.
     pub max_chunk: Option<usize>,
-    /// Kernel choices (default: [`Tuning::for_device_type`] of the context's adapter).
+    /// Kernel choices (default: [`Tuning::for_context`]).
     pub tuning: Option<Tuning>,
 }
 
@@ -111,7 +111,7 @@ impl Session {
         }
         let cap = opts.max_chunk.unwrap_or(batch).min(batch);
         let max_binding = ctx.limits().max_storage_buffer_binding_size;
-        let tuning = opts.tuning.unwrap_or_else(|| ctx.tuning());
+        let tuning = opts.tuning.unwrap_or_else(|| Tuning::for_context(ctx));
         // Fewest chunks whose (equal, rounded-up) size fits; a chunk of 1 that still
         // does not fit is left to Plan::new, which names the tensor in its error.
         let mut n = batch.div_ceil(cap);

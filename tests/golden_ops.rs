@@ -143,7 +143,7 @@ fn conv_case(name: &str) {
     for tuning in [
         Tuning::default(),
         Tuning::for_device_type(wgpu::DeviceType::Cpu),
-        common::ctx().tuning(),
+        Tuning::for_context(common::ctx()),
     ] {
         let mut g = Graph {
             tuning,
@@ -399,7 +399,7 @@ fn lstm_cell_uniform_four_pixels() {
 /// input channels (blocks of 3, the second partial).
 #[test]
 fn lstm_cell_subgroup_rows_hb4() {
-    let t = common::ctx().tuning();
+    let t = Tuning::for_context(common::ctx());
     assert_eq!(
         t.lstm_pixels, 4,
         "CPU adapter expected (lavapipe / llvmpipe)"
@@ -411,32 +411,32 @@ fn lstm_cell_subgroup_rows_hb4() {
 /// channels per invocation), then one partial block.
 #[test]
 fn lstm_cell_subgroup_sixteen_channels() {
-    lstm_case_tuned("lstm_4x64_c17", common::ctx().tuning());
+    lstm_case_tuned("lstm_4x64_c17", Tuning::for_context(common::ctx()));
 }
 
 /// 2 frames of 2x8 pixels: below SMALL_PIXELS, where the other kernels switch to
 /// weights from storage; the subgroup kernel takes it as it is (`lstm_sg_w2`).
 #[test]
 fn lstm_cell_subgroup_small_image() {
-    lstm_case_tuned("lstm_2x8_small", common::ctx().tuning());
+    lstm_case_tuned("lstm_2x8_small", Tuning::for_context(common::ctx()));
 }
 
 /// One block of 3 hidden channels: one window per dispatch (`lstm_sg_w1`).
 #[test]
 fn lstm_cell_subgroup_rows_one_block() {
-    lstm_case_tuned("lstm_8x32_c3", common::ctx().tuning());
+    lstm_case_tuned("lstm_8x32_c3", Tuning::for_context(common::ctx()));
 }
 
 #[test]
 fn lstm_cell_subgroup_rows_hb3() {
-    lstm_case_tuned("lstm_4x64_hb3", common::ctx().tuning());
+    lstm_case_tuned("lstm_4x64_hb3", Tuning::for_context(common::ctx()));
 }
 
 /// 159 input channels: two hidden channels per 64 KiB window, eight windows per
 /// dispatch (`lstm_sg_w8`; 17 = 16 + 1 hidden channels).
 #[test]
 fn lstm_cell_subgroup_four_windows() {
-    lstm_case_tuned("lstm_4x64_hb2", common::ctx().tuning());
+    lstm_case_tuned("lstm_4x64_hb2", Tuning::for_context(common::ctx()));
 }
 
 /// 228 input channels: one hidden channel per 64 KiB window, so the subgroup kernel
@@ -444,7 +444,7 @@ fn lstm_cell_subgroup_four_windows() {
 /// dispatch, then one whose last 7 windows repeat the ninth and store nothing).
 #[test]
 fn lstm_cell_subgroup_eight_windows() {
-    lstm_case_tuned("lstm_4x64_hb1", common::ctx().tuning());
+    lstm_case_tuned("lstm_4x64_hb1", Tuning::for_context(common::ctx()));
 }
 
 /// The 4-pixel kernel without subgroups (what llvmpipe-GL runs) on the same rows.
@@ -488,7 +488,7 @@ fn attention_case(name: &str) {
     }
     // GPU choices and the adapter's own (lavapipe: the 1x1 subgroup convs and the
     // one-invocation-per-plane reductions).
-    for tuning in [Tuning::default(), common::ctx().tuning()] {
+    for tuning in [Tuning::default(), Tuning::for_context(common::ctx())] {
         attention_run(name, &att, &win, &want, (m, b, c, h, w), tuning, &pack);
     }
 }

@@ -58,7 +58,7 @@ pub struct BenchArgs {
 
 fn tuning(name: &str, ctx: &crate::Context) -> Result<crate::Tuning> {
     match name {
-        "auto" => Ok(ctx.tuning()),
+        "auto" => Ok(crate::Tuning::for_context(ctx)),
         "gpu" => Ok(crate::Tuning::default()),
         "cpu" => Ok(crate::Tuning::for_device(
             wgpu::DeviceType::Cpu,

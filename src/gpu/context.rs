@@ -124,7 +124,7 @@ impl Context {
         };
         let info = adapter.get_info();
         // Timestamps for per-stage times; subgroups for the CPU adapters' LSTM kernel
-        // (plan::graph::Tuning::subgroups), both only where offered.
+        // (the planner's `Tuning::subgroups`), both only where offered.
         let features =
             adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP);
         let (device, queue) = adapter
@@ -197,11 +197,6 @@ impl Context {
     /// The device's enabled features (on a caller's device, what the caller asked for).
     pub fn features(&self) -> wgpu::Features {
         self.inner.device.features()
-    }
-
-    /// The kernel choices for this device ([`crate::Tuning::for_device`]).
-    pub fn tuning(&self) -> crate::Tuning {
-        crate::Tuning::for_device(self.info().device_type, self.features(), self.info())
     }
 
     /// Whether the device can write GPU timestamps (for per-stage timing).

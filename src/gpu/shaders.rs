@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 
 /// `(file name under shaders/, WGSL source)` for every kernel family.
 pub const ALL: &[(&str, &str)] = &[
-    ("util.wgsl", include_str!("../../shaders/util.wgsl")),
+    ("math.wgsl", include_str!("../../shaders/math.wgsl")),
     (
         "conv_params.wgsl",
         include_str!("../../shaders/conv_params.wgsl"),
@@ -17,18 +17,23 @@ pub const ALL: &[(&str, &str)] = &[
         "lstm_common.wgsl",
         include_str!("../../shaders/lstm_common.wgsl"),
     ),
+    (
+        "row_common.wgsl",
+        include_str!("../../shaders/row_common.wgsl"),
+    ),
     ("conv.wgsl", include_str!("../../shaders/conv.wgsl")),
     (
         "conv_tiled.wgsl",
         include_str!("../../shaders/conv_tiled.wgsl"),
     ),
+    ("conv_sg.wgsl", include_str!("../../shaders/conv_sg.wgsl")),
     ("convt.wgsl", include_str!("../../shaders/convt.wgsl")),
     ("lstm.wgsl", include_str!("../../shaders/lstm.wgsl")),
     (
         "lstm_tiled.wgsl",
         include_str!("../../shaders/lstm_tiled.wgsl"),
     ),
-    ("row_sg.wgsl", include_str!("../../shaders/row_sg.wgsl")),
+    ("lstm_sg.wgsl", include_str!("../../shaders/lstm_sg.wgsl")),
     (
         "attention.wgsl",
         include_str!("../../shaders/attention.wgsl"),
@@ -36,6 +41,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("norm.wgsl", include_str!("../../shaders/norm.wgsl")),
     ("window.wgsl", include_str!("../../shaders/window.wgsl")),
     ("heads.wgsl", include_str!("../../shaders/heads.wgsl")),
+    ("util.wgsl", include_str!("../../shaders/util.wgsl")),
     (
         "chamfer_sort.wgsl",
         include_str!("../../shaders/chamfer_sort.wgsl"),
@@ -199,7 +205,15 @@ mod tests {
 
     #[test]
     fn every_shader_validates() {
-        for (file, _) in ALL {
+        // Included files are fragments (they use what their includers declare); they
+        // are validated as part of each file that includes them.
+        let included: Vec<&str> = ALL
+            .iter()
+            .flat_map(|(_, src)| src.lines())
+            .filter_map(|l| l.strip_prefix(INCLUDE))
+            .map(str::trim)
+            .collect();
+        for (file, _) in ALL.iter().filter(|(f, _)| !included.contains(f)) {
             let src = source(file).unwrap();
             if let Err(e) = validate(file, &src) {
                 panic!("{e}");
@@ -218,8 +232,8 @@ mod tests {
 
     #[test]
     fn includes_expand() {
-        let src = source("row_sg.wgsl").unwrap();
-        assert!(src.contains("struct LstmT"));
+        let src = source("lstm_sg.wgsl").unwrap();
+        assert!(src.contains("struct Lstm {"));
         assert!(!src.contains(INCLUDE));
     }
 

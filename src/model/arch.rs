@@ -31,7 +31,14 @@ pub struct Architecture {
     pub d3_first: usize,
     /// Optional 3D down blocks (more `3D_CHANNELS` entries).
     pub blocks3d: Vec<Block3d>,
+    /// Layers of every Conv-LSTM stack (encoder and decoder, every level; the reference
+    /// has [`LSTM_LAYERS`]).
+    pub lstm_layers: usize,
 }
+
+/// Conv-LSTM layers of the reference's stacks (ATPPNET_SPEC.md: "Conv-LSTMs have 3
+/// layers"; no config key sets it). Checkpoints are read for whatever count they hold.
+pub const LSTM_LAYERS: usize = 3;
 
 impl Architecture {
     /// Number of 2D down blocks.
@@ -54,6 +61,19 @@ impl Architecture {
     pub fn size_divisors(&self) -> (usize, usize) {
         let k = self.n_down() + self.blocks3d.len();
         (1 << k, 1 << (2 * k))
+    }
+
+    /// Layers of the Conv-LSTM stacks: the `encoder.0.cell_list.k` present (at least 1).
+    fn infer_lstm_layers(f: &TensorFile) -> Result<usize> {
+        let name = |k: usize| format!("encoder.0.cell_list.{k}.conv.weight");
+        let n = (0..).take_while(|&k| f.contains(&name(k))).count();
+        if n == 0 {
+            return Err(Error::tensor(
+                name(0),
+                format!("missing from {}", f.path().display()),
+            ));
+        }
+        Ok(n)
     }
 
     /// Reads the architecture from the tensor shapes of a checkpoint.
@@ -147,7 +167,9 @@ impl Architecture {
             d = s[0];
             k += 1;
         }
+        let lstm_layers = Self::infer_lstm_layers(f)?;
         let arch = Self {
+            lstm_layers,
             in_channels: inp[1],
             channels,
             levels,

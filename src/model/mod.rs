@@ -1,7 +1,10 @@
 //! A loaded checkpoint: architecture, folded parameters and sensor configuration.
 
 pub mod arch;
+pub mod fold;
+pub mod pack;
 pub mod params;
+pub mod schema;
 pub mod synth;
 
 use std::collections::HashSet;
@@ -231,68 +234,16 @@ fn check_yaml_against_arch(yaml: &str, arch: &Architecture) -> Result<()> {
     Ok(())
 }
 
-/// Every tensor name `Params::load` reads for `arch` (to reject unexpected ones).
+/// Every tensor name the schema of `arch` lists, read or tolerated (to reject
+/// unexpected ones).
 fn params_names(f: &TensorFile, arch: &Architecture) -> HashSet<String> {
-    let mut v = HashSet::new();
-    let bn = |v: &mut HashSet<String>, p: &str| {
-        for s in ["weight", "bias", "running_mean", "running_var"] {
-            v.insert(format!("{p}.{s}"));
-        }
-    };
-    let wb = |v: &mut HashSet<String>, p: &str| {
-        v.insert(format!("{p}.weight"));
-        v.insert(format!("{p}.bias"));
-    };
-    wb(&mut v, "input_layer.conv");
-    wb(&mut v, "output_layer.conv");
-    v.insert("conv_skip.conv.weight".into());
-    bn(&mut v, "norm");
-    for i in 0..arch.n_down() {
-        v.insert(format!("DownLayers.{i}.conv0.conv.weight"));
-        v.insert(format!("DownLayers.{i}.conv1.conv.weight"));
-        bn(&mut v, &format!("DownLayers.{i}.norm0.norm"));
-        bn(&mut v, &format!("DownLayers.{i}.norm1.norm"));
-        let j = i;
-        if f.contains(&format!("UpLayers.{j}.conv_skip.conv.weight")) {
-            v.insert(format!("UpLayers.{j}.conv_skip.conv.weight"));
-            bn(&mut v, &format!("UpLayers.{j}.norm_skip.norm"));
-        }
-        v.insert(format!("UpLayers.{j}.conv0.weight"));
-        v.insert(format!("UpLayers.{j}.conv1.conv.weight"));
-        bn(&mut v, &format!("UpLayers.{j}.norm0.norm"));
-        bn(&mut v, &format!("UpLayers.{j}.norm1.norm"));
-    }
-    let p3 = "CNN3D_block";
-    wb(&mut v, &format!("{p3}.input_layer.conv"));
-    wb(&mut v, &format!("{p3}.output_layer.conv"));
-    for k in 0..arch.blocks3d.len() {
-        for (blk, convs) in [
-            ("DownLayers", ["conv0.conv", "conv1.conv"]),
-            ("UpLayers", ["conv0", "conv1.conv"]),
-        ] {
-            for cname in convs {
-                v.insert(format!("{p3}.{blk}.{k}.{cname}.weight"));
-            }
-            bn(&mut v, &format!("{p3}.{blk}.{k}.norm0.norm"));
-            bn(&mut v, &format!("{p3}.{blk}.{k}.norm1.norm"));
+    let schema = schema::Schema::of(arch);
+    let mut names: HashSet<String> = schema.tensors().into_iter().map(|t| t.name).collect();
+    for part in &schema.unused {
+        let tensors = part.tensors();
+        if f.contains(&tensors[0].name) {
+            names.extend(tensors.into_iter().map(|t| t.name));
         }
     }
-    for s in 0..arch.levels.len() {
-        for k in 0..3 {
-            wb(&mut v, &format!("encoder.{s}.cell_list.{k}.conv"));
-            wb(&mut v, &format!("decoder.{s}.cell_list.{k}.conv"));
-        }
-        let a = format!("attention.{s}");
-        for n in [
-            "W_l",
-            "W_g",
-            "gate_c.gate_c_fc_reduce0",
-            "gate_s.gate_s_conv_reduce0",
-            "gate_s.gate_s_conv_reduce_di_0",
-            "gate_s.gate_s_conv_final",
-        ] {
-            wb(&mut v, &format!("{a}.{n}"));
-        }
-    }
-    v
+    names
 }

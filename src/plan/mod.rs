@@ -8,8 +8,10 @@
 //! `mask_logits`.
 
 pub mod graph;
+pub mod kernels;
 pub mod network;
 pub mod ops;
+pub mod tuning;
 
 use std::sync::Arc;
 

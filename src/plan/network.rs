@@ -428,7 +428,7 @@ fn level(g: &mut Graph, model: &Model, s: usize, lv: &Level, b: usize) -> Tensor
     let window = g.tensor(m * b * chw, format!("att{s}.window"));
     ops::window_init(
         g,
-        whole(seqs[2], chw),
+        whole(seqs[seqs.len() - 1], chw),
         whole(window, chw),
         prm.norm,
         b,
@@ -440,16 +440,15 @@ fn level(g: &mut Graph, model: &Model, s: usize, lv: &Level, b: usize) -> Tensor
     let (scratch, ctx_off) = (scr.scratch, scr.ctx_off);
 
     let out = g.tensor(b * n * chw, format!("dec{s}.out"));
-    let ping = [
-        [
-            g.tensor(b * chw, format!("dec{s}.0.h.a")),
-            g.tensor(b * chw, format!("dec{s}.0.h.b")),
-        ],
-        [
-            g.tensor(b * chw, format!("dec{s}.1.h.a")),
-            g.tensor(b * chw, format!("dec{s}.1.h.b")),
-        ],
-    ];
+    // Ping-pong hidden states of every decoder layer but the last (which writes `out`).
+    let ping: Vec<[TensorId; 2]> = (0..dec.len() - 1)
+        .map(|l| {
+            [
+                g.tensor(b * chw, format!("dec{s}.{l}.h.a")),
+                g.tensor(b * chw, format!("dec{s}.{l}.h.b")),
+            ]
+        })
+        .collect();
     // Hidden states start from the encoder's final step of each layer.
     let mut hcur: Vec<Slice> = seqs
         .iter()
@@ -459,7 +458,7 @@ fn level(g: &mut Graph, model: &Model, s: usize, lv: &Level, b: usize) -> Tensor
         let g_off = ((k + m - 1) % m) * b * chw;
         attention(g, att, &scr, whole(window, chw), g_off, h, w);
 
-        // Decoder stack, one time step: concat(ctx, g) -> layer 0 -> layer 1 -> layer 2.
+        // Decoder stack, one time step: concat(ctx, g) -> layer 0 -> ... -> last layer.
         for (layer, cw) in dec.iter().enumerate() {
             let (a, a_ch, bsrc) = if layer == 0 {
                 (
@@ -470,7 +469,7 @@ fn level(g: &mut Graph, model: &Model, s: usize, lv: &Level, b: usize) -> Tensor
             } else {
                 (hcur[layer - 1], c, None)
             };
-            let (dst, dst2) = if layer == 2 {
+            let (dst, dst2) = if layer + 1 == dec.len() {
                 (
                     at(out, k * chw, n * chw),
                     Some(at(window, (k % m) * b * chw, chw)),

@@ -1,0 +1,207 @@
+// Direct convolutions for CPU adapters with subgroups: 3x3 stride-1 pad-1 2D convs
+// (conv_sg4) and 1x1 stride-1 convs (conv1_sg4, conv1_sg8), 4 pixels per invocation,
+// weights from conv_tiled.wgsl's 64 KiB uniform windows ([cin][tap][HB] x vec4 = 4
+// output channels, then HB bias vec4s). The row helpers and why they look as they do:
+// row_common.wgsl.
+
+override HB: u32 = 4u;
+override WG: u32 = 64u;
+
+//! include conv_params.wgsl
+//! include math.wgsl
+//! include row_common.wgsl
+
+// The block's window, and the next block's (conv1_sg8; conv1_body names it, so both
+// 1x1 entries' layouts have it).
+@group(0) @binding(3) var<uniform> wb: array<vec4<f32>, 4096>;
+@group(0) @binding(5) var<uniform> wb1: array<vec4<f32>, 4096>;
+
+// One input channel's row against the block's window (conv_sg4).
+fn chan_row(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    apply_window(0u, wb[min(wi + lane, 4095u)], wb[min(wi + 8u + lane, 4095u)], lo, e4, e5);
+}
+
+// Bias, activation and stores of one pixel's 4 x HB output channels (z_j: channels
+// co0 + 4j .. +3).
+fn conv_store(f: u32, pix: u32, npix: u32, co0: u32, z0: vec4<f32>, z1: vec4<f32>, z2: vec4<f32>, z3: vec4<f32>) {
+    let obase = p.o_off + f * p.o_fs + pix;
+    for (var j = 0u; j < HB; j++) {
+        var z = z0;
+        if (j == 1u) { z = z1; }
+        if (j == 2u) { z = z2; }
+        if (j == 3u) { z = z3; }
+        for (var q = 0u; q < 4u; q++) {
+            let co = co0 + j * 4u + q;
+            if (co < p.cout) {
+                dst[obase + co * npix] = activate(z[q], p.act);
+            }
+        }
+    }
+}
+
+// 3x3 stride-1 pad-1 conv (circular or zero in W, zero in H), 2D (tin = 1), output
+// width a multiple of 4 (the planner checks): 4 pixels of one row x 4*HB channels.
+@compute @workgroup_size(WG)
+fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+            @builtin(subgroup_invocation_id) sid: u32) {
+    lane = sid & 7u;
+    let w = p.wout;
+    let npix = p.hout * w;
+    let pix_raw = (wid.x * WG + lid) * 4u;
+    let pix = min(pix_raw, npix - 4u);
+    let f = wid.z;
+    let oy = i32(pix / w);
+    let x0 = pix % w;
+    let circ = p.circular != 0u;
+    let left = x0 > 0u;
+    let right = x0 + 4u < w;
+    var xl = select(0u, x0 - 1u, left);
+    var xr = select(w - 1u, x0 + 4u, right);
+    if (circ) {
+        xl = select(w - 1u, x0 - 1u, left);
+        xr = select(0u, x0 + 4u, right);
+    }
+    acc0 = mat4x4<f32>();
+    acc1 = mat4x4<f32>();
+    acc2 = mat4x4<f32>();
+    acc3 = mat4x4<f32>();
+    let hw = npix;
+    for (var ky = 0; ky < 3; ky++) {
+        let iy = oy + ky - 1;
+        let vy = iy >= 0 && iy < i32(p.hout);
+        let row = u32(clamp(iy, 0, i32(p.hout) - 1)) * w;
+        let mrow = select(0.0, 1.0, vy);
+        let ml = select(0.0, mrow, left || circ);
+        let mr = select(0.0, mrow, right || circ);
+        let m = vec4<f32>(ml, mrow, mrow, mrow);
+        let tap0 = u32(ky * 3);
+        let ab = p.a_off + f * p.a_fs + row;
+        for (var ci = 0u; ci < p.a_ch; ci++) {
+            let r = row6(true, ab + ci * hw, x0, xl, xr, p.relu6_a != 0u, m, mr);
+            chan_row((ci * 9u + tap0) * HB, r.lo, r.e4, r.e5);
+        }
+        let bb = p.b_off + f * p.b_fs + row;
+        for (var ci = 0u; ci < p.b_ch; ci++) {
+            let r = row6(false, bb + ci * hw, x0, xl, xr, p.relu6_b != 0u, m, mr);
+            chan_row(((p.a_ch + ci) * 9u + tap0) * HB, r.lo, r.e4, r.e5);
+        }
+    }
+    if (pix_raw >= npix) {
+        return;
+    }
+    let bias0 = (p.a_ch + p.b_ch) * 9u * HB;
+    conv_out4(f, pix, npix, p.co0, wb[bias0], wb[bias0 + 1u], wb[bias0 + 2u], wb[bias0 + 3u],
+              acc0, acc1, acc2, acc3);
+}
+
+// Bias, activation and stores of the 4 pixels x channels co0 .. co0 + 4*HB - 1
+// (accumulator j: channels co0 + 4j .. +3, column q: pixel pix + q).
+fn conv_out4(f: u32, pix: u32, npix: u32, co0: u32, b0: vec4<f32>, b1: vec4<f32>, b2: vec4<f32>,
+             b3: vec4<f32>, a0: mat4x4<f32>, a1: mat4x4<f32>, a2: mat4x4<f32>, a3: mat4x4<f32>) {
+    let z0 = mat4x4<f32>(b0, b0, b0, b0) + a0;
+    let z1 = mat4x4<f32>(b1, b1, b1, b1) + a1;
+    let z2 = mat4x4<f32>(b2, b2, b2, b2) + a2;
+    let z3 = mat4x4<f32>(b3, b3, b3, b3) + a3;
+    conv_store(f, pix, npix, co0, z0[0], z1[0], z2[0], z3[0]);
+    conv_store(f, pix + 1u, npix, co0, z0[1], z1[1], z2[1], z3[1]);
+    conv_store(f, pix + 2u, npix, co0, z0[2], z1[2], z2[2], z3[2]);
+    conv_store(f, pix + 3u, npix, co0, z0[3], z1[3], z2[3], z3[3]);
+}
+
+// acc_s += outer(w, v): 4 output channels x the 4 pixels of v (s constant per call).
+fn add_ch1(s: u32, w: vec4<f32>, v: vec4<f32>) {
+    switch s {
+        case 0u: { acc0 = outer_fma(acc0, w, v); }
+        case 1u: { acc1 = outer_fma(acc1, w, v); }
+        case 2u: { acc2 = outer_fma(acc2, w, v); }
+        case 3u: { acc3 = outer_fma(acc3, w, v); }
+        case 4u: { acc4 = outer_fma(acc4, w, v); }
+        case 5u: { acc5 = outer_fma(acc5, w, v); }
+        case 6u: { acc6 = outer_fma(acc6, w, v); }
+        default: { acc7 = outer_fma(acc7, w, v); }
+    }
+}
+
+fn outer_fma(a: mat4x4<f32>, w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
+    return mat4x4<f32>(fma(w, vec4<f32>(v.x), a[0]), fma(w, vec4<f32>(v.y), a[1]),
+                       fma(w, vec4<f32>(v.z), a[2]), fma(w, vec4<f32>(v.w), a[3]));
+}
+
+// One input channel of a 1x1 conv against one window of HB vec4s (lane l < HB holds
+// vec4 wi + l), into accumulators s0 .. s0+HB-1.
+fn apply1(s0: u32, l: vec4<f32>, v: vec4<f32>) {
+    add_ch1(s0, subgroupBroadcast(l, 0u), v);
+    if (HB > 1u) { add_ch1(s0 + 1u, subgroupBroadcast(l, 1u), v); }
+    if (HB > 2u) { add_ch1(s0 + 2u, subgroupBroadcast(l, 2u), v); }
+    if (HB > 3u) { add_ch1(s0 + 3u, subgroupBroadcast(l, 3u), v); }
+}
+
+fn load4(a: bool, o: u32, relu6: bool) -> vec4<f32> {
+    var v: vec4<f32>;
+    if (a) {
+        v = vec4<f32>(src_a[o], src_a[o + 1u], src_a[o + 2u], src_a[o + 3u]);
+    } else {
+        v = vec4<f32>(src_b[o], src_b[o + 1u], src_b[o + 2u], src_b[o + 3u]);
+    }
+    if (relu6) {
+        v = clamp(v, vec4<f32>(0.0), vec4<f32>(6.0));
+    }
+    return v;
+}
+
+// 1x1 stride-1 conv (2D or 3D), output pixels a multiple of 4 (the planner checks): 4
+// consecutive pixels x 4*HB output channels from `wb`, and with `pair` 4*HB more from
+// `wb1` (the next block).
+fn conv1_body(pair: bool, wid: vec3<u32>, lid: u32, sid: u32) {
+    lane = sid & 7u;
+    let npix = p.tout * p.hout * p.wout;
+    let pix_raw = (wid.x * WG + lid) * 4u;
+    let pix = min(pix_raw, npix - 4u);
+    let f = wid.z;
+    acc0 = mat4x4<f32>();
+    acc1 = mat4x4<f32>();
+    acc2 = mat4x4<f32>();
+    acc3 = mat4x4<f32>();
+    acc4 = mat4x4<f32>();
+    acc5 = mat4x4<f32>();
+    acc6 = mat4x4<f32>();
+    acc7 = mat4x4<f32>();
+    let wl = min(lane, HB - 1u);
+    let ab = p.a_off + f * p.a_fs + pix;
+    for (var ci = 0u; ci < p.a_ch; ci++) {
+        let v = load4(true, ab + ci * npix, p.relu6_a != 0u);
+        let wi = ci * HB + wl;
+        apply1(0u, wb[wi], v);
+        if (pair) { apply1(4u, wb1[wi], v); }
+    }
+    let bb = p.b_off + f * p.b_fs + pix;
+    for (var ci = 0u; ci < p.b_ch; ci++) {
+        let v = load4(false, bb + ci * npix, p.relu6_b != 0u);
+        let wi = (p.a_ch + ci) * HB + wl;
+        apply1(0u, wb[wi], v);
+        if (pair) { apply1(4u, wb1[wi], v); }
+    }
+    if (pix_raw >= npix) {
+        return;
+    }
+    let bias0 = p.a_ch + p.b_ch;
+    conv_out4(f, pix, npix, p.co0, wb[bias0 * HB], wb[bias0 * HB + 1u], wb[bias0 * HB + 2u],
+              wb[bias0 * HB + 3u], acc0, acc1, acc2, acc3);
+    if (pair) {
+        conv_out4(f, pix, npix, p.co0 + 4u * HB, wb1[bias0 * HB], wb1[bias0 * HB + 1u],
+                  wb1[bias0 * HB + 2u], wb1[bias0 * HB + 3u], acc4, acc5, acc6, acc7);
+    }
+}
+
+@compute @workgroup_size(WG)
+fn conv1_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+             @builtin(subgroup_invocation_id) sid: u32) {
+    conv1_body(false, wid, lid, sid);
+}
+
+// Two blocks (8*HB output channels) per invocation.
+@compute @workgroup_size(WG)
+fn conv1_sg8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+             @builtin(subgroup_invocation_id) sid: u32) {
+    conv1_body(true, wid, lid, sid);
+}

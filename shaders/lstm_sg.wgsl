@@ -1,0 +1,206 @@
+// The Conv-LSTM cell for CPU adapters with subgroups (lstm_sg_w1/2/4/8): 4 pixels of
+// one row per invocation, W blocks' 64 KiB uniform windows per dispatch, each laid out
+// [cin][tap][HB] x vec4 (the gates i, f, g, o of one hidden channel) then HB bias
+// vec4s. The row helpers and why they look as they do: row_common.wgsl.
+
+override HB: u32 = 4u;
+override WG: u32 = 64u;
+
+//! include lstm_common.wgsl
+//! include math.wgsl
+//! include row_common.wgsl
+
+// Window 0 (the first block of the dispatch) and windows 1-7 (entries reading fewer
+// windows get window 0 again there: win_load names all eight, so every entry's layout
+// has them).
+@group(0) @binding(6) var<uniform> wb: array<vec4<f32>, 4096>;
+@group(0) @binding(8) var<uniform> wb1: array<vec4<f32>, 4096>;
+@group(0) @binding(9) var<uniform> wb2: array<vec4<f32>, 4096>;
+@group(0) @binding(10) var<uniform> wb3: array<vec4<f32>, 4096>;
+@group(0) @binding(11) var<uniform> wb4: array<vec4<f32>, 4096>;
+@group(0) @binding(12) var<uniform> wb5: array<vec4<f32>, 4096>;
+@group(0) @binding(13) var<uniform> wb6: array<vec4<f32>, 4096>;
+@group(0) @binding(14) var<uniform> wb7: array<vec4<f32>, 4096>;
+
+// Window w's vec4 i (w a constant at every call site).
+fn win_load(w: u32, i: u32) -> vec4<f32> {
+    switch w {
+        case 0u: { return wb[i]; }
+        case 1u: { return wb1[i]; }
+        case 2u: { return wb2[i]; }
+        case 3u: { return wb3[i]; }
+        case 4u: { return wb4[i]; }
+        case 5u: { return wb5[i]; }
+        case 6u: { return wb6[i]; }
+        default: { return wb7[i]; }
+    }
+}
+
+// Window w's part of one input channel's row: its HB channels into accumulators
+// w*HB .. (the second vec4 of each lane is needed only when 3*HB > 8).
+fn apply_w(w: u32, i0: u32, i1: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    var l1 = vec4<f32>(0.0);
+    if (HB > 2u) {
+        l1 = win_load(w, i1);
+    }
+    apply_window(w * HB, win_load(w, i0), l1, lo, e4, e5);
+}
+
+// One input channel's row against W windows (W a constant per entry: 1, 2, 4 or 8;
+// W * HB <= 16 channels).
+fn chan(W: u32, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
+    let i0 = min(wi + lane, 4095u);
+    let i1 = min(wi + 8u + lane, 4095u);
+    apply_w(0u, i0, i1, lo, e4, e5);
+    if (W > 1u) {
+        apply_w(1u, i0, i1, lo, e4, e5);
+    }
+    if (W > 2u) {
+        apply_w(2u, i0, i1, lo, e4, e5);
+        apply_w(3u, i0, i1, lo, e4, e5);
+    }
+    if (W > 4u) {
+        apply_w(4u, i0, i1, lo, e4, e5);
+        apply_w(5u, i0, i1, lo, e4, e5);
+        apply_w(6u, i0, i1, lo, e4, e5);
+        apply_w(7u, i0, i1, lo, e4, e5);
+    }
+}
+
+// Conv-LSTM cells: W blocks' windows per dispatch, W * HB hidden channels from ch0.
+// More channels per loaded input row is the win while the accumulators last (level-0
+// cell, 4 pixels x 16 channels: the second 8 channels cost 0.8 of the first), so the
+// planner takes the most windows with W * HB <= 16 (and W <= blocks).
+@compute @workgroup_size(WG)
+fn lstm_sg_w1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+              @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step(1u, wid, lid, sid);
+}
+
+@compute @workgroup_size(WG)
+fn lstm_sg_w2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+              @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step(2u, wid, lid, sid);
+}
+
+@compute @workgroup_size(WG)
+fn lstm_sg_w4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+              @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step(4u, wid, lid, sid);
+}
+
+@compute @workgroup_size(WG)
+fn lstm_sg_w8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+              @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step(8u, wid, lid, sid);
+}
+
+// `W` (windows per dispatch) is a constant at each call site, so each entry compiles
+// to one form.
+fn cell_step(W: u32, wid: vec3<u32>, lid: u32, sid: u32) {
+    lane = sid & 7u;
+    let hw = p.h * p.w;
+    // Requires w % 4 == 0 (the planner checks): the 4 pixels share a row. Invocations
+    // past the image compute the last group again and store nothing; none returns
+    // early, as every lane of a subgroup takes part in the broadcasts.
+    let pix_raw = (wid.x * WG + lid) * 4u;
+    let pix = min(pix_raw, hw - 4u);
+    let f = wid.z;
+    let oy = i32(pix / p.w);
+    let x0 = pix % p.w;
+    let left = x0 > 0u;
+    let right = x0 + 4u < p.w;
+    let xl = select(0u, x0 - 1u, left);
+    let xr = select(p.w - 1u, x0 + 4u, right);
+    acc0 = mat4x4<f32>();
+    acc1 = mat4x4<f32>();
+    acc2 = mat4x4<f32>();
+    acc3 = mat4x4<f32>();
+    acc4 = mat4x4<f32>();
+    acc5 = mat4x4<f32>();
+    acc6 = mat4x4<f32>();
+    acc7 = mat4x4<f32>();
+    acc8 = mat4x4<f32>();
+    acc9 = mat4x4<f32>();
+    acc10 = mat4x4<f32>();
+    acc11 = mat4x4<f32>();
+    acc12 = mat4x4<f32>();
+    acc13 = mat4x4<f32>();
+    acc14 = mat4x4<f32>();
+    acc15 = mat4x4<f32>();
+    let cb = p.a_ch;
+    let chh = p.a_ch + p.b_ch;
+    for (var ky = 0; ky < 3; ky++) {
+        let iy = oy + ky - 1;
+        let vy = iy >= 0 && iy < i32(p.h);
+        let row = u32(clamp(iy, 0, i32(p.h) - 1)) * p.w;
+        let mrow = select(0.0, 1.0, vy);
+        let ml = select(0.0, mrow, left);
+        let mr = select(0.0, mrow, right);
+        let m = vec4<f32>(ml, mrow, mrow, mrow);
+        let tap0 = u32(ky * 3);
+        let ab = p.a_off + f * p.a_fs + row;
+        for (var ci = 0u; ci < p.a_ch; ci++) {
+            let r = row6(true, ab + ci * hw, x0, xl, xr, true, m, mr);
+            chan(W, (ci * 9u + tap0) * HB, r.lo, r.e4, r.e5);
+        }
+        let bb = p.b_off + f * p.b_fs + row;
+        for (var ci = 0u; ci < p.b_ch; ci++) {
+            let r = row6(false, bb + ci * hw, x0, xl, xr, true, m, mr);
+            chan(W, ((cb + ci) * 9u + tap0) * HB, r.lo, r.e4, r.e5);
+        }
+        if (p.has_h != 0u) {
+            let hb = p.h_off + f * p.h_fs + row;
+            for (var ci = 0u; ci < p.hid; ci++) {
+                let o = hb + ci * hw;
+                // (h is not clamped; read here, not through row6, which would put
+                // src_h into conv_sg4's bind group layout.)
+                let lo = vec4<f32>(src_h[o + xl], src_h[o + x0], src_h[o + x0 + 1u], src_h[o + x0 + 2u]) * m;
+                let e4 = src_h[o + x0 + 3u] * mrow;
+                let e5 = src_h[o + xr] * mr;
+                chan(W, ((chh + ci) * 9u + tap0) * HB, lo, e4, e5);
+            }
+        }
+    }
+    if (pix_raw >= hw) {
+        return;
+    }
+    let bias0 = (chh + p.hid) * 9u * HB;
+    let n = W * HB;
+    let c0 = p.ch0;
+    cell_out4(pix, f, c0, min(n, 4u), slot_bias(0u, bias0), slot_bias(1u, bias0),
+              slot_bias(2u, bias0), slot_bias(3u, bias0), acc0, acc1, acc2, acc3);
+    if (n > 4u) {
+        cell_out4(pix, f, c0 + 4u, min(n - 4u, 4u), slot_bias(4u, bias0), slot_bias(5u, bias0),
+                  slot_bias(6u, bias0), slot_bias(7u, bias0), acc4, acc5, acc6, acc7);
+    }
+    if (n > 8u) {
+        cell_out4(pix, f, c0 + 8u, min(n - 8u, 4u), slot_bias(8u, bias0), slot_bias(9u, bias0),
+                  slot_bias(10u, bias0), slot_bias(11u, bias0), acc8, acc9, acc10, acc11);
+    }
+    if (n > 12u) {
+        cell_out4(pix, f, c0 + 12u, n - 12u, slot_bias(12u, bias0), slot_bias(13u, bias0),
+                  slot_bias(14u, bias0), slot_bias(15u, bias0), acc12, acc13, acc14, acc15);
+    }
+}
+
+// The gate biases of accumulator s (window s / HB, its channel s % HB; slots past
+// W * HB read something harmless and are not stored).
+fn slot_bias(s: u32, bias0: u32) -> vec4<f32> {
+    return win_load(s / HB, bias0 + s % HB);
+}
+
+// Bias, gates and stores of the 4 pixels' channels ch_first .. +nch-1 (accumulator j:
+// channel ch_first + j, column q: pixel pix + q).
+fn cell_out4(pix: u32, f: u32, ch_first: u32, nch: u32, b0: vec4<f32>, b1: vec4<f32>,
+             b2: vec4<f32>, b3: vec4<f32>, a0: mat4x4<f32>, a1: mat4x4<f32>,
+             a2: mat4x4<f32>, a3: mat4x4<f32>) {
+    let z0 = mat4x4<f32>(b0, b0, b0, b0) + a0;
+    let z1 = mat4x4<f32>(b1, b1, b1, b1) + a1;
+    let z2 = mat4x4<f32>(b2, b2, b2, b2) + a2;
+    let z3 = mat4x4<f32>(b3, b3, b3, b3) + a3;
+    cell_out(pix, f, ch_first, nch, z0[0], z1[0], z2[0], z3[0]);
+    cell_out(pix + 1u, f, ch_first, nch, z0[1], z1[1], z2[1], z3[1]);
+    cell_out(pix + 2u, f, ch_first, nch, z0[2], z1[2], z2[2], z3[2]);
+    cell_out(pix + 3u, f, ch_first, nch, z0[3], z1[3], z2[3], z3[3]);
+}

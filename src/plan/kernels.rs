@@ -1,0 +1,516 @@
+//! The kernel contract. Every compute kernel the planner dispatches is one
+//! [`KernelForm`], described once by its [`KernelDesc`] (WGSL file and entry point, the
+//! uniform struct and its binding, every other binding by name, the override constants,
+//! the weight packing it reads) and chosen by one function, [`choose`], from the op and
+//! the adapter's [`Tuning`]. The op builders (`plan::ops::*`) fill a form's uniform
+//! struct and name its bindings; [`KernelForm::dispatch`] turns names into binding
+//! numbers. `tests/uniform_layout.rs` reflects every descriptor against its WGSL with
+//! naga (binding names and numbers, overrides, the uniform struct's size and field
+//! offsets against the Rust type), so a mismatch fails there rather than in a golden.
+//!
+//! Adding a form: a variant here, its row in [`KernelForm::desc`], its arm in
+//! [`choose`], and the op builder's arm that fills its parameters.
+
+use bytemuck::Pod;
+
+use super::graph::{OpDesc, Res};
+use super::ops::conv::ConvGeom;
+use super::tuning::Tuning;
+use crate::model::pack::{lstm_block_stride, ConvW, LstmW};
+
+/// A Rust mirror of a WGSL uniform struct: same field names, same order, same offsets.
+pub trait Uniform: Pod {
+    /// Name of the WGSL struct.
+    const WGSL: &'static str;
+    /// `(field, byte offset)` in declaration order.
+    fn fields() -> Vec<(&'static str, usize)>;
+    /// The layout as data (for the reflection test).
+    fn layout() -> UniformLayout {
+        UniformLayout {
+            wgsl: Self::WGSL,
+            size: std::mem::size_of::<Self>(),
+            fields: Self::fields(),
+        }
+    }
+}
+
+/// A uniform struct's Rust layout, compared against naga's reflection of the WGSL.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct UniformLayout {
+    /// WGSL struct name.
+    pub wgsl: &'static str,
+    /// Size in bytes.
+    pub size: usize,
+    /// `(field, byte offset)` in declaration order.
+    pub fields: Vec<(&'static str, usize)>,
+}
+
+/// Declares a `#[repr(C)]` uniform struct mirroring the WGSL struct named by the string
+/// and implements [`Uniform`] for it (offsets from `offset_of!`, so they cannot drift
+/// from the Rust definition).
+macro_rules! uniform_struct {
+    ($(#[$m:meta])* $name:ident = $wgsl:literal { $($f:ident : $t:ty),* $(,)? }) => {
+        $(#[$m])*
+        #[repr(C)]
+        #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+        pub(crate) struct $name {
+            $(pub(crate) $f: $t),*
+        }
+        impl $crate::plan::kernels::Uniform for $name {
+            const WGSL: &'static str = $wgsl;
+            fn fields() -> Vec<(&'static str, usize)> {
+                vec![$((stringify!($f), std::mem::offset_of!($name, $f))),*]
+            }
+        }
+    };
+}
+pub(crate) use uniform_struct;
+
+/// How a kernel reads its weights (see `model::pack`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Packing {
+    /// No weights.
+    None,
+    /// The checkpoint's own layout in the storage buffer (`ConvW::off`, `bias`).
+    Storage,
+    /// Blocks of `4 * nb` output channels in 64 KiB uniform windows
+    /// (`model::pack::TiledConv`), one block (or two) per dispatch.
+    ConvBlocks,
+    /// Blocks of `hb` hidden channels x 4 gates in 64 KiB uniform windows
+    /// (`LstmW::tiled`), one or more windows per dispatch.
+    LstmBlocks,
+    /// The LSTM blocks read from the storage copy, every block in one dispatch.
+    LstmBlocksStorage,
+}
+
+/// One kernel's contract.
+#[derive(Clone, Copy, Debug)]
+pub struct KernelDesc {
+    /// Shader file under `shaders/`.
+    pub file: &'static str,
+    /// Entry point.
+    pub entry: &'static str,
+    /// The uniform struct's layout (its WGSL name, size and offsets).
+    pub uniform: fn() -> UniformLayout,
+    /// Binding number of the uniform block.
+    pub uniform_binding: u32,
+    /// Every other binding the entry point uses: `(WGSL variable, binding number)`.
+    pub bindings: &'static [(&'static str, u32)],
+    /// The `override` constants the planner sets.
+    pub overrides: &'static [&'static str],
+    /// The weight layout it reads.
+    pub packing: Packing,
+}
+
+/// Every kernel the planner can dispatch (one WGSL entry point, or one specialisation of
+/// it by an override constant).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[allow(missing_docs)] // each variant is documented by its descriptor row
+pub enum KernelForm {
+    Conv,
+    ConvTiled,
+    ConvTiled4,
+    ConvSg4,
+    Conv1Sg4,
+    Conv1Sg8,
+    Convt,
+    ConvtTiled4,
+    LstmCell,
+    LstmTiled,
+    LstmTiledStorage,
+    LstmTiled4,
+    LstmSgW1,
+    LstmSgW2,
+    LstmSgW4,
+    LstmSgW8,
+    InstanceNorm,
+    InstanceNormSeq,
+    PlaneMean,
+    PlaneMeanSeq,
+    WindowInit,
+    AttChanGate,
+    AttCombine,
+    Heads,
+}
+
+use super::ops::attention::{AttP, WinP};
+use super::ops::conv::ConvP;
+use super::ops::convt::ConvTransposeP;
+use super::ops::heads::HeadsP;
+use super::ops::lstm::LstmP;
+use super::ops::norm::StatP;
+
+const CONV_IO: [(&str, u32); 3] = [("src_a", 0), ("src_b", 1), ("dst", 2)];
+const LSTM_IO: [(&str, u32); 6] = [
+    ("src_a", 0),
+    ("src_b", 1),
+    ("src_h", 2),
+    ("cell", 3),
+    ("out_h", 4),
+    ("out_h2", 5),
+];
+
+/// `a` then `b` (descriptor tables are built from shared prefixes at compile time).
+const fn cat<const A: usize, const B: usize, const N: usize>(
+    a: [(&'static str, u32); A],
+    b: [(&'static str, u32); B],
+) -> [(&'static str, u32); N] {
+    let mut out = [("", 0); N];
+    let mut i = 0;
+    while i < A {
+        out[i] = a[i];
+        i += 1;
+    }
+    while i < N {
+        out[i] = b[i - A];
+        i += 1;
+    }
+    out
+}
+
+const CONV_STORAGE: [(&str, u32); 4] = cat(CONV_IO, [("wts", 3)]);
+const CONV_WINDOW: [(&str, u32); 4] = cat(CONV_IO, [("wb", 3)]);
+const CONV_PAIR: [(&str, u32); 5] = cat(CONV_IO, [("wb", 3), ("wb1", 5)]);
+const LSTM_STORAGE: [(&str, u32); 7] = cat(LSTM_IO, [("wts", 6)]);
+const LSTM_WINDOW: [(&str, u32); 8] = cat(LSTM_IO, [("wb", 6), ("wbs", 8)]);
+const LSTM_SG: [(&str, u32); 14] = cat(
+    LSTM_IO,
+    [
+        ("wb", 6),
+        ("wb1", 8),
+        ("wb2", 9),
+        ("wb3", 10),
+        ("wb4", 11),
+        ("wb5", 12),
+        ("wb6", 13),
+        ("wb7", 14),
+    ],
+);
+
+impl KernelForm {
+    /// Every form, for tests and benchmarks that go through all of them.
+    pub const ALL: [KernelForm; 24] = {
+        use KernelForm::*;
+        [
+            Conv,
+            ConvTiled,
+            ConvTiled4,
+            ConvSg4,
+            Conv1Sg4,
+            Conv1Sg8,
+            Convt,
+            ConvtTiled4,
+            LstmCell,
+            LstmTiled,
+            LstmTiledStorage,
+            LstmTiled4,
+            LstmSgW1,
+            LstmSgW2,
+            LstmSgW4,
+            LstmSgW8,
+            InstanceNorm,
+            InstanceNormSeq,
+            PlaneMean,
+            PlaneMeanSeq,
+            WindowInit,
+            AttChanGate,
+            AttCombine,
+            Heads,
+        ]
+    };
+
+    /// The form's contract (its row of [`DESCS`]: the only place a binding number is
+    /// written on the Rust side).
+    pub fn desc(self) -> KernelDesc {
+        DESCS[self as usize].1
+    }
+
+    /// Uniform windows (weight blocks) one dispatch of a windowed form reads: 2 for
+    /// `conv1_sg8`, 1 to 8 for `lstm_sg_w*`, else 1.
+    pub fn windows(self) -> usize {
+        match self {
+            KernelForm::Conv1Sg8 | KernelForm::LstmSgW2 => 2,
+            KernelForm::LstmSgW4 => 4,
+            KernelForm::LstmSgW8 => 8,
+            _ => 1,
+        }
+    }
+
+    /// Pixels per invocation: 4 for the 4-pixel and subgroup forms, else 1.
+    pub fn pixels(self) -> usize {
+        use KernelForm::*;
+        match self {
+            ConvTiled4 | ConvSg4 | Conv1Sg4 | Conv1Sg8 | ConvtTiled4 | LstmTiled4 | LstmSgW1
+            | LstmSgW2 | LstmSgW4 | LstmSgW8 => 4,
+            _ => 1,
+        }
+    }
+
+    /// Whether the form spreads weights over a subgroup (`conv_sg.wgsl`, `lstm_sg.wgsl`).
+    pub fn subgroup(self) -> bool {
+        self.desc().file.ends_with("_sg.wgsl")
+    }
+
+    /// One dispatch of this form: `params` is its uniform struct, `bindings` its
+    /// resources by WGSL variable name (every name of the descriptor, once).
+    pub fn dispatch<U: Uniform>(
+        self,
+        params: &U,
+        bindings: &[(&str, Res)],
+        groups: [u32; 3],
+        constants: Vec<(&'static str, u64)>,
+        flops: u64,
+    ) -> OpDesc {
+        let d = self.desc();
+        debug_assert_eq!(U::WGSL, (d.uniform)().wgsl, "{self:?}: uniform type");
+        debug_assert_eq!(bindings.len(), d.bindings.len(), "{self:?}: bindings");
+        debug_assert!(constants.iter().all(|(c, _)| d.overrides.contains(c)));
+        let bindings = bindings
+            .iter()
+            .map(
+                |(name, r)| match d.bindings.iter().find(|(n, _)| n == name) {
+                    Some((_, b)) => (*b, *r),
+                    // A planner bug, not bad input: every op builder is exercised by the
+                    // per-kernel goldens.
+                    None => panic!("{self:?} ({}) has no binding `{name}`", d.entry),
+                },
+            )
+            .collect();
+        OpDesc {
+            file: d.file,
+            entry: d.entry,
+            bindings,
+            uniform_binding: d.uniform_binding,
+            params: bytemuck::bytes_of(params).to_vec(),
+            groups,
+            stage: String::new(),
+            constants,
+            flops,
+        }
+    }
+}
+
+const fn row(
+    file: &'static str,
+    entry: &'static str,
+    uniform: fn() -> UniformLayout,
+    uniform_binding: u32,
+    bindings: &'static [(&'static str, u32)],
+    overrides: &'static [&'static str],
+    packing: Packing,
+) -> KernelDesc {
+    KernelDesc {
+        file,
+        entry,
+        uniform,
+        uniform_binding,
+        bindings,
+        overrides,
+        packing,
+    }
+}
+
+const CONV: fn() -> UniformLayout = ConvP::layout;
+const LSTM: fn() -> UniformLayout = LstmP::layout;
+const CONVT: fn() -> UniformLayout = ConvTransposeP::layout;
+const STAT: fn() -> UniformLayout = StatP::layout;
+const ATT: fn() -> UniformLayout = AttP::layout;
+const SG: &[&str] = &["HB", "WG"];
+const TILED: &[&str] = &["HB", "STORAGE"];
+
+/// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
+#[rustfmt::skip]
+const DESCS: [(KernelForm, KernelDesc); 24] = {
+    use KernelForm as K;
+    use Packing as P;
+    [
+        (K::Conv, row("conv.wgsl", "conv", CONV, 4, &CONV_STORAGE, &[], P::Storage)),
+        (K::ConvTiled, row("conv_tiled.wgsl", "conv_tiled", CONV, 4, &CONV_WINDOW, &["NB"], P::ConvBlocks)),
+        (K::ConvTiled4, row("conv_tiled.wgsl", "conv_tiled4", CONV, 4, &CONV_WINDOW, &["NB"], P::ConvBlocks)),
+        (K::ConvSg4, row("conv_sg.wgsl", "conv_sg4", CONV, 4, &CONV_WINDOW, SG, P::ConvBlocks)),
+        (K::Conv1Sg4, row("conv_sg.wgsl", "conv1_sg4", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
+        (K::Conv1Sg8, row("conv_sg.wgsl", "conv1_sg8", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
+        (K::Convt, row("convt.wgsl", "convt", CONVT, 3, &[("src", 0), ("dst", 1), ("wts", 2)], &[], P::Storage)),
+        (K::ConvtTiled4, row("convt.wgsl", "convt_tiled4", CONVT, 3, &[("src", 0), ("dst", 1), ("wb", 4)], &["NB"], P::ConvBlocks)),
+        (K::LstmCell, row("lstm.wgsl", "lstm_cell", LSTM, 7, &LSTM_STORAGE, &[], P::Storage)),
+        (K::LstmTiled, row("lstm_tiled.wgsl", "lstm_tiled", LSTM, 7, &LSTM_WINDOW, TILED, P::LstmBlocks)),
+        (K::LstmTiledStorage, row("lstm_tiled.wgsl", "lstm_tiled", LSTM, 7, &LSTM_WINDOW, TILED, P::LstmBlocksStorage)),
+        (K::LstmTiled4, row("lstm_tiled.wgsl", "lstm_tiled4", LSTM, 7, &LSTM_WINDOW, &["HB", "STORAGE", "WG"], P::LstmBlocks)),
+        (K::LstmSgW1, row("lstm_sg.wgsl", "lstm_sg_w1", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
+        (K::LstmSgW2, row("lstm_sg.wgsl", "lstm_sg_w2", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
+        (K::LstmSgW4, row("lstm_sg.wgsl", "lstm_sg_w4", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
+        (K::LstmSgW8, row("lstm_sg.wgsl", "lstm_sg_w8", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
+        (K::InstanceNorm, row("norm.wgsl", "instance_norm", STAT, 2, &[("buf", 0)], &[], P::None)),
+        (K::InstanceNormSeq, row("norm.wgsl", "instance_norm_seq", STAT, 2, &[("buf", 0)], &[], P::None)),
+        (K::PlaneMean, row("norm.wgsl", "plane_mean", STAT, 2, &[("buf", 0), ("dst", 1)], &[], P::None)),
+        (K::PlaneMeanSeq, row("norm.wgsl", "plane_mean_seq", STAT, 2, &[("buf", 0), ("dst", 1)], &[], P::None)),
+        (K::WindowInit, row("window.wgsl", "window_init", WinP::layout, 3, &[("seq", 0), ("window", 1), ("wts", 2)], &[], P::Storage)),
+        (K::AttChanGate, row("attention.wgsl", "att_chan_gate", ATT, 3, &[("dst", 1), ("wts", 2)], &[], P::Storage)),
+        (K::AttCombine, row("attention.wgsl", "att_combine", ATT, 3, &[("win", 0), ("dst", 1)], &[], P::None)),
+        (K::Heads, row("heads.wgsl", "heads", HeadsP::layout, 4, &[("src", 0), ("rv", 1), ("mask", 2), ("wts", 3)], &[], P::Storage)),
+    ]
+};
+
+/// What [`choose`] decides from: the op and the facts its forms depend on.
+#[derive(Clone, Copy, Debug)]
+pub enum Op<'a> {
+    /// A direct conv.
+    Conv {
+        /// Its weights (and whether they were packed in blocks).
+        w: &'a ConvW,
+        /// Its geometry.
+        geom: &'a ConvGeom,
+    },
+    /// A transposed conv.
+    ConvTranspose {
+        /// Its weights.
+        w: &'a ConvW,
+    },
+    /// A Conv-LSTM cell step.
+    Lstm {
+        /// Its weights.
+        w: &'a LstmW,
+        /// Pixels of the step (h * w * frames).
+        pixels: usize,
+        /// Image width.
+        width: usize,
+    },
+    /// An instance norm over planes of `hw` pixels.
+    InstanceNorm {
+        /// Pixels per plane.
+        hw: usize,
+    },
+    /// Plane means over planes of `hw` pixels.
+    PlaneMean {
+        /// Pixels per plane.
+        hw: usize,
+    },
+    /// The attention window's initial fill.
+    WindowInit,
+    /// The attention's channel gate.
+    AttChanGate,
+    /// The attention's context sum.
+    AttCombine,
+    /// The output heads.
+    Heads,
+}
+
+/// Below this many pixels (h * w * frames) a Conv-LSTM step is one dispatch reading its
+/// weight blocks from storage, lanes spanning (block, pixel): with a handful of pixels
+/// the per-block dispatches would be mostly idle lanes and launch overhead.
+pub const SMALL_PIXELS: usize = 256;
+
+/// Planes of at most this many pixels are reduced one invocation per plane on CPU
+/// adapters (`norm.wgsl`'s `*_seq` entries).
+pub const SEQ_HW: usize = 1024;
+
+/// The kernel form for `op` on an adapter with `t`'s choices: the one place the
+/// planner's kernel policy lives.
+pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
+    use KernelForm as K;
+    let conv4 = t.conv_px() == 4;
+    match *op {
+        Op::Conv { w, geom } => {
+            let Some(tiled) = w.tiled else {
+                return K::Conv;
+            };
+            let (tout, hout, wout) = geom.output(w);
+            let unit = geom.stride == (1, 1, 1);
+            let sg = conv4 && t.subgroups && unit;
+            if sg
+                && (w.kt, w.kh, w.kw) == (1, 3, 3)
+                && geom.input.0 == 1
+                && geom.dil == (1, 1)
+                && geom.pad == (0, 1, 1)
+                && wout % 4 == 0
+            {
+                K::ConvSg4
+            } else if sg
+                && (w.kt, w.kh, w.kw) == (1, 1, 1)
+                && geom.pad == (0, 0, 0)
+                && (tout * hout * wout) % 4 == 0
+            {
+                if tiled.blocks > 1 {
+                    K::Conv1Sg8
+                } else {
+                    K::Conv1Sg4
+                }
+            } else if conv4 {
+                K::ConvTiled4
+            } else {
+                K::ConvTiled
+            }
+        }
+        Op::ConvTranspose { w } => match (w.tiled, conv4) {
+            (Some(_), true) => K::ConvtTiled4,
+            _ => K::Convt,
+        },
+        Op::Lstm { w, pixels, width } => {
+            let Some((hb, blocks)) = &w.tiled else {
+                return K::LstmCell;
+            };
+            let lstm4 = t.lstm_px() == 4;
+            // The subgroup row kernels take small images too: storage-mode weights are
+            // per-lane gathers on CPU adapters (nuScenes level 2, 4x16: 1514 ms of a
+            // 2712 ms forward on lavapipe). They need w % 4 == 0 (4 pixels of a row).
+            let sg = lstm4 && t.subgroups && width % 4 == 0;
+            if !sg && pixels < SMALL_PIXELS && lstm_block_stride(blocks).is_some() {
+                return K::LstmTiledStorage;
+            }
+            match (sg, sg_windows(*hb, blocks.len())) {
+                (true, 8) => K::LstmSgW8,
+                (true, 4) => K::LstmSgW4,
+                (true, 2) => K::LstmSgW2,
+                (true, _) => K::LstmSgW1,
+                (false, _) if lstm4 => K::LstmTiled4,
+                _ => K::LstmTiled,
+            }
+        }
+        Op::InstanceNorm { hw } if conv4 && hw <= SEQ_HW => K::InstanceNormSeq,
+        Op::InstanceNorm { .. } => K::InstanceNorm,
+        Op::PlaneMean { hw } if conv4 && hw <= SEQ_HW => K::PlaneMeanSeq,
+        Op::PlaneMean { .. } => K::PlaneMean,
+        Op::WindowInit => K::WindowInit,
+        Op::AttChanGate => K::AttChanGate,
+        Op::AttCombine => K::AttCombine,
+        Op::Heads => K::Heads,
+    }
+}
+
+/// Windows per dispatch of the subgroup LSTM for `blocks` blocks of `hb` channels: the
+/// most of 8, 4, 2, 1 with at most 16 channels (the kernel's accumulators) and no more
+/// than there are blocks. More channels per loaded input row is the win while the
+/// accumulators last (level-0 cell: the second 8 channels cost 0.8 of the first).
+pub fn sg_windows(hb: usize, blocks: usize) -> usize {
+    [8, 4, 2, 1]
+        .into_iter()
+        .find(|&w| w <= blocks && w * hb <= 16)
+        .unwrap_or(1)
+}
+
+/// Workgroup size of the 4-pixel kernels over `pixels`: 64, or smaller so a dispatch has
+/// at least 16 workgroups. Lavapipe spreads a dispatch over its threads by workgroup;
+/// measured (`benches/kernels.rs lstm sg4`): the level-1 cell (512 invocations) 41.8
+/// ms with 8 workgroups of 64, 32.9 with 16 of 32; level 0 (4096) is the same with 64,
+/// 32 or 128. Never below 8, one subgroup on lavapipe (the subgroup kernels need whole
+/// subgroups).
+pub fn workgroup_for(pixels: usize) -> usize {
+    let inv = pixels.div_ceil(4);
+    [64, 32, 16, 8]
+        .into_iter()
+        .find(|&wg| inv.div_ceil(wg) >= 16)
+        .unwrap_or(8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn descriptor_rows_are_in_form_order() {
+        for (i, (form, _)) in DESCS.iter().enumerate() {
+            assert_eq!(*form as usize, i, "{form:?}");
+            assert_eq!(KernelForm::ALL[i], *form);
+        }
+    }
+}

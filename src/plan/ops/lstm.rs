@@ -1,0 +1,177 @@
+//! One Conv-LSTM cell step and its forms: `lstm_cell` (storage weights, no packing),
+//! `lstm_tiled` / `lstm_tiled4` (one dispatch per hidden-channel block, weights in a
+//! uniform window; `lstm_tiled` with `STORAGE` for small images: every block in one
+//! dispatch), `lstm_sg_w{1,2,4,8}` (subgroup row kernels, several blocks' windows per
+//! dispatch).
+
+use crate::model::pack::{lstm_block_stride, LstmW};
+use crate::plan::graph::{Graph, Res, Slice};
+use crate::plan::kernels::{choose, uniform_struct, workgroup_for, KernelForm, Op};
+
+uniform_struct! {
+    /// `struct Lstm` of shaders/lstm_common.wgsl (every LSTM kernel).
+    LstmP = "Lstm" {
+        frames: u32, hid: u32, h: u32, w: u32,
+        a_ch: u32, a_off: u32, a_fs: u32, b_ch: u32,
+        b_off: u32, b_fs: u32, h_off: u32, h_fs: u32,
+        has_h: u32, c_off: u32, c_fs: u32, has_c: u32,
+        o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
+        has_o2: u32, w_off: u32, bias_off: u32, ch0: u32,
+        blk_off: u32, blk_stride: u32, nblk: u32, _pad: u32,
+    }
+}
+
+/// The slices one Conv-LSTM cell step reads and writes.
+#[derive(Clone, Copy, Debug)]
+pub struct LstmIo {
+    /// First input part (`a_ch` channels; ReLU6 on read).
+    pub a: Slice,
+    /// Channels of `a`.
+    pub a_ch: usize,
+    /// Optional second input part (ReLU6 on read).
+    pub b: Option<(Slice, usize)>,
+    /// Previous hidden state (`None`: zeros, the first encoder step).
+    pub h: Option<Slice>,
+    /// Cell state, updated in place.
+    pub c: Slice,
+    /// Whether `c` holds a previous state (else it is taken as zeros and overwritten).
+    pub has_c: bool,
+    /// New hidden state.
+    pub out: Slice,
+    /// Optional second copy of the new hidden state.
+    pub out2: Option<Slice>,
+}
+
+fn params(io: &LstmIo, w: &LstmW, frames: usize, hid: usize, h: usize, ww: usize) -> LstmP {
+    let (b, b_ch) = io.b.unwrap_or((io.a, 0));
+    let hs = io.h.unwrap_or(io.a);
+    let o2 = io.out2.unwrap_or(io.out);
+    LstmP {
+        frames: frames as u32,
+        hid: hid as u32,
+        h: h as u32,
+        w: ww as u32,
+        a_ch: io.a_ch as u32,
+        a_off: io.a.off,
+        a_fs: io.a.fs,
+        b_ch: b_ch as u32,
+        b_off: b.off,
+        b_fs: b.fs,
+        h_off: hs.off,
+        h_fs: hs.fs,
+        has_h: io.h.is_some() as u32,
+        c_off: io.c.off,
+        c_fs: io.c.fs,
+        has_c: io.has_c as u32,
+        o_off: io.out.off,
+        o_fs: io.out.fs,
+        o2_off: o2.off,
+        o2_fs: o2.fs,
+        has_o2: io.out2.is_some() as u32,
+        w_off: w.conv.off,
+        bias_off: w.conv.bias.unwrap_or(0),
+        ..LstmP::default()
+    }
+}
+
+/// One Conv-LSTM cell step over `frames` frames of `hid` channels at `h x w`, in the
+/// form [`choose`] picks for the packing of `w` and the graph's tuning.
+pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: usize, ww: usize) {
+    let p = params(&io, w, frames, hid, h, ww);
+    let cin = (p.a_ch + p.b_ch) as usize + if io.h.is_some() { hid } else { 0 };
+    let t = |s: Slice| Res::T(s.t);
+    let bind = vec![
+        ("src_a", t(io.a)),
+        ("src_b", t(io.b.map_or(io.a, |b| b.0))),
+        ("src_h", t(io.h.unwrap_or(io.a))),
+        ("cell", t(io.c)),
+        ("out_h", t(io.out)),
+        ("out_h2", t(io.out2.unwrap_or(io.out))),
+    ];
+    // Floating-point operations per hidden channel.
+    let per_ch = 2 * (frames * 4 * h * ww * cin * 9) as u64;
+    let pixels = h * ww * frames;
+    let form = choose(
+        &Op::Lstm {
+            w,
+            pixels,
+            width: ww,
+        },
+        &g.tuning,
+    );
+    let Some((hb, blocks)) = w.tiled.as_ref().filter(|_| form != KernelForm::LstmCell) else {
+        let mut bind = bind;
+        bind.push(("wts", Res::Weights));
+        let groups = [(h * ww).div_ceil(64) as u32, hid as u32, frames as u32];
+        let flops = per_ch * hid as u64;
+        g.push(KernelForm::LstmCell.dispatch(&p, &bind, groups, Vec::new(), flops));
+        return;
+    };
+    let hb = *hb;
+    if form == KernelForm::LstmTiledStorage {
+        // Few pixels: one dispatch for every block (lanes span block x pixel), weights
+        // from storage; blk_off / blk_stride in vec4s.
+        let q = LstmP {
+            blk_off: blocks[0] / 4,
+            blk_stride: lstm_block_stride(blocks).unwrap_or(0) / 4,
+            nblk: blocks.len() as u32,
+            ..p
+        };
+        let mut bind = bind;
+        bind.push(("wb", Res::WeightsUniform(blocks[0])));
+        bind.push(("wbs", Res::Weights));
+        let groups = [
+            (h * ww * blocks.len()).div_ceil(64) as u32,
+            1,
+            frames as u32,
+        ];
+        let constants = vec![("HB", hb as u64), ("STORAGE", 1)];
+        g.push(form.dispatch(&q, &bind, groups, constants, per_ch * hid as u64));
+        return;
+    }
+    windows(g, form, p, bind, hb, blocks, per_ch);
+}
+
+/// The windowed forms: `form.windows()` blocks per dispatch (a partial last group
+/// repeats the last block and stores nothing of it).
+fn windows(
+    g: &mut Graph,
+    form: KernelForm,
+    p: LstmP,
+    io: Vec<(&'static str, Res)>,
+    hb: usize,
+    blocks: &[u32],
+    per_ch: u64,
+) {
+    let (hw, hid) = ((p.h * p.w) as usize, p.hid as usize);
+    let px = form.pixels();
+    let wg = if px == 4 { workgroup_for(hw) } else { 64 };
+    let per = form.windows();
+    let constants = match form {
+        _ if form.subgroup() => vec![("HB", hb as u64), ("WG", wg as u64)],
+        KernelForm::LstmTiled4 => vec![("HB", hb as u64), ("STORAGE", 0), ("WG", wg as u64)],
+        _ => vec![("HB", hb as u64), ("STORAGE", 0)],
+    };
+    let groups = [hw.div_ceil(wg * px) as u32, 1, p.frames];
+    const MORE: [&str; 7] = ["wb1", "wb2", "wb3", "wb4", "wb5", "wb6", "wb7"];
+    for k in 0..blocks.len().div_ceil(per) {
+        let win = |j: usize| Res::WeightsUniform(blocks[(per * k + j).min(blocks.len() - 1)]);
+        let q = LstmP {
+            ch0: (per * k * hb) as u32,
+            ..p
+        };
+        let mut bind = io.clone();
+        bind.push(("wb", win(0)));
+        if form.subgroup() {
+            // Every subgroup entry's layout has all 8 windows: window 0 again where an
+            // entry reads fewer.
+            for (j, name) in MORE.into_iter().enumerate() {
+                bind.push((name, win(if j + 1 < per { j + 1 } else { 0 })));
+            }
+        } else {
+            bind.push(("wbs", Res::Weights));
+        }
+        let n = (per * hb).min(hid - per * k * hb);
+        g.push(form.dispatch(&q, &bind, groups, constants.clone(), per_ch * n as u64));
+    }
+}

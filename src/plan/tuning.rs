@@ -1,0 +1,89 @@
+//! The planner's kernel policy per adapter: which kernel forms suit the device
+//! ([`Tuning`]); [`super::kernels::choose`] applies it op by op.
+
+use crate::gpu::Context;
+
+/// Adapter-dependent kernel choices the planner makes; they change speed, not results.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Tuning {
+    /// Pixels per invocation of the uniform-window Conv-LSTM kernel: 1 (`lstm_tiled`) or
+    /// 4 (`lstm_tiled4`, each weight read feeds 4 pixels); other values mean 1.
+    pub lstm_pixels: u32,
+    /// Output pixels per invocation of the uniform-window direct and transposed convs:
+    /// 1 (`conv_tiled`, plain `convt`) or 4 (`conv_tiled4`, `convt_tiled4`); other
+    /// values mean 1.
+    pub conv_pixels: u32,
+    /// The device runs subgroup operations with at least 8 lanes: with 4-pixel LSTMs,
+    /// rows whose width is a multiple of 4 use `lstm_sg_w*`, which spread the weight
+    /// loads over the subgroup (shaders/lstm_sg.wgsl, shaders/conv_sg.wgsl).
+    pub subgroups: bool,
+}
+
+impl Default for Tuning {
+    /// One pixel per invocation: the most parallel form, for hardware GPUs.
+    fn default() -> Self {
+        Self {
+            lstm_pixels: 1,
+            conv_pixels: 1,
+            subgroups: false,
+        }
+    }
+}
+
+impl Tuning {
+    /// Pixels per Conv-LSTM invocation the planner uses: 4 or 1.
+    pub fn lstm_px(&self) -> usize {
+        if self.lstm_pixels == 4 {
+            4
+        } else {
+            1
+        }
+    }
+
+    /// Pixels per direct / transposed conv invocation the planner uses: 4 or 1.
+    pub fn conv_px(&self) -> usize {
+        if self.conv_pixels == 4 {
+            4
+        } else {
+            1
+        }
+    }
+
+    /// The choices for an adapter of this type. CPU adapters (lavapipe, llvmpipe) get
+    /// 4 pixels per LSTM invocation: there a uniform read costs an 8-lane gather, and
+    /// sharing it across 4 pixels ran the KITTI cells 1.25-2.1x faster
+    /// (`benches/kernels.rs`); GPUs keep 1, which has 4x the threads for the same cell
+    /// (unmeasured on hardware: no GPU was available to this project).
+    pub fn for_device_type(t: wgpu::DeviceType) -> Self {
+        match t {
+            wgpu::DeviceType::Cpu => Self {
+                lstm_pixels: 4,
+                conv_pixels: 4,
+                subgroups: false,
+            },
+            _ => Self::default(),
+        }
+    }
+
+    /// [`Tuning::for_device_type`] plus what this device can do: `subgroups` where the
+    /// device has [`wgpu::Features::SUBGROUP`] with subgroups of at least 8 lanes (on
+    /// CPU adapters only, as only the 4-pixel kernels use them).
+    pub fn for_device(
+        t: wgpu::DeviceType,
+        features: wgpu::Features,
+        info: &wgpu::AdapterInfo,
+    ) -> Self {
+        let mut s = Self::for_device_type(t);
+        s.subgroups = s.lstm_px() == 4
+            && features.contains(wgpu::Features::SUBGROUP)
+            && info.subgroup_min_size >= 8;
+        s
+    }
+
+    /// The choices for `ctx`'s device ([`Tuning::for_device`] of its adapter type,
+    /// enabled features and subgroup size). The planner owns this policy; the GPU
+    /// runtime only reports what the device is and can do.
+    pub fn for_context(ctx: &Context) -> Self {
+        Self::for_device(ctx.info().device_type, ctx.features(), ctx.info())
+    }
+}
