@@ -1,5 +1,7 @@
 //! ATPPNet inference on wgpu.
 
+#![warn(missing_docs)]
+
 pub mod cli;
 pub mod cloud;
 pub mod config;

@@ -28,6 +28,7 @@ pub struct Cli {
     /// Adapter name substring (overrides WGPU_ADAPTER_NAME).
     #[arg(long, global = true)]
     pub adapter: Option<String>,
+    /// The subcommand (none: the demo).
     #[command(subcommand)]
     pub command: Option<Command>,
 }

@@ -21,6 +21,7 @@ pub struct Io {
     pub mask: TensorId,
 }
 
+/// All of tensor `t` from offset 0, frames `fs` elements apart.
 pub fn whole(t: TensorId, fs: usize) -> Slice {
     Slice {
         t,
@@ -29,6 +30,7 @@ pub fn whole(t: TensorId, fs: usize) -> Slice {
     }
 }
 
+/// Tensor `t` from element `off`, frames `fs` elements apart.
 pub fn at(t: TensorId, off: usize, fs: usize) -> Slice {
     Slice {
         t,
