@@ -9,6 +9,7 @@ mod common;
 use atppnet::model::params::{
     pack_conv_tiled, pack_lstm, transpose_io, AttentionW, Branch3dW, ConvW,
 };
+use atppnet::model::schema::attention_parts;
 use atppnet::plan::graph::{Graph, Tuning};
 use atppnet::plan::network::{self, at, whole, AttScratch};
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
@@ -55,27 +56,8 @@ impl Pack {
             Some(b) => self.push(&b.data),
             None => self.push(&vec![0.0; if transposed { w.shape[1] } else { w.shape[0] }]),
         });
-        let k = &w.shape[2..];
-        let (kt, kh, kw) = match k.len() {
-            1 => (1, 1, k[0]),
-            2 => (1, k[0], k[1]),
-            _ => (k[0], k[1], k[2]),
-        };
-        let (cout, cin) = if transposed {
-            (w.shape[1], w.shape[0])
-        } else {
-            (w.shape[0], w.shape[1])
-        };
-        let mut cw = ConvW {
-            off,
-            bias,
-            cout,
-            cin,
-            kt,
-            kh,
-            kw,
-            tiled: None,
-        };
+        let mut cw = ConvW::from_shape(off, bias, &w.shape, transposed);
+        let cout = cw.cout;
         // Packed for the tiled kernels too, as in the network (transposed convs as
         // [out, in, taps], the layout convt_tiled4 reads).
         let bias_data = b.map(|b| b.data.clone()).unwrap_or_else(|| vec![0.0; cout]);
@@ -462,20 +444,21 @@ fn attention_case(name: &str) {
     let chw = c * h * w;
     let mut pack = Pack { data: Vec::new() };
     let t = |n: &str| f.f32(n).unwrap();
-    let cv = |p: &mut Pack, n: &str| {
-        p.conv(
-            &t(&format!("{n}.weight")),
-            Some(&t(&format!("{n}.bias"))),
-            false,
-        )
-    };
+    // The schema's parts of one attention block, by the golden's (unprefixed) names;
+    // the reference's shapes must be the schema's.
+    let [w_l, w_g, gate_c, s_reduce, s_dil, s_final] = attention_parts(0, c).map(|part| {
+        let local = |n: &str| n.strip_prefix("attention.0.").unwrap().to_string();
+        let (w, b) = (t(&local(&part.weight)), t(&local(&part.bias_name())));
+        assert_eq!(w.shape, part.shape, "{}", part.weight);
+        pack.conv(&w, Some(&b), false)
+    });
     let att = AttentionW {
-        w_l: cv(&mut pack, "W_l"),
-        w_g: cv(&mut pack, "W_g"),
-        gate_c: cv(&mut pack, "gate_c.gate_c_fc_reduce0"),
-        s_reduce: cv(&mut pack, "gate_s.gate_s_conv_reduce0"),
-        s_dil: cv(&mut pack, "gate_s.gate_s_conv_reduce_di_0"),
-        s_final: cv(&mut pack, "gate_s.gate_s_conv_final"),
+        w_l,
+        w_g,
+        gate_c,
+        s_reduce,
+        s_dil,
+        s_final,
     };
     // The engine's window is slot-major [M, B, C, h, w]; put the query in an extra slot.
     let mut win = vec![0f32; (m + 1) * b * chw];

@@ -78,117 +78,62 @@ impl Architecture {
 
     /// Reads the architecture from the tensor shapes of a checkpoint.
     pub fn infer(f: &TensorFile) -> Result<Self> {
-        let shape = |name: &str| -> Result<Vec<usize>> {
-            f.shape(name)
-                .map(<[usize]>::to_vec)
-                .ok_or_else(|| Error::tensor(name, format!("missing from {}", f.path().display())))
-        };
-        let expect = |name: &str, got: &[usize], want: &[usize]| -> Result<()> {
-            if got == want {
-                Ok(())
-            } else {
-                Err(Error::tensor(
-                    name,
-                    format!("has shape {got:?}, expected {want:?} for this architecture"),
-                ))
-            }
-        };
-        let inp = shape("input_layer.conv.weight")?;
+        let inp = shape(f, "input_layer.conv.weight")?;
         if inp.len() != 4 || inp[2] != 1 || inp[3] != 1 || inp[0] == 0 || inp[1] == 0 {
             return Err(Error::tensor(
                 "input_layer.conv.weight",
                 format!("has shape {inp:?}, expected [C0, C_in, 1, 1]"),
             ));
         }
-        let mut channels = vec![inp[0]];
-        let mut i = 0;
-        while f.contains(&format!("DownLayers.{i}.conv1.conv.weight")) {
-            let name = format!("DownLayers.{i}.conv1.conv.weight");
-            let s = shape(&name)?;
-            let c = *channels.last().unwrap_or(&0);
-            if s.len() != 4 || s[1] != c || s[2] != 2 || s[3] != 4 {
-                return Err(Error::tensor(
-                    &name,
-                    format!("has shape {s:?}, expected [C_out, {c}, 2, 4]"),
-                ));
-            }
-            channels.push(s[0]);
-            i += 1;
-        }
-        if channels.len() < 2 {
-            return Err(Error::tensor(
-                "DownLayers.0.conv1.conv.weight",
-                format!("missing from {}: no down blocks", f.path().display()),
-            ));
-        }
+        let channels = down_channels(f, inp[0])?;
         let n_down = channels.len() - 1;
-        // Up block j = n_down-1-i mirrors down block i; a conv_skip marks a skip level.
-        let mut levels = Vec::new();
-        for i in 0..n_down - 1 {
-            let j = n_down - 1 - i;
-            if f.contains(&format!("UpLayers.{j}.conv_skip.conv.weight")) {
-                levels.push(i);
-            }
-        }
-        levels.push(n_down - 1);
-        let norm = shape("norm.weight")?;
+        let norm = shape(f, "norm.weight")?;
         if norm.len() != 1 || norm[0] == 0 {
             return Err(Error::tensor(
                 "norm.weight",
                 format!("has shape {norm:?}, expected [M]"),
             ));
         }
-        let n_past = norm[0];
         let c_last = channels[n_down];
-        let d3 = shape("CNN3D_block.input_layer.conv.weight")?;
+        let d3 = shape(f, "CNN3D_block.input_layer.conv.weight")?;
         if d3.len() != 5 || d3[1] != c_last || d3[2..] != [1, 1, 1] {
             return Err(Error::tensor(
                 "CNN3D_block.input_layer.conv.weight",
                 format!("has shape {d3:?}, expected [D, {c_last}, 1, 1, 1]"),
             ));
         }
-        let mut blocks3d = Vec::new();
-        let mut d = d3[0];
-        let mut k = 0;
-        while f.contains(&format!("CNN3D_block.DownLayers.{k}.conv1.conv.weight")) {
-            let name = format!("CNN3D_block.DownLayers.{k}.conv1.conv.weight");
-            let s = shape(&name)?;
-            if s.len() != 5 || s[1] != d || s[3] != 2 || s[4] != 4 || s[2] == 0 {
-                return Err(Error::tensor(
-                    &name,
-                    format!("has shape {s:?}, expected [D_out, {d}, t, 2, 4]"),
-                ));
-            }
-            blocks3d.push(Block3d {
-                cin: d,
-                cout: s[0],
-                t: s[2],
-            });
-            d = s[0];
-            k += 1;
-        }
-        let lstm_layers = Self::infer_lstm_layers(f)?;
-        let arch = Self {
-            lstm_layers,
+        let mut arch = Self {
             in_channels: inp[1],
+            levels: skip_levels(f, n_down),
             channels,
-            levels,
-            n_past,
-            n_future: n_past,
+            n_past: norm[0],
+            n_future: norm[0],
             d3_first: d3[0],
-            blocks3d,
+            blocks3d: blocks_3d(f, d3[0])?,
+            lstm_layers: 0,
         };
-        // Cross-check a few dependent shapes so a mixed-up file fails here, by name.
-        let out = shape("output_layer.conv.weight")?;
-        expect(
-            "output_layer.conv.weight",
-            &out,
-            &[2, arch.channels[0], 1, 1],
-        )?;
-        let cs = shape("conv_skip.conv.weight")?;
-        expect("conv_skip.conv.weight", &cs, &[c_last, 2 * c_last, 3, 3])?;
-        for s in 0..arch.levels.len() {
-            let c = arch.level_channels(s);
+        arch.cross_check(f)?;
+        arch.lstm_layers = Self::infer_lstm_layers(f)?;
+        Ok(arch)
+    }
+
+    /// A few dependent shapes and constraints, so a mixed-up file fails here, by name.
+    fn cross_check(&self, f: &TensorFile) -> Result<()> {
+        let expect = |name: &str, want: &[usize]| -> Result<()> {
+            let got = shape(f, name)?;
+            if got == want {
+                return Ok(());
+            }
+            Err(Error::tensor(
+                name,
+                format!("has shape {got:?}, expected {want:?} for this architecture"),
+            ))
+        };
+        let c_last = self.channels[self.n_down()];
+        expect("output_layer.conv.weight", &[2, self.channels[0], 1, 1])?;
+        expect("conv_skip.conv.weight", &[c_last, 2 * c_last, 3, 3])?;
+        for s in 0..self.levels.len() {
+            let c = self.level_channels(s);
             if c % 8 != 0 && (2 * c) % 8 != 0 {
                 return Err(Error::tensor(
                     format!("attention.{s}.gate_s.gate_s_conv_reduce0.weight"),
@@ -196,13 +141,83 @@ impl Architecture {
                 ));
             }
         }
-        let t_total: usize = arch.blocks3d.iter().map(|b| b.t - 1).sum();
-        if t_total >= arch.n_past {
+        let t_total: usize = self.blocks3d.iter().map(|b| b.t - 1).sum();
+        if t_total >= self.n_past {
             return Err(Error::Shape(format!(
                 "3D branch temporal kernels shrink {} frames to nothing",
-                arch.n_past
+                self.n_past
             )));
         }
-        Ok(arch)
+        Ok(())
     }
+}
+
+fn shape(f: &TensorFile, name: &str) -> Result<Vec<usize>> {
+    f.shape(name)
+        .map(<[usize]>::to_vec)
+        .ok_or_else(|| Error::tensor(name, format!("missing from {}", f.path().display())))
+}
+
+/// `CHANNELS`: `c0`, then each `DownLayers.i`'s output channels (at least one block).
+fn down_channels(f: &TensorFile, c0: usize) -> Result<Vec<usize>> {
+    let mut channels = vec![c0];
+    let name = |i: usize| format!("DownLayers.{i}.conv1.conv.weight");
+    while f.contains(&name(channels.len() - 1)) {
+        let n = name(channels.len() - 1);
+        let s = shape(f, &n)?;
+        let c = *channels.last().unwrap_or(&0);
+        if s.len() != 4 || s[1] != c || s[2] != 2 || s[3] != 4 {
+            return Err(Error::tensor(
+                &n,
+                format!("has shape {s:?}, expected [C_out, {c}, 2, 4]"),
+            ));
+        }
+        channels.push(s[0]);
+    }
+    if channels.len() < 2 {
+        return Err(Error::tensor(
+            name(0),
+            format!("missing from {}: no down blocks", f.path().display()),
+        ));
+    }
+    Ok(channels)
+}
+
+/// Levels: down blocks whose up block (j = n_down-1-i mirrors i) has a conv_skip, then
+/// the last down block.
+fn skip_levels(f: &TensorFile, n_down: usize) -> Vec<usize> {
+    let mut levels: Vec<usize> = (0..n_down - 1)
+        .filter(|i| {
+            f.contains(&format!(
+                "UpLayers.{}.conv_skip.conv.weight",
+                n_down - 1 - i
+            ))
+        })
+        .collect();
+    levels.push(n_down - 1);
+    levels
+}
+
+/// The 3D branch's optional down blocks, from a `d0`-channel input conv.
+fn blocks_3d(f: &TensorFile, d0: usize) -> Result<Vec<Block3d>> {
+    let mut blocks = Vec::new();
+    let mut d = d0;
+    let name = |k: usize| format!("CNN3D_block.DownLayers.{k}.conv1.conv.weight");
+    while f.contains(&name(blocks.len())) {
+        let n = name(blocks.len());
+        let s = shape(f, &n)?;
+        if s.len() != 5 || s[1] != d || s[3] != 2 || s[4] != 4 || s[2] == 0 {
+            return Err(Error::tensor(
+                &n,
+                format!("has shape {s:?}, expected [D_out, {d}, t, 2, 4]"),
+            ));
+        }
+        blocks.push(Block3d {
+            cin: d,
+            cout: s[0],
+            t: s[2],
+        });
+        d = s[0];
+    }
+    Ok(blocks)
 }

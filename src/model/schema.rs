@@ -224,7 +224,9 @@ fn up_skip(j: usize, c: usize) -> Part {
     )
 }
 
-fn attention(s: usize, c: usize) -> [Part; 6] {
+/// Level `s`'s attention block with `c` channels: `W_l`, `W_g`, the channel gate and
+/// the three spatial-gate convs.
+pub fn attention_parts(s: usize, c: usize) -> [Part; 6] {
     let a = format!("attention.{s}");
     let r = 2 * c / 8;
     [
@@ -356,7 +358,7 @@ impl Schema {
             encoder: levels.clone().map(|s| cells(s, false)).collect(),
             decoder: levels.clone().map(|s| cells(s, true)).collect(),
             attention: levels
-                .map(|s| attention(s, arch.level_channels(s)))
+                .map(|s| attention_parts(s, arch.level_channels(s)))
                 .collect(),
             norm: Part {
                 weight: "norm".into(),

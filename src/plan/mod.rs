@@ -7,6 +7,7 @@
 //! output copies into one command buffer, submits once and reads back only `rv` and
 //! `mask_logits`.
 
+mod build;
 pub mod graph;
 pub mod kernels;
 pub mod network;
@@ -19,8 +20,7 @@ use wgpu::util::DeviceExt;
 
 use crate::error::{Error, Result};
 use crate::gpu::Context;
-use crate::model::params::UNIFORM_WINDOW_FLOATS;
-use graph::{Graph, Res};
+use graph::Graph;
 
 struct Dispatch {
     pipeline: Arc<wgpu::ComputePipeline>,
@@ -117,175 +117,42 @@ impl Plan {
         let device = ctx.device();
         let limits = ctx.limits();
         let (assign, sizes) = graph::assign_buffers(graph);
-        let max_binding = limits.max_storage_buffer_binding_size;
-        let max_buffer = limits.max_buffer_size;
-        for (t, info) in graph.tensors.iter().enumerate() {
-            let bytes = info.len as u64 * 4;
-            if assign[t] != usize::MAX && bytes > max_binding {
-                return Err(Error::Limit {
-                    limit: "max_storage_buffer_binding_size",
-                    have: max_binding,
-                    need: bytes,
-                    what: format!("tensor `{}`", info.name),
-                });
-            }
-        }
-        let wbytes = (weights.len().div_ceil(4) * 4 + UNIFORM_WINDOW_FLOATS) as u64 * 4;
-        if wbytes > max_binding {
-            return Err(Error::Limit {
-                limit: "max_storage_buffer_binding_size",
-                have: max_binding,
-                need: wbytes,
-                what: "the packed weights".into(),
-            });
-        }
+        let wbytes = build::check_sizes(graph, &assign, weights.len(), &limits)?;
         let scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let buffers: Vec<wgpu::Buffer> = sizes
-            .iter()
-            .enumerate()
-            .map(|(i, &n)| {
-                let size = (n as u64 * 4).clamp(16, max_buffer);
-                device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(&format!("arena{i}")),
-                    size,
-                    usage: wgpu::BufferUsages::STORAGE
-                        | wgpu::BufferUsages::COPY_SRC
-                        | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                })
-            })
-            .collect();
-        // Zero padding at the end: a uniform window (64 KiB) may start at the last
-        // block, and 4-channel kernels read (and discard) weights up to 3 channels past
-        // a tensor's end.
-        // (Rounded to whole vec4s: kernels may bind it as array<vec4<f32>>.)
-        let padded_len = weights.len().div_ceil(4) * 4 + UNIFORM_WINDOW_FLOATS;
-        let mut padded = Vec::with_capacity(padded_len);
-        padded.extend_from_slice(weights);
-        padded.resize(padded_len, 0.0);
-        let weights_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("weights"),
-            contents: bytemuck::cast_slice(&padded),
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::UNIFORM,
-        });
-        // All uniform blocks in one buffer, each at an aligned offset.
-        let align = limits.min_uniform_buffer_offset_alignment.max(16) as usize;
-        let mut ubytes: Vec<u8> = Vec::new();
-        let mut uoffs = Vec::with_capacity(graph.ops.len());
-        for op in &graph.ops {
-            let off = ubytes.len().div_ceil(align) * align;
-            ubytes.resize(off, 0);
-            uoffs.push(off as u64);
-            ubytes.extend_from_slice(&op.params);
-        }
-        ubytes.resize(ubytes.len().max(16).div_ceil(16) * 16, 0);
+        let buffers = build::arena_buffers(device, &sizes, limits.max_buffer_size);
+        let weights_buf = build::weights_buffer(device, weights);
+        let (ubytes, uoffs) = build::uniform_bytes(graph, &limits);
         let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("uniforms"),
             contents: &ubytes,
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let mut dispatches = Vec::with_capacity(graph.ops.len());
-        for (i, op) in graph.ops.iter().enumerate() {
-            let pipeline = ctx.pipeline(op.file, op.entry, &op.constants)?;
-            let layout = pipeline.get_bind_group_layout(0);
-            let mut entries: Vec<wgpu::BindGroupEntry<'_>> = op
-                .bindings
-                .iter()
-                .map(|(b, r)| wgpu::BindGroupEntry {
-                    binding: *b,
-                    resource: match r {
-                        Res::T(t) => buffers[assign[*t]].as_entire_binding(),
-                        Res::Weights => weights_buf.as_entire_binding(),
-                        Res::WeightsUniform(off) => {
-                            wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                                buffer: &weights_buf,
-                                offset: *off as u64 * 4,
-                                size: wgpu::BufferSize::new(UNIFORM_WINDOW_FLOATS as u64 * 4),
-                            })
-                        }
-                    },
-                })
-                .collect();
-            entries.push(wgpu::BindGroupEntry {
-                binding: op.uniform_binding,
-                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                    buffer: &uniforms,
-                    offset: uoffs[i],
-                    size: wgpu::BufferSize::new(op.params.len() as u64),
-                }),
-            });
-            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some(op.entry),
-                layout: &layout,
-                entries: &entries,
-            });
-            for (axis, &n) in op.groups.iter().enumerate() {
-                if n > limits.max_compute_workgroups_per_dimension {
-                    return Err(Error::Limit {
-                        limit: "max_compute_workgroups_per_dimension",
-                        have: limits.max_compute_workgroups_per_dimension as u64,
-                        need: n as u64,
-                        what: format!("dispatch {i} ({}) axis {axis}", op.entry),
-                    });
-                }
-            }
-            dispatches.push(Dispatch {
-                pipeline,
-                bind_group,
-                groups: op.groups,
-                kernel: format!("{}:{}", op.file, op.entry),
-                flops: op.flops,
-            });
-        }
-        let mut stages: Vec<Stage> = Vec::new();
-        for (i, op) in graph.ops.iter().enumerate() {
-            match stages.last_mut() {
-                Some(s) if s.name == op.stage => s.range.end = i + 1,
-                _ => stages.push(Stage {
-                    name: op.stage.clone(),
-                    range: i..i + 1,
-                }),
-            }
-        }
-        let mut out_total = 0u64;
+        let bufs = build::Bound {
+            arena: &buffers,
+            assign: &assign,
+            weights: &weights_buf,
+            uniforms: &uniforms,
+        };
+        let dispatches = graph
+            .ops
+            .iter()
+            .enumerate()
+            .map(|(i, op)| build::dispatch(ctx, i, op, &bufs, uoffs[i], &limits))
+            .collect::<Result<Vec<_>>>()?;
+        let stages = build::stages(graph);
         let outputs: Vec<(usize, u64)> = outputs
             .iter()
-            .map(|&t| {
-                let b = assign[t];
-                let len = graph.tensors[t].len as u64 * 4;
-                out_total += len;
-                (b, len)
-            })
+            .map(|&t| (assign[t], graph.tensors[t].len as u64 * 4))
             .collect();
+        let out_total: u64 = outputs.iter().map(|o| o.1).sum();
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("staging"),
             size: out_total.max(4),
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let timestamps = if ctx.has_timestamps() && !stages.is_empty() {
-            let count = 2 * stages.len() as u32;
-            let qs = device.create_query_set(&wgpu::QuerySetDescriptor {
-                label: Some("stage timestamps"),
-                ty: wgpu::QueryType::Timestamp,
-                count,
-            });
-            let resolve = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("timestamp resolve"),
-                size: count as u64 * 8,
-                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            });
-            let read = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("timestamp read"),
-                size: count as u64 * 8,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            Some((qs, resolve, read))
-        } else {
-            None
-        };
+        let timestamps = (ctx.has_timestamps() && !stages.is_empty())
+            .then(|| build::timestamp_buffers(device, 2 * stages.len() as u32));
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("allocating the plan's buffers: {e}")));
         }
