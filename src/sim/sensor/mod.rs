@@ -350,315 +350,100 @@ fn hit(shape: &Shape, c: &Candidate, b: &Beam, ux: f64, uy: f64) -> Option<(f64,
             }
             None
         }
-        Shape::Sphere { center, radius } => {
-            let d = [b.cos * ux, b.cos * uy, b.sin];
-            let bb = d[0] * center[0] + d[1] * center[1] + d[2] * center[2];
-            // |C|^2 - (d.C)^2 is the squared distance from the centre to the ray's line.
-            let cc = center[0] * center[0] + center[1] * center[1] + center[2] * center[2];
-            let disc = radius * radius - (cc - bb * bb);
-            if disc < 0.0 {
-                return None;
-            }
-            let t = bb - disc.sqrt();
-            if t < 0.0 {
-                return None;
-            }
-            let p = [t * d[0], t * d[1], t * d[2]];
-            let n = [
-                (p[0] - center[0]) / radius,
-                (p[1] - center[1]) / radius,
-                (p[2] - center[2]) / radius,
-            ];
-            Some((t * b.cos, n))
-        }
-        Shape::Cone { center, radius, z } => {
-            let h = z[1] - z[0];
-            let k = radius / h;
-            let k2 = k * k;
-            let a = [b.cos * ux, b.cos * uy];
-            // |t a - c|^2 = k^2 (z1 - t sin)^2, a quadratic in t.
-            let qa = a[0] * a[0] + a[1] * a[1] - k2 * b.sin * b.sin;
-            let qb = -2.0 * (a[0] * center[0] + a[1] * center[1] - k2 * z[1] * b.sin);
-            let qc = center[0] * center[0] + center[1] * center[1] - k2 * z[1] * z[1];
-            let mut best: Option<(f64, [f64; 3])> = None;
-            let mut consider = |t: f64, n: [f64; 3]| {
-                if t > 0.0 && best.is_none_or(|(bt, _)| t < bt) {
-                    best = Some((t, n));
-                }
-            };
-            let side_normal = |t: f64| {
-                let (px, py) = (t * a[0] - center[0], t * a[1] - center[1]);
-                let q = (px * px + py * py).sqrt().max(1e-12);
-                let n = [px / q, py / q, k];
-                let l = (1.0 + k2).sqrt();
-                [n[0] / l, n[1] / l, n[2] / l]
-            };
-            let mut roots = [f64::NAN; 2];
-            if qa.abs() > 1e-12 {
-                let disc = qb * qb - 4.0 * qa * qc;
-                if disc >= 0.0 {
-                    let sq = disc.sqrt();
-                    roots = [(-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)];
-                }
-            } else if qb.abs() > 1e-12 {
-                roots[0] = -qc / qb;
-            }
-            for t in roots {
-                if t.is_finite() {
-                    let zt = t * b.sin;
-                    // Only the nappe below the apex, above the base.
-                    if zt >= z[0] && zt <= z[1] {
-                        consider(t, side_normal(t));
-                    }
-                }
-            }
-            if b.sin.abs() > 1e-12 {
-                let t = z[0] / b.sin;
-                let (px, py) = (t * a[0] - center[0], t * a[1] - center[1]);
-                if px * px + py * py <= radius * radius {
-                    consider(t, [0.0, 0.0, -1.0]);
-                }
-            }
-            best.map(|(t, n)| (t * b.cos, n))
-        }
+        Shape::Sphere { center, radius } => hit_sphere(center, radius, b, ux, uy),
+        Shape::Cone { center, radius, z } => hit_cone(center, radius, z, b, ux, uy),
     }
 }
 
-/// Casts one scan of `model` into `scene` and returns the points `[x, y, z, intensity]`
-/// in the sensor frame, ordered by column (the sensor's rotation) then beam top-down.
-/// Noise and drop-outs are a pure function of `(seed, frame, ray)`, so the result is
-/// the same for every `threads` (0 = all available cores).
-pub fn cast_scan(
-    model: &SensorModel,
-    scene: &LocalScene,
-    seed: u64,
-    frame: u64,
-    threads: usize,
-) -> Vec<[f32; 4]> {
-    let grid = Grid::build(&scene.prims, model.max_range + CELL);
-    let beams: Vec<Beam> = (0..model.beams)
-        .map(|k| {
-            let e = model.elevation(k);
-            Beam {
-                tan: e.tan(),
-                cos: e.cos(),
-                sin: e.sin(),
-            }
-        })
-        .collect();
-    let threads = if threads == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        threads
+/// The first intersection of beam `b` (horizontal direction `(ux, uy)`) with a sphere:
+/// `(horizontal distance, outward normal)`.
+fn hit_sphere(
+    center: [f64; 3],
+    radius: f64,
+    b: &Beam,
+    ux: f64,
+    uy: f64,
+) -> Option<(f64, [f64; 3])> {
+    let d = [b.cos * ux, b.cos * uy, b.sin];
+    let bb = d[0] * center[0] + d[1] * center[1] + d[2] * center[2];
+    // |C|^2 - (d.C)^2 is the squared distance from the centre to the ray's line.
+    let cc = center[0] * center[0] + center[1] * center[1] + center[2] * center[2];
+    let disc = radius * radius - (cc - bb * bb);
+    if disc < 0.0 {
+        return None;
     }
-    // More workers than cores only costs spawns; the cap keeps absurd requests harmless.
-    .clamp(1, model.columns.min(MAX_THREADS));
-    let ctx = Ctx {
-        model,
-        scene,
-        grid: &grid,
-        beams: &beams,
-        seed,
-        frame,
+    let t = bb - disc.sqrt();
+    if t < 0.0 {
+        return None;
+    }
+    let p = [t * d[0], t * d[1], t * d[2]];
+    let n = [
+        (p[0] - center[0]) / radius,
+        (p[1] - center[1]) / radius,
+        (p[2] - center[2]) / radius,
+    ];
+    Some((t * b.cos, n))
+}
+
+/// The first intersection of beam `b` with an upright cone (apex up, base at `z[0]`):
+/// the lateral surface below the apex or the base disc.
+fn hit_cone(
+    center: [f64; 2],
+    radius: f64,
+    z: [f64; 2],
+    b: &Beam,
+    ux: f64,
+    uy: f64,
+) -> Option<(f64, [f64; 3])> {
+    let h = z[1] - z[0];
+    let k = radius / h;
+    let k2 = k * k;
+    let a = [b.cos * ux, b.cos * uy];
+    // |t a - c|^2 = k^2 (z1 - t sin)^2, a quadratic in t.
+    let qa = a[0] * a[0] + a[1] * a[1] - k2 * b.sin * b.sin;
+    let qb = -2.0 * (a[0] * center[0] + a[1] * center[1] - k2 * z[1] * b.sin);
+    let qc = center[0] * center[0] + center[1] * center[1] - k2 * z[1] * z[1];
+    let mut best: Option<(f64, [f64; 3])> = None;
+    let mut consider = |t: f64, n: [f64; 3]| {
+        if t > 0.0 && best.is_none_or(|(bt, _)| t < bt) {
+            best = Some((t, n));
+        }
     };
-    if threads == 1 {
-        return ctx.columns(0, model.columns);
+    let side_normal = |t: f64| {
+        let (px, py) = (t * a[0] - center[0], t * a[1] - center[1]);
+        let q = (px * px + py * py).sqrt().max(1e-12);
+        let n = [px / q, py / q, k];
+        let l = (1.0 + k2).sqrt();
+        [n[0] / l, n[1] / l, n[2] / l]
+    };
+    let mut roots = [f64::NAN; 2];
+    if qa.abs() > 1e-12 {
+        let disc = qb * qb - 4.0 * qa * qc;
+        if disc >= 0.0 {
+            let sq = disc.sqrt();
+            roots = [(-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)];
+        }
+    } else if qb.abs() > 1e-12 {
+        roots[0] = -qc / qb;
     }
-    let chunk = model.columns.div_ceil(threads);
-    std::thread::scope(|sc| {
-        let handles: Vec<_> = (0..threads)
-            .map(|i| {
-                let ctx = &ctx;
-                let (a, b) = (
-                    (i * chunk).min(model.columns),
-                    ((i + 1) * chunk).min(model.columns),
-                );
-                sc.spawn(move || ctx.columns(a, b))
-            })
-            .collect();
-        let mut out = Vec::new();
-        for h in handles {
-            // A worker can only panic on a bug; surface it rather than return a partial scan.
-            match h.join() {
-                Ok(part) => out.extend(part),
-                Err(e) => std::panic::resume_unwind(e),
+    for t in roots {
+        if t.is_finite() {
+            let zt = t * b.sin;
+            // Only the nappe below the apex, above the base.
+            if zt >= z[0] && zt <= z[1] {
+                consider(t, side_normal(t));
             }
         }
-        out
-    })
+    }
+    if b.sin.abs() > 1e-12 {
+        let t = z[0] / b.sin;
+        let (px, py) = (t * a[0] - center[0], t * a[1] - center[1]);
+        if px * px + py * py <= radius * radius {
+            consider(t, [0.0, 0.0, -1.0]);
+        }
+    }
+    best.map(|(t, n)| (t * b.cos, n))
 }
 
-struct Ctx<'a> {
-    model: &'a SensorModel,
-    scene: &'a LocalScene,
-    grid: &'a Grid,
-    beams: &'a [Beam],
-    seed: u64,
-    frame: u64,
-}
-
-impl Ctx<'_> {
-    /// Casts columns `a..b`.
-    fn columns(&self, a: usize, b: usize) -> Vec<[f32; 4]> {
-        let m = self.model;
-        let mut out = Vec::with_capacity((b - a) * m.beams);
-        let mut stamp = vec![u32::MAX; self.scene.prims.len()];
-        let mut cands: Vec<Candidate> = Vec::new();
-        let top_tan = self.beams.first().map_or(0.0, |b| b.tan);
-        for j in a..b {
-            let az = m.azimuth(j);
-            let (uy, ux) = az.sin_cos();
-            self.collect(j as u32, ux, uy, top_tan, &mut stamp, &mut cands);
-            for (k, beam) in self.beams.iter().enumerate() {
-                let ray = (j * m.beams + k) as u64;
-                if let Some(p) = self.trace(beam, ux, uy, &cands, ray) {
-                    out.push(p);
-                }
-            }
-        }
-        out
-    }
-
-    /// Walks the grid along the column's horizontal ray and gathers the crossed solids,
-    /// sorted by entry distance.
-    fn collect(
-        &self,
-        col: u32,
-        ux: f64,
-        uy: f64,
-        top_tan: f64,
-        stamp: &mut [u32],
-        cands: &mut Vec<Candidate>,
-    ) {
-        cands.clear();
-        let g = self.grid;
-        let prims = &self.scene.prims;
-        let rho_max = self.model.max_range;
-        let mut cx = ((0.0 - g.origin) / CELL).floor() as i64;
-        let mut cy = cx;
-        let step_x: i64 = if ux >= 0.0 { 1 } else { -1 };
-        let step_y: i64 = if uy >= 0.0 { 1 } else { -1 };
-        let next_boundary = |c: i64, step: i64| g.origin + (c + i64::from(step > 0)) as f64 * CELL;
-        let mut t_x = if ux.abs() < 1e-12 {
-            f64::INFINITY
-        } else {
-            next_boundary(cx, step_x) / ux
-        };
-        let mut t_y = if uy.abs() < 1e-12 {
-            f64::INFINITY
-        } else {
-            next_boundary(cy, step_y) / uy
-        };
-        let dt_x = if ux.abs() < 1e-12 {
-            f64::INFINITY
-        } else {
-            CELL / ux.abs()
-        };
-        let dt_y = if uy.abs() < 1e-12 {
-            f64::INFINITY
-        } else {
-            CELL / uy.abs()
-        };
-        let mut t_enter = 0.0;
-        let mut rho_block = f64::INFINITY;
-        let n = g.n as i64;
-        while t_enter < rho_max.min(rho_block) && (0..n).contains(&cx) && (0..n).contains(&cy) {
-            for &i in g.cell(cx as usize, cy as usize) {
-                if stamp[i as usize] == col {
-                    continue;
-                }
-                stamp[i as usize] = col;
-                let shape = &prims[i as usize].shape;
-                if let Some((rho_in, rho_out, side)) = footprint(shape, ux, uy) {
-                    if rho_out < 0.0 || rho_in > rho_max {
-                        continue;
-                    }
-                    if blocks_all(shape, rho_in, self.scene.ground_z, top_tan) {
-                        rho_block = rho_block.min(rho_in);
-                    }
-                    cands.push(Candidate {
-                        rho_in,
-                        rho_out,
-                        prim: i,
-                        side,
-                    });
-                }
-            }
-            if t_x < t_y {
-                t_enter = t_x;
-                t_x += dt_x;
-                cx += step_x;
-            } else {
-                t_enter = t_y;
-                t_y += dt_y;
-                cy += step_y;
-            }
-        }
-        cands.retain(|c| c.rho_in <= rho_block);
-        cands.sort_unstable_by(|a, b| a.rho_in.total_cmp(&b.rho_in).then(a.prim.cmp(&b.prim)));
-    }
-
-    /// Resolves one beam against the column's candidates and applies the return model.
-    fn trace(&self, b: &Beam, ux: f64, uy: f64, cands: &[Candidate], ray: u64) -> Option<[f32; 4]> {
-        let m = self.model;
-        let (mut best, mut normal, mut albedo) = (f64::INFINITY, [0.0, 0.0, 1.0], GROUND_ALBEDO);
-        if let Some(g) = self.scene.ground_z {
-            if b.tan < 0.0 && g < 0.0 {
-                best = g / b.tan;
-            }
-        }
-        for c in cands {
-            if c.rho_in >= best {
-                break;
-            }
-            let prim = &self.scene.prims[c.prim as usize];
-            if let Some((rho, n)) = hit(&prim.shape, c, b, ux, uy) {
-                if rho < best {
-                    best = rho;
-                    normal = n;
-                    albedo = f64::from(prim.albedo);
-                }
-            }
-        }
-        if !best.is_finite() {
-            return None;
-        }
-        let range = best / b.cos;
-        if range > m.max_range || range < m.min_range {
-            return None;
-        }
-        let d = [b.cos * ux, b.cos * uy, b.sin];
-        let cos_inc = (normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2])
-            .abs()
-            .min(1.0);
-        let h0 = hash3(self.seed, self.frame, ray);
-        // Drop-outs: a floor rate, more at grazing incidence and on dark far surfaces,
-        // which is where real sensors lose returns.
-        let grazing = if cos_inc < 0.08 {
-            0.6 * (1.0 - cos_inc / 0.08)
-        } else {
-            0.0
-        };
-        let weak = if albedo * cos_inc * (1.0 - range / m.max_range).max(0.0) < 0.01 {
-            0.3
-        } else {
-            0.0
-        };
-        if unit_f64(h0) < m.dropout + grazing + weak {
-            return None;
-        }
-        let noisy = range + m.range_noise * normal_from_bits(hash3(h0, 1, 0), hash3(h0, 2, 0));
-        if noisy <= 0.0 {
-            return None;
-        }
-        let inten = albedo * (0.2 + 0.8 * cos_inc) + 0.02 * (unit_f64(hash3(h0, 3, 0)) - 0.5);
-        // KITTI stores reflectance in steps of 0.01.
-        let inten = (inten.clamp(0.0, 0.99) * 100.0).round() / 100.0;
-        Some([
-            (noisy * d[0]) as f32,
-            (noisy * d[1]) as f32,
-            (noisy * d[2]) as f32,
-            inten as f32,
-        ])
-    }
-}
+mod cast;
+pub use cast::cast_scan;
