@@ -31,6 +31,17 @@ fn w4(i: u32) -> vec4<f32> {
 
 @compute @workgroup_size(64)
 fn lstm_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    tiled_step(wid, lid);
+}
+
+// The small-image form (the planner specialises it with STORAGE = true): its own entry
+// so profiles (`atppnet bench --kernels`) tell it from the per-block one.
+@compute @workgroup_size(64)
+fn lstm_tiled_small(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    tiled_step(wid, lid);
+}
+
+fn tiled_step(wid: vec3<u32>, lid: u32) {
     let hw = p.h * p.w;
     // Uniform mode: lanes are pixels of one block. Storage mode (few pixels): lanes are
     // (block, pixel) pairs, so a 4-pixel image still fills the SIMD lanes.

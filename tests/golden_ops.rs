@@ -341,6 +341,12 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
             g.ops.iter().all(|o| o.entry == entry),
             "{name}: kernel under test"
         );
+    } else if cw.tiled.is_some() {
+        // Few pixels: every block in one dispatch, weights from storage.
+        assert!(
+            g.ops.iter().all(|o| o.entry == "lstm_tiled_small"),
+            "{name}: kernel under test"
+        );
     }
     let r = run(
         &g,

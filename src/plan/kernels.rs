@@ -117,7 +117,7 @@ pub enum KernelForm {
     ConvtTiled4,
     LstmCell,
     LstmTiled,
-    LstmTiledStorage,
+    LstmTiledSmall,
     LstmTiled4,
     LstmSgW1,
     LstmSgW2,
@@ -202,7 +202,7 @@ impl KernelForm {
             ConvtTiled4,
             LstmCell,
             LstmTiled,
-            LstmTiledStorage,
+            LstmTiledSmall,
             LstmTiled4,
             LstmSgW1,
             LstmSgW2,
@@ -334,7 +334,7 @@ const DESCS: [(KernelForm, KernelDesc); 24] = {
         (K::ConvtTiled4, row("convt.wgsl", "convt_tiled4", CONVT, 3, &[("src", 0), ("dst", 1), ("wb", 4)], &["NB"], P::ConvBlocks)),
         (K::LstmCell, row("lstm.wgsl", "lstm_cell", LSTM, 7, &LSTM_STORAGE, &[], P::Storage)),
         (K::LstmTiled, row("lstm_tiled.wgsl", "lstm_tiled", LSTM, 7, &LSTM_WINDOW, TILED, P::LstmBlocks)),
-        (K::LstmTiledStorage, row("lstm_tiled.wgsl", "lstm_tiled", LSTM, 7, &LSTM_WINDOW, TILED, P::LstmBlocksStorage)),
+        (K::LstmTiledSmall, row("lstm_tiled.wgsl", "lstm_tiled_small", LSTM, 7, &LSTM_WINDOW, TILED, P::LstmBlocksStorage)),
         (K::LstmTiled4, row("lstm_tiled.wgsl", "lstm_tiled4", LSTM, 7, &LSTM_WINDOW, &["HB", "STORAGE", "WG"], P::LstmBlocks)),
         (K::LstmSgW1, row("lstm_sg.wgsl", "lstm_sg_w1", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
         (K::LstmSgW2, row("lstm_sg.wgsl", "lstm_sg_w2", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
@@ -455,7 +455,7 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
             // 2712 ms forward on lavapipe). They need w % 4 == 0 (4 pixels of a row).
             let sg = lstm4 && t.subgroups && width % 4 == 0;
             if !sg && pixels < SMALL_PIXELS && lstm_block_stride(blocks).is_some() {
-                return K::LstmTiledStorage;
+                return K::LstmTiledSmall;
             }
             match (sg, sg_windows(*hb, blocks.len())) {
                 (true, 8) => K::LstmSgW8,

@@ -1,7 +1,7 @@
 //! One Conv-LSTM cell step and its forms: `lstm_cell` (storage weights, no packing),
 //! `lstm_tiled` / `lstm_tiled4` (one dispatch per hidden-channel block, weights in a
-//! uniform window; `lstm_tiled` with `STORAGE` for small images: every block in one
-//! dispatch), `lstm_sg_w{1,2,4,8}` (subgroup row kernels, several blocks' windows per
+//! uniform window; `lstm_tiled_small` for small images: every block in one dispatch,
+//! weights from storage), `lstm_sg_w{1,2,4,8}` (subgroup row kernels, several blocks' windows per
 //! dispatch).
 
 use crate::model::pack::{lstm_block_stride, LstmW};
@@ -108,7 +108,7 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
         return;
     };
     let hb = *hb;
-    if form == KernelForm::LstmTiledStorage {
+    if form == KernelForm::LstmTiledSmall {
         // Few pixels: one dispatch for every block (lanes span block x pixel), weights
         // from storage; blk_off / blk_stride in vec4s.
         let q = LstmP {
