@@ -61,10 +61,7 @@ fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
         xl = select(w - 1u, x0 - 1u, left);
         xr = select(0u, x0 + 4u, right);
     }
-    acc0 = mat4x4<f32>();
-    acc1 = mat4x4<f32>();
-    acc2 = mat4x4<f32>();
-    acc3 = mat4x4<f32>();
+    clear_acc(4u);
     let hw = npix;
     for (var ky = 0; ky < 3; ky++) {
         let iy = oy + ky - 1;
@@ -158,14 +155,7 @@ fn conv1_body(pair: bool, wid: vec3<u32>, lid: u32, sid: u32) {
     let pix_raw = (wid.x * WG + lid) * 4u;
     let pix = min(pix_raw, npix - 4u);
     let f = wid.z;
-    acc0 = mat4x4<f32>();
-    acc1 = mat4x4<f32>();
-    acc2 = mat4x4<f32>();
-    acc3 = mat4x4<f32>();
-    acc4 = mat4x4<f32>();
-    acc5 = mat4x4<f32>();
-    acc6 = mat4x4<f32>();
-    acc7 = mat4x4<f32>();
+    clear_acc(8u);
     let wl = min(lane, HB - 1u);
     let ab = p.a_off + f * p.a_fs + pix;
     for (var ci = 0u; ci < p.a_ch; ci++) {

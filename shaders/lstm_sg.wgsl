@@ -112,22 +112,7 @@ fn cell_step(W: u32, wid: vec3<u32>, lid: u32, sid: u32) {
     let right = x0 + 4u < p.w;
     let xl = select(0u, x0 - 1u, left);
     let xr = select(p.w - 1u, x0 + 4u, right);
-    acc0 = mat4x4<f32>();
-    acc1 = mat4x4<f32>();
-    acc2 = mat4x4<f32>();
-    acc3 = mat4x4<f32>();
-    acc4 = mat4x4<f32>();
-    acc5 = mat4x4<f32>();
-    acc6 = mat4x4<f32>();
-    acc7 = mat4x4<f32>();
-    acc8 = mat4x4<f32>();
-    acc9 = mat4x4<f32>();
-    acc10 = mat4x4<f32>();
-    acc11 = mat4x4<f32>();
-    acc12 = mat4x4<f32>();
-    acc13 = mat4x4<f32>();
-    acc14 = mat4x4<f32>();
-    acc15 = mat4x4<f32>();
+    clear_acc(16u);
     let cb = p.a_ch;
     let chh = p.a_ch + p.b_ch;
     for (var ky = 0; ky < 3; ky++) {

@@ -41,6 +41,30 @@ var<private> acc14: mat4x4<f32>;
 var<private> acc15: mat4x4<f32>;
 var<private> lane: u32;
 
+// Zeroes accumulators 0 .. n-1 (n a constant at every call site: 4, 8 or 16).
+fn clear_acc(n: u32) {
+    acc0 = mat4x4<f32>();
+    acc1 = mat4x4<f32>();
+    acc2 = mat4x4<f32>();
+    acc3 = mat4x4<f32>();
+    if (n > 4u) {
+        acc4 = mat4x4<f32>();
+        acc5 = mat4x4<f32>();
+        acc6 = mat4x4<f32>();
+        acc7 = mat4x4<f32>();
+    }
+    if (n > 8u) {
+        acc8 = mat4x4<f32>();
+        acc9 = mat4x4<f32>();
+        acc10 = mat4x4<f32>();
+        acc11 = mat4x4<f32>();
+        acc12 = mat4x4<f32>();
+        acc13 = mat4x4<f32>();
+        acc14 = mat4x4<f32>();
+        acc15 = mat4x4<f32>();
+    }
+}
+
 // acc_s += the row's 3 taps with weights w0..w2 (s a constant at every call site, so
 // the switch folds away).
 fn add_ch(s: u32, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, lo: vec4<f32>, e4: f32, e5: f32) {

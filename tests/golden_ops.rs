@@ -452,20 +452,12 @@ fn attention_case(name: &str) {
     let t = |n: &str| f.f32(n).unwrap();
     // The schema's parts of one attention block, by the golden's (unprefixed) names;
     // the reference's shapes must be the schema's.
-    let [w_l, w_g, gate_c, s_reduce, s_dil, s_final] = attention_parts(0, c).map(|part| {
+    let att = AttentionW::from_parts(attention_parts(0, c).map(|part| {
         let local = |n: &str| n.strip_prefix("attention.0.").unwrap().to_string();
         let (w, b) = (t(&local(&part.weight)), t(&local(&part.bias_name())));
         assert_eq!(w.shape, part.shape, "{}", part.weight);
         pack.conv(&w, Some(&b), false)
-    });
-    let att = AttentionW {
-        w_l,
-        w_g,
-        gate_c,
-        s_reduce,
-        s_dil,
-        s_final,
-    };
+    }));
     // The engine's window is slot-major [M, B, C, h, w]; put the query in an extra slot.
     let mut win = vec![0f32; (m + 1) * b * chw];
     for bi in 0..b {

@@ -87,6 +87,21 @@ pub struct AttentionW {
     pub s_final: ConvW,
 }
 
+impl AttentionW {
+    /// The block from its convs in the schema's order
+    /// ([`super::schema::attention_parts`]).
+    pub fn from_parts([w_l, w_g, gate_c, s_reduce, s_dil, s_final]: [ConvW; 6]) -> Self {
+        Self {
+            w_l,
+            w_g,
+            gate_c,
+            s_reduce,
+            s_dil,
+            s_final,
+        }
+    }
+}
+
 /// All parameters, folded and packed.
 #[derive(Clone, Debug)]
 pub struct Params {
@@ -260,15 +275,7 @@ impl Params {
             let (enc, dec) = p.cells(&schema.encoder[s], &schema.decoder[s])?;
             encoder.push(enc);
             decoder.push(dec);
-            let [w_l, w_g, gate_c, s_reduce, s_dil, s_final] = p.convs(&schema.attention[s])?;
-            attention.push(AttentionW {
-                w_l,
-                w_g,
-                gate_c,
-                s_reduce,
-                s_dil,
-                s_final,
-            });
+            attention.push(AttentionW::from_parts(p.convs(&schema.attention[s])?));
         }
         let (scale, shift) = p.bn(&schema.norm.weight, schema.norm.shape[0])?;
         let ns: Vec<f32> = scale.iter().chain(&shift).map(|v| *v as f32).collect();

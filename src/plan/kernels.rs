@@ -102,35 +102,35 @@ pub struct KernelDesc {
     pub packing: Packing,
 }
 
-/// Every kernel the planner can dispatch (one WGSL entry point, or one specialisation of
-/// it by an override constant).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[allow(missing_docs)] // each variant is documented by its descriptor row
-pub enum KernelForm {
-    Conv,
-    ConvTiled,
-    ConvTiled4,
-    ConvSg4,
-    Conv1Sg4,
-    Conv1Sg8,
-    Convt,
-    ConvtTiled4,
-    LstmCell,
-    LstmTiled,
-    LstmTiledSmall,
-    LstmTiled4,
-    LstmSgW1,
-    LstmSgW2,
-    LstmSgW4,
-    LstmSgW8,
-    InstanceNorm,
-    InstanceNormSeq,
-    PlaneMean,
-    PlaneMeanSeq,
-    WindowInit,
-    AttChanGate,
-    AttCombine,
-    Heads,
+/// Declares [`KernelForm`] and [`KernelForm::ALL`] from one list.
+macro_rules! forms {
+    ($($v:ident),* $(,)?) => {
+        /// Every kernel the planner can dispatch (one WGSL entry point, or one
+        /// specialisation of it by an override constant).
+        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+        #[allow(missing_docs)] // each variant is documented by its descriptor row
+        pub enum KernelForm {
+            $($v),*
+        }
+
+        impl KernelForm {
+            /// Every form, in declaration order (for tests and benchmarks that go
+            /// through all of them).
+            pub const ALL: &'static [KernelForm] = &[$(KernelForm::$v),*];
+        }
+    };
+}
+
+forms! {
+    // Direct convs.
+    Conv, ConvTiled, ConvTiled4, ConvSg4, Conv1Sg4, Conv1Sg8,
+    // Transposed convs.
+    Convt, ConvtTiled4,
+    // Conv-LSTM cells.
+    LstmCell, LstmTiled, LstmTiledSmall, LstmTiled4, LstmSgW1, LstmSgW2, LstmSgW4, LstmSgW8,
+    // Reductions, attention, heads.
+    InstanceNorm, InstanceNormSeq, PlaneMean, PlaneMeanSeq, WindowInit, AttChanGate,
+    AttCombine, Heads,
 }
 
 use super::ops::attention::{AttP, WinP};
@@ -188,37 +188,6 @@ const LSTM_SG: [(&str, u32); 14] = cat(
 );
 
 impl KernelForm {
-    /// Every form, for tests and benchmarks that go through all of them.
-    pub const ALL: [KernelForm; 24] = {
-        use KernelForm::*;
-        [
-            Conv,
-            ConvTiled,
-            ConvTiled4,
-            ConvSg4,
-            Conv1Sg4,
-            Conv1Sg8,
-            Convt,
-            ConvtTiled4,
-            LstmCell,
-            LstmTiled,
-            LstmTiledSmall,
-            LstmTiled4,
-            LstmSgW1,
-            LstmSgW2,
-            LstmSgW4,
-            LstmSgW8,
-            InstanceNorm,
-            InstanceNormSeq,
-            PlaneMean,
-            PlaneMeanSeq,
-            WindowInit,
-            AttChanGate,
-            AttCombine,
-            Heads,
-        ]
-    };
-
     /// The form's contract (its row of [`DESCS`]: the only place a binding number is
     /// written on the Rust side).
     pub fn desc(self) -> KernelDesc {
