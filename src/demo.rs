@@ -14,6 +14,7 @@ use crate::metrics::{evaluate_batch, summarize, ChamferOptions, Dims, SampleMetr
 use crate::model::Model;
 use crate::session::Session;
 use crate::sim::{Scenario, SensorModel, SimConfig, Simulator};
+#[cfg(feature = "images")]
 use crate::viz::{write_range_comparison_png, RangeScale};
 
 /// The weights `cargo run --release` uses when none are given.
@@ -201,19 +202,22 @@ fn write_window(
 ) -> Result<()> {
     let hw = h * w;
     let masked = masked_range(rv, ml, sensor.mask_threshold);
-    let truth: Vec<f32> = (0..n)
-        .flat_map(|s| future[s * 4 * hw..][..hw].iter().copied())
-        .collect();
-    let scale = RangeScale::new(0.0, sensor.max_range.min(60.0), h, w);
-    write_range_comparison_png(
-        &dir.join(format!("window{k}_range.png")),
-        &truth,
-        &masked,
-        n,
-        h,
-        w,
-        &scale,
-    )?;
+    // Pictures need the `images` feature (png, colorous); the clouds are always written.
+    #[cfg(feature = "images")]
+    {
+        let truth: Vec<f32> = (0..n)
+            .flat_map(|s| future[s * 4 * hw..][..hw].iter().copied())
+            .collect();
+        write_range_comparison_png(
+            &dir.join(format!("window{k}_range.png")),
+            &truth,
+            &masked,
+            n,
+            h,
+            w,
+            &RangeScale::new(0.0, sensor.max_range.min(60.0), h, w),
+        )?;
+    }
     for s in 0..n {
         let pred = reproject(&masked[s * hw..][..hw], h, w, sensor);
         let tgt = target_points(&future[s * 4 * hw..][..4 * hw], h, w);

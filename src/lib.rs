@@ -1,5 +1,6 @@
 //! ATPPNet inference on wgpu.
 
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod cloud;
 pub mod config;
@@ -14,6 +15,7 @@ pub mod rng;
 pub mod session;
 pub mod sim;
 pub mod tensors;
+#[cfg(feature = "images")]
 pub mod viz;
 
 pub use config::SensorConfig;
@@ -22,3 +24,8 @@ pub use gpu::Context;
 pub use model::{Model, ModelOptions};
 pub use plan::graph::Tuning;
 pub use session::{Prediction, Session, SessionOptions};
+
+/// The README's code, compiled by `cargo test --doc` so its library example stays true.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

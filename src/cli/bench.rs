@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::Cli;
+use super::{GpuArgs, TuningArg};
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
 use crate::model::synth::{random_checkpoint, ArchSpec};
@@ -52,24 +52,10 @@ pub struct BenchArgs {
     /// Kernel choices: `auto` (by adapter), `gpu` (one pixel per invocation), `cpu`
     /// (four, with the subgroup row kernels where the device has subgroups) or
     /// `cpu-nosg` (four, without them), to compare them on one adapter.
-    #[arg(long, default_value = "auto")]
-    pub tuning: String,
-}
-
-fn tuning(name: &str, ctx: &crate::Context) -> Result<crate::Tuning> {
-    match name {
-        "auto" => Ok(ctx.tuning()),
-        "gpu" => Ok(crate::Tuning::default()),
-        "cpu" => Ok(crate::Tuning::for_device(
-            wgpu::DeviceType::Cpu,
-            ctx.features(),
-            ctx.info(),
-        )),
-        "cpu-nosg" => Ok(crate::Tuning::for_device_type(wgpu::DeviceType::Cpu)),
-        other => Err(Error::Input(format!(
-            "--tuning {other}: expected auto, gpu, cpu or cpu-nosg"
-        ))),
-    }
+    #[arg(long, value_enum, default_value_t = TuningArg::Auto)]
+    pub tuning: TuningArg,
+    #[command(flatten)]
+    pub gpu: GpuArgs,
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -82,8 +68,8 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
-fn run_chamfer(cli: &Cli, a: &BenchArgs) -> Result<()> {
-    let ctx = super::context(&cli.adapter)?;
+fn run_chamfer(a: &BenchArgs) -> Result<()> {
+    let ctx = a.gpu.context()?;
     let t = crate::metrics::bench_chamfer(&ctx, a.points)?;
     let info = ctx.info();
     if a.json {
@@ -105,9 +91,9 @@ fn run_chamfer(cli: &Cli, a: &BenchArgs) -> Result<()> {
 }
 
 /// Runs `bench`.
-pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
+pub fn run(a: &BenchArgs) -> Result<()> {
     if a.chamfer {
-        return run_chamfer(cli, a);
+        return run_chamfer(a);
     }
     let mut sensor = SensorConfig::preset(&a.preset)?;
     if let Some(h) = a.height {
@@ -132,10 +118,10 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
             Model::from_file(&f, &ModelOptions::default())?
         }
     };
-    let ctx = super::context(&cli.adapter)?;
+    let ctx = a.gpu.context()?;
     let (h, w) = (sensor.height, sensor.width);
     let m = model.n_past();
-    let tuning = tuning(&a.tuning, &ctx)?;
+    let tuning = a.tuning.resolve(&ctx);
     let opts = crate::SessionOptions {
         tuning: Some(tuning),
         ..Default::default()

@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::Cli;
+use super::simulate::ScenarioArg;
+use super::GpuArgs;
 use crate::demo::{self, DemoOptions};
 use crate::error::Result;
 use crate::model::Model;
@@ -16,11 +17,11 @@ pub struct DemoArgs {
     /// Seed of the simulated drive (training used 1000-1019).
     #[arg(long, default_value_t = 9100)]
     pub seed: u64,
-    /// Street: city or highway.
-    #[arg(long, default_value = "city")]
-    pub scenario: String,
-    /// Prediction windows along the drive.
-    #[arg(long, default_value_t = 3)]
+    /// Kind of street.
+    #[arg(long, value_enum, default_value_t = ScenarioArg::City)]
+    pub scenario: ScenarioArg,
+    /// Prediction windows along the drive (at least 1).
+    #[arg(long, default_value_t = 3, value_parser = super::at_least_one)]
     pub windows: usize,
     /// Output folder for PNG range images and PLY clouds.
     #[arg(long, default_value = "out/demo")]
@@ -34,6 +35,11 @@ pub struct DemoArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Print no progress (the results still go to stdout).
+    #[arg(long, short)]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub gpu: GpuArgs,
 }
 
 impl DemoArgs {
@@ -54,15 +60,18 @@ fn row(name: &str, v: &[f64]) -> String {
 }
 
 /// Runs `demo`.
-pub fn run(cli: &Cli, a: &DemoArgs) -> Result<()> {
+pub fn run(a: &DemoArgs) -> Result<()> {
+    if !a.no_save {
+        super::paths::check_output_dir("--out", &a.out)?;
+    }
     let weights = match &a.weights {
         Some(p) => p.clone(),
         None => demo::default_weights()?,
     };
     let model = Model::load(&weights)?;
-    let scenario: Scenario = a.scenario.parse()?;
-    let ctx = super::context(&cli.adapter)?;
-    if !a.json {
+    let scenario: Scenario = a.scenario.into();
+    let ctx = a.gpu.context()?;
+    if !a.json && !a.quiet {
         eprintln!(
             "demo: simulating drive {} ({}), predicting {} windows with {} on {}",
             a.seed,

@@ -58,6 +58,11 @@ pub struct EvalArgs {
     /// Sensor geometry overrides (default: the files' `config` metadata).
     #[command(flatten)]
     pub sensor: SensorArgs,
+    /// Print no progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub gpu: super::GpuArgs,
 }
 
 /// Where predictions come from.
@@ -180,7 +185,10 @@ fn make_predictor(
 }
 
 /// Runs `atppnet eval`.
-pub fn run(cli: &super::Cli, a: &EvalArgs) -> Result<()> {
+pub fn run(a: &EvalArgs) -> Result<()> {
+    if let Some(dir) = &a.save {
+        super::paths::check_output_dir("--save", dir)?;
+    }
     let cd = ChamferOptions {
         samples: a.cd_samples,
         seed: a.seed,
@@ -188,7 +196,7 @@ pub fn run(cli: &super::Cli, a: &EvalArgs) -> Result<()> {
     if a.cd_samples == Some(0) {
         return Err(Error::Config("--cd-samples must be positive".into()));
     }
-    let ctx = super::context(&cli.adapter)?;
+    let ctx = a.gpu.context()?;
     let summary = if let Some(seq) = &a.sequence {
         eval_sequence(a, &ctx, seq, &cd)?
     } else if let Some(data) = &a.data {
@@ -310,6 +318,9 @@ fn eval_sequence(a: &EvalArgs, ctx: &Context, root: &Path, cd: &ChamferOptions) 
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    if a.quiet {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
     let hw = h * w;
     // Frames are shared by up to M+N overlapping windows: keep the recent ones.
     let mut cache: std::collections::HashMap<usize, Vec<f32>> = std::collections::HashMap::new();

@@ -6,13 +6,14 @@ mod bench;
 mod demo;
 mod eval;
 mod info;
+pub mod paths;
 mod predict;
 mod preprocess;
 mod simulate;
 
 use std::process::ExitCode;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
@@ -25,11 +26,109 @@ pub use preprocess::PreprocessArgs;
 #[derive(Parser, Debug)]
 #[command(name = "atppnet", version, about)]
 pub struct Cli {
-    /// Adapter name substring (overrides WGPU_ADAPTER_NAME).
-    #[arg(long, global = true)]
-    pub adapter: Option<String>,
+    /// The subcommand; none runs the demo with its defaults.
     #[command(subcommand)]
     pub command: Option<Command>,
+}
+
+/// The adapter choice of the commands that open a GPU.
+#[derive(Args, Debug, Clone, Default)]
+pub struct GpuArgs {
+    /// Adapter name substring (overrides WGPU_ADAPTER_NAME).
+    #[arg(long)]
+    pub adapter: Option<String>,
+}
+
+impl GpuArgs {
+    /// Opens the GPU context the command runs on.
+    pub fn context(&self) -> Result<Context> {
+        let ctx = Context::with_options(&ContextOptions {
+            adapter_name: self.adapter.clone(),
+            backends: None,
+        })?;
+        log::info!("running on {} ({:?})", ctx.info().name, ctx.info().backend);
+        Ok(ctx)
+    }
+}
+
+/// A sensor preset by name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SensorPreset {
+    /// Velodyne HDL-64 (KITTI): 64 x 2048, +3..-25 deg, 1..85 m.
+    Kitti,
+    /// Velodyne HDL-32E (nuScenes): 32 x 1024, +10..-30 deg, 1..70 m.
+    Nuscenes,
+}
+
+impl SensorPreset {
+    /// The preset's configuration.
+    pub fn config(self) -> SensorConfig {
+        match self {
+            SensorPreset::Kitti => SensorConfig::kitti(),
+            SensorPreset::Nuscenes => SensorConfig::nuscenes(),
+        }
+    }
+}
+
+/// Kernel choices, to compare them on one adapter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ValueEnum)]
+pub enum TuningArg {
+    /// What the adapter gets by default (by its type and features).
+    #[default]
+    Auto,
+    /// One pixel per invocation (hardware GPUs).
+    Gpu,
+    /// Four pixels per invocation, with the subgroup row kernels where the device has subgroups.
+    Cpu,
+    /// Four pixels per invocation, without the subgroup row kernels.
+    CpuNosg,
+}
+
+impl TuningArg {
+    /// The flag value as typed (`cpu-nosg`).
+    pub fn name(self) -> String {
+        self.to_possible_value()
+            .map(|v| v.get_name().to_string())
+            .unwrap_or_default()
+    }
+
+    /// Whether the choice depends on the adapter (so naming it needs one).
+    pub fn needs_adapter(self) -> bool {
+        matches!(self, TuningArg::Auto | TuningArg::Cpu)
+    }
+
+    /// The tuning of a choice that needs no adapter (`gpu`, `cpu-nosg`); the others
+    /// give their adapter-free part (`auto`: the GPU tuning, `cpu`: no subgroups).
+    pub fn resolve_offline(self) -> crate::Tuning {
+        match self {
+            TuningArg::Auto | TuningArg::Gpu => crate::Tuning::default(),
+            TuningArg::Cpu | TuningArg::CpuNosg => {
+                crate::Tuning::for_device_type(wgpu::DeviceType::Cpu)
+            }
+        }
+    }
+
+    /// The tuning this choice means on `ctx`'s adapter.
+    pub fn resolve(self, ctx: &Context) -> crate::Tuning {
+        match self {
+            TuningArg::Auto => ctx.tuning(),
+            TuningArg::Gpu => crate::Tuning::default(),
+            TuningArg::Cpu => {
+                crate::Tuning::for_device(wgpu::DeviceType::Cpu, ctx.features(), ctx.info())
+            }
+            TuningArg::CpuNosg => crate::Tuning::for_device_type(wgpu::DeviceType::Cpu),
+        }
+    }
+}
+
+/// Parses a count that must be at least 1 (clap value parser), so a zero is refused
+/// with the usage message before any work starts.
+pub fn at_least_one(s: &str) -> std::result::Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 /// Subcommands.
@@ -55,9 +154,9 @@ pub enum Command {
 /// Sensor overrides shared by several subcommands (applied over the checkpoint's config).
 #[derive(Args, Debug, Clone, Default)]
 pub struct SensorArgs {
-    /// Start from a preset instead of the checkpoint's config: kitti or nuscenes.
-    #[arg(long)]
-    pub sensor: Option<String>,
+    /// Start from a preset instead of the checkpoint's config.
+    #[arg(long, value_enum)]
+    pub sensor: Option<SensorPreset>,
     /// Range image height.
     #[arg(long)]
     pub height: Option<usize>,
@@ -101,8 +200,8 @@ impl SensorArgs {
 
     /// `base` (or the named preset) with the given fields replaced.
     pub fn apply(&self, base: &SensorConfig) -> Result<SensorConfig> {
-        let mut s = match &self.sensor {
-            Some(name) => SensorConfig::preset(name)?,
+        let mut s = match self.sensor {
+            Some(p) => p.config(),
             None => base.clone(),
         };
         if let Some(v) = self.height {
@@ -131,16 +230,9 @@ impl SensorArgs {
     }
 }
 
-/// Opens the GPU context the CLI runs on.
-pub fn context(adapter: &Option<String>) -> Result<Context> {
-    Context::with_options(&ContextOptions {
-        adapter_name: adapter.clone(),
-        backends: None,
-    })
-}
-
 /// Parses `args` (program name first) and runs the subcommand. Help and version are
-/// printed by clap and come back as an empty [`Error::Input`].
+/// printed by clap and come back as an empty [`Error::Input`]; a parse error comes back
+/// as an [`Error::Input`] holding clap's message.
 pub fn run<I, T>(args: I) -> Result<()>
 where
     I: IntoIterator<Item = T>,
@@ -153,29 +245,44 @@ where
         }
         _ => Error::Input(e.render().to_string()),
     })?;
+    execute(&cli)
+}
+
+/// Runs a parsed command line.
+pub fn execute(cli: &Cli) -> Result<()> {
     match &cli.command {
-        Some(Command::Demo(a)) => demo::run(&cli, a),
-        Some(Command::Predict(a)) => predict::run(&cli, a),
+        Some(Command::Demo(a)) => demo::run(a),
+        Some(Command::Predict(a)) => predict::run(a),
         Some(Command::Info(a)) => info::run(a),
-        Some(Command::Bench(a)) => bench::run(&cli, a),
+        Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Simulate(a)) => simulate::run_simulate(a),
         Some(Command::Preprocess(a)) => preprocess::run(a),
-        Some(Command::Eval(a)) => eval::run(&cli, a),
+        Some(Command::Eval(a)) => eval::run(a),
         None => {
             // No subcommand: the demo with its defaults (what `cargo run --release` does).
-            let d = demo::DemoArgs::parse_defaults();
-            demo::run(&cli, &d)
+            demo::run(&demo::DemoArgs::parse_defaults())
         }
     }
 }
 
-/// The binary's entry point: runs the command line and turns an error into its
-/// message on stderr and a failing exit code.
+/// The binary's entry point: sets up `RUST_LOG` logging, parses the command line
+/// (clap's own message and exit code 2 on a parse error, 0 after help or version),
+/// runs it and turns an error into its message on stderr and exit code 1.
 pub fn main() -> ExitCode {
-    match run(std::env::args_os()) {
+    // Silent unless RUST_LOG asks (wgpu logs EGL probing failures as errors on every run;
+    // the engine reports its own failures as `Error`s): `RUST_LOG=info`, `RUST_LOG=wgpu_hal=debug`.
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("off"))
+        .format_timestamp(None)
+        .init();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2));
+        }
+    };
+    match execute(&cli) {
         Ok(()) => ExitCode::SUCCESS,
-        // Help and version were printed by clap and carry no message.
-        Err(Error::Input(m)) if m.is_empty() => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", e.to_string().trim_end());
             ExitCode::FAILURE

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::{Cli, SensorArgs};
+use super::{GpuArgs, SensorArgs};
 use crate::error::{Error, Result};
 use crate::model::{Model, ModelOptions};
 use crate::session::Session;
@@ -25,6 +25,8 @@ pub struct PredictArgs {
     pub output: PathBuf,
     #[command(flatten)]
     pub sensor: SensorArgs,
+    #[command(flatten)]
+    pub gpu: GpuArgs,
 }
 
 /// Loads a model applying CLI sensor overrides.
@@ -38,7 +40,8 @@ pub fn load_model(weights: &std::path::Path, sensor: &SensorArgs) -> Result<Mode
 }
 
 /// Runs `predict`.
-pub fn run(cli: &Cli, a: &PredictArgs) -> Result<()> {
+pub fn run(a: &PredictArgs) -> Result<()> {
+    super::paths::check_output_file("--output", &a.output)?;
     let model = load_model(&a.weights, &a.sensor)?;
     let input = TensorFile::read(&a.input)?;
     let past = input.f32("past")?;
@@ -66,7 +69,7 @@ pub fn run(cli: &Cli, a: &PredictArgs) -> Result<()> {
             ),
         ));
     }
-    let ctx = super::context(&cli.adapter)?;
+    let ctx = a.gpu.context()?;
     let mut sess = Session::with_channels(&ctx, &model, s[0], s[2], s[3], s[4])?;
     let pred = sess.predict(&past.data)?;
     let shape = pred.shape();

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use super::SensorArgs;
+use super::{SensorArgs, SensorPreset};
 use crate::data::{
     nuscenes_to_reference_axes, project_with, read_scan, write_npy_f32, Precision, ScanFormat,
 };
@@ -20,24 +20,47 @@ pub struct PreprocessArgs {
     /// `SEQ/processed` to get the reference's tree).
     #[arg(long)]
     pub out: PathBuf,
-    /// Sensor geometry (`--sensor` is required here: it also picks the file format).
+    /// Sensor geometry; `--sensor` (default kitti) also picks the file format.
     #[command(flatten)]
     pub sensor: SensorArgs,
+    /// Print no progress bar and no summary (errors only).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// How a scan format is named in messages.
+fn format_name(f: ScanFormat) -> &'static str {
+    match f {
+        ScanFormat::Kitti => "KITTI .bin",
+        ScanFormat::NuScenes => "nuScenes .pcd.bin",
+    }
+}
+
+/// A progress bar over `n` scans, hidden with `--quiet` (indicatif hides it by itself
+/// when stderr is not a terminal).
+fn progress(n: usize, quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(n as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} scans [{elapsed_precise} < {eta}]",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
 }
 
 /// Runs `atppnet preprocess`.
 pub fn run(a: &PreprocessArgs) -> Result<()> {
-    let preset = a
-        .sensor
-        .sensor
-        .as_deref()
-        .ok_or_else(|| Error::Config("--sensor kitti|nuscenes is required".into()))?;
-    let cfg = a.sensor.resolve(None)?;
-    let format = if preset == "nuscenes" {
-        ScanFormat::NuScenes
-    } else {
-        ScanFormat::Kitti
+    let preset = a.sensor.sensor.unwrap_or(SensorPreset::Kitti);
+    let cfg = a.sensor.apply(&preset.config())?;
+    let format = match preset {
+        SensorPreset::Nuscenes => ScanFormat::NuScenes,
+        SensorPreset::Kitti => ScanFormat::Kitti,
     };
+    super::paths::check_output_dir("--out", &a.out)?;
     let dir = if a.scans.join("velodyne").is_dir() {
         a.scans.join("velodyne")
     } else {
@@ -60,7 +83,7 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
     if files.is_empty() {
         return Err(Error::format(
             &dir,
-            format!("no {format:?} scans in this folder"),
+            format!("no {} scans in this folder", format_name(format)),
         ));
     }
     for sub in ["range", "xyz", "intensity"] {
@@ -70,7 +93,9 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
     let (h, w) = (cfg.height, cfg.width);
     let mut dropped = 0usize;
     let mut pixels = 0usize;
+    let bar = progress(files.len(), a.quiet);
     for (i, f) in files.iter().enumerate() {
+        bar.inc(1);
         let mut scan = read_scan(f, format)?;
         dropped += scan.non_finite();
         let precision = match format {
@@ -90,6 +115,10 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
             &[h, w],
             &img.intensity,
         )?;
+    }
+    bar.finish_and_clear();
+    if a.quiet {
+        return Ok(());
     }
     eprintln!(
         "preprocessed {} scans into {} ({h}x{w}, {:.1}% pixels filled on average{})",

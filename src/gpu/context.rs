@@ -51,6 +51,33 @@ impl std::fmt::Debug for Context {
     }
 }
 
+/// `WGPU_BACKEND` parsed as wgpu does (a comma list), but an unknown name is an error
+/// naming it and the valid ones. `None` when unset or empty.
+pub fn backends_from_env() -> Result<Option<wgpu::Backends>> {
+    let Ok(list) = std::env::var("WGPU_BACKEND") else {
+        return Ok(None);
+    };
+    if list.trim().is_empty() {
+        return Ok(None);
+    }
+    let mut backends = wgpu::Backends::empty();
+    for name in list.split(',').map(|s| s.trim().to_lowercase()) {
+        backends |= match name.as_str() {
+            "vulkan" | "vk" => wgpu::Backends::VULKAN,
+            "dx12" | "d3d12" => wgpu::Backends::DX12,
+            "metal" | "mtl" => wgpu::Backends::METAL,
+            "opengl" | "gles" | "gl" => wgpu::Backends::GL,
+            _ => {
+                return Err(Error::NoAdapter(format!(
+                "WGPU_BACKEND=`{list}`: unknown backend `{name}` (valid: vulkan, gl, metal, dx12, \
+                     or a comma list of them)"
+            )))
+            }
+        };
+    }
+    Ok(Some(backends))
+}
+
 fn device_type_rank(t: wgpu::DeviceType) -> u8 {
     // Prefer real hardware; a software adapter is the fallback that always exists in CI.
     match t {
@@ -77,6 +104,11 @@ impl Context {
     /// Async form of [`Context::with_options`].
     pub async fn with_options_async(opts: &ContextOptions) -> Result<Self> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        // wgpu skips unknown WGPU_BACKEND names with a log line and then finds no
+        // adapter at all; name the bad value and the valid ones instead.
+        if let Some(b) = backends_from_env()? {
+            desc.backends = b;
+        }
         if let Some(b) = opts.backends {
             desc.backends = b;
         }
@@ -123,6 +155,13 @@ impl Context {
             return Err(Error::NoAdapter(format!("{what}; {list}")));
         };
         let info = adapter.get_info();
+        log::info!(
+            "adapter {} ({:?}, {:?}) of {}",
+            info.name,
+            info.backend,
+            info.device_type,
+            seen.join("; ")
+        );
         // Timestamps for per-stage times; subgroups for the CPU adapters' LSTM kernel
         // (plan::graph::Tuning::subgroups), both only where offered.
         let features =
