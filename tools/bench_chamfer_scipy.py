@@ -2,7 +2,7 @@
 """Time scipy's cKDTree Chamfer distance (build + query both ways) on the clouds that
 `cargo bench --bench chamfer` writes to target/chamfer_bench/{a,b}.bin (KITTI .bin).
 
-Usage: tools/bench_chamfer_scipy.py [DIR] [--workers N]
+Usage: python -m tools.bench_chamfer_scipy [DIR] [--workers N]
 Prints the median of 5 runs after one warm-up, for workers=1 (scipy's default) and,
 with --workers, for that many threads as well (-1: all cores).
 """

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Time the PyTorch reference forward pass (the baseline for the engine).
 
-    python tools/bench_pytorch.py --device cpu --threads 2 --preset kitti --batch 1 \
+    python -m tools.bench_pytorch --device cpu --threads 2 --preset kitti --batch 1 \
         --iters 3 --warmup 1 [--weights model.safetensors] [--dtype f32] [--json]
 
 Presets: kitti 64x2048 (FOV 3/-25, 1..85 m), nuscenes 32x1024 (FOV 10/-30, 1..70 m),
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import sys
 import time
@@ -24,9 +23,7 @@ import time
 import numpy as np
 import torch
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "reference"))
-import atppnet_ref as ar  # noqa: E402
+from .reference import atppnet_ref as ar
 
 PRESETS = {
     "kitti": dict(H=64, W=2048, data=dict(FOV_UP=3.0, FOV_DOWN=-25.0, MIN_RANGE=1.0, MAX_RANGE=85.0)),
@@ -48,7 +45,7 @@ def build(args):
     if args.weights:
         net, cfg = ar.load_safetensors_model(args.weights)
     else:
-        from make_goldens import init_weights
+        from .reference.make_goldens import init_weights
         cfg = kitti_arch_cfg(args.preset)
         net = ar.ATPPNet(cfg).eval()
         init_weights(net, 4242)

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Convert an ATPPNet Lightning checkpoint to safetensors for the engine.
 
-    python tools/convert_checkpoint.py model.ckpt -o model.safetensors \
+    python -m tools.convert_checkpoint model.ckpt -o model.safetensors \
         [--hparams hparams.yaml] [--dtype f32|f16|bf16] [--check] [--trust-pickle]
 
 - reads `state_dict` of the .ckpt (a bare state dict also works) and strips a
@@ -26,9 +26,7 @@ import sys
 import torch
 import yaml
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "reference"))
-from st_io import save  # noqa: E402
+from .reference.st_io import save
 
 CAST = {"f32": torch.float32, "f16": torch.float16, "bf16": torch.bfloat16}
 CFG_KEYS = ("DATA_CONFIG", "MODEL")
@@ -107,7 +105,7 @@ def convert(ckpt, out, hparams=None, dtype="f32", trust_pickle=False):
 
 
 def check(out):
-    import atppnet_ref as ar
+    from .reference import atppnet_ref as ar
     net, cfg = ar.load_safetensors_model(out)
     m = cfg["MODEL"]
     depth = len(m["CHANNELS"]) - 1

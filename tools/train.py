@@ -6,7 +6,7 @@ Three sub-commands (run with the torch venv, e.g. /work/venv/bin/python):
   prepare  project every KITTI-format scan of a data set once into a compact cache
            (one .npy per sequence, float32 [T, 4, H, W] = range, x, y, z; -1 holes):
 
-      python tools/train.py prepare --data /work/simdata/train --out CACHE/train \
+      python -m tools.train prepare --data /work/simdata/train --out CACHE/train \
           [--height 16 --width 512]
 
   train    train the reference network (tools/reference/atppnet_ref.py) on cached
@@ -15,19 +15,19 @@ Three sub-commands (run with the torch venv, e.g. /work/venv/bin/python):
            OUT/step_<k>.ckpt snapshots, OUT/log.csv (loss per logged step),
            OUT/val.csv (validation losses), OUT/run.json (settings, timing):
 
-      python tools/train.py train --cache CACHE/train --val-seqs 1016 1017 1018 1019 \
+      python -m tools.train train --cache CACHE/train --val-seqs 1016 1017 1018 1019 \
           --out RUN --steps 2400 --batch 2 --lr 1e-3 --seed 43 --threads 1
 
   eval     held-out evaluation of a checkpoint or safetensors file against the
            copy-the-last-scan baseline (per-step Chamfer distance in m^2 with
            tools/reference/loss_ref.py, range L1, mask BCE); writes JSON:
 
-      python tools/train.py eval --weights weights/atppnet_sim_16x512.safetensors \
+      python -m tools.train eval --weights weights/atppnet_sim_16x512.safetensors \
           --cache CACHE/test --stride 1 --json weights/eval_heldout.json
 
 Export for the engine (f16, original key names, config YAML in metadata):
 
-      python tools/convert_checkpoint.py RUN/last.ckpt -o weights/atppnet_sim_16x512.safetensors \
+      python -m tools.convert_checkpoint RUN/last.ckpt -o weights/atppnet_sim_16x512.safetensors \
           --dtype f16 --check
 
 Model: KITTI architecture (CHANNELS [16, 32, 64, 128], skips [32, 64], 3D_CHANNELS
@@ -63,21 +63,49 @@ import time
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "reference"))
-import importlib.util  # noqa: E402
+from .reference import atppnet_ref as ar
+from .reference import loss_ref
+from .reference.presets import KITTI_DATA, NUSC_DATA, make_cfg
 
-import atppnet_ref as ar  # noqa: E402
-import loss_ref  # noqa: E402
-from make_goldens import KITTI_DATA, NUSC_DATA, make_cfg  # noqa: E402
 
-# the colleague's skeleton (tools/reference/train.py): scan loading and the reference loss
-_spec = importlib.util.spec_from_file_location("reference_train",
-                                               os.path.join(HERE, "reference", "train.py"))
-_rt = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_rt)
-find_sequences, load_bin, loss_fn = _rt.find_sequences, _rt.load_bin, _rt.loss_fn
+# ----------------------------------------------------------------------------
+# data and loss
+# ----------------------------------------------------------------------------
+
+def find_sequences(root, wanted=None):
+    """{name: sorted list of .bin files}."""
+    cands = []
+    if os.path.basename(os.path.normpath(root)) == "velodyne":
+        cands = [root]
+    else:
+        cands = sorted(glob.glob(os.path.join(root, "sequences", "*", "velodyne")) +
+                       glob.glob(os.path.join(root, "*", "velodyne")))
+    seqs = {}
+    for v in cands:
+        name = os.path.basename(os.path.dirname(os.path.normpath(v)))
+        if wanted and name not in wanted and name.lstrip("0") not in [w.lstrip("0") for w in wanted]:
+            continue
+        files = sorted(glob.glob(os.path.join(v, "*.bin")))
+        if files:
+            seqs[name] = files
+    return seqs
+
+
+def load_bin(path):
+    return np.fromfile(path, dtype=np.float32).reshape(-1, 4)
+
+
+def loss_fn(rv, mask_logits, future, cfg):
+    tgt = future[:, :, 0]
+    invalid = tgt == -1.0
+    pm = torch.where(invalid, torch.full_like(rv, -1.0), rv)
+    l_rv = (pm - tgt).abs().mean()
+    l_mask = F.binary_cross_entropy_with_logits(mask_logits, (~invalid).to(mask_logits.dtype))
+    t = cfg["TRAIN"]
+    loss = t["LOSS_WEIGHT_RANGE_VIEW"] * l_rv + t["LOSS_WEIGHT_MASK"] * l_mask
+    return loss, l_rv.detach(), l_mask.detach()
 
 
 # ----------------------------------------------------------------------------

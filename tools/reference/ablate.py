@@ -1,6 +1,6 @@
 """Break one semantic rule at a time and report how far rv moves.
 
-    /work/venv/bin/python tools/reference/ablate.py [--case kitti_16x128] [--write]
+    /work/venv/bin/python -m tools.reference.ablate [--case kitti_16x128] [--write]
 
 Runs the golden case's weights and input through atppnet_ref with each
 ablation of atppnet_ref.ABLATIONS and compares with the golden rv (metres) and
@@ -18,8 +18,7 @@ import torch
 from safetensors.torch import load_file
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-import atppnet_ref as ar  # noqa: E402
+from . import atppnet_ref as ar
 
 ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
 SHARED = os.environ.get("ATPPNET_SHARED_GOLDEN", "/work/shared/reference/golden")
@@ -78,7 +77,7 @@ def main():
         text = [
             "# Ablations: how far one broken rule moves the outputs",
             "",
-            "Made by `/work/venv/bin/python tools/reference/ablate.py --write`: the reference",
+            "Made by `/work/venv/bin/python -m tools.reference.ablate --write`: the reference",
             "(`tools/reference/atppnet_ref.py`) with exactly one semantic rule of ATPPNET_SPEC.md",
             "broken, compared with the golden outputs (float32, eval mode). A correct engine must",
             "stay within the fp64-vs-fp32 floor (see README.md); each row shows the error an",

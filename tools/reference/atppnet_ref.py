@@ -6,7 +6,7 @@ loads with ``load_state_dict(strict=True)``.
 
 Inference semantics are the contract (eval mode: dropout is identity, batch
 norms use running statistics); train mode (batch statistics, dropout 0.2 on the
-Conv-LSTM inputs as in the reference) exists for tools/reference/train.py.  ``ablate`` switches break one semantic rule at a
+Conv-LSTM inputs as in the reference) exists for tools/train.py.  ``ablate`` switches break one semantic rule at a
 time; they exist only for tools/reference/ablate.py.
 
 Usage:
@@ -445,9 +445,7 @@ def load_safetensors_model(path: str, dtype=torch.float32, ablate=None):
     sd = load_file(path)
     if "generated" in meta:
         import json
-        import sys, os
-        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-        from gen_weights import gen_tensor
+        from .gen_weights import gen_tensor
         for name, spec in json.loads(meta["generated"]).items():
             sd[name] = torch.from_numpy(gen_tensor(spec["seed"], spec["scale"], spec["shape"]))
     net = ATPPNet(cfg, ablate=ablate)

@@ -1,6 +1,6 @@
 """Check this reference against the golden made with the authors' own code.
 
-    /work/venv/bin/python tools/reference/check_shared_golden.py [--dir DIR]
+    /work/venv/bin/python -m tools.reference.check_shared_golden [--dir DIR]
 
 Loads kitti_full.weights.safetensors (+ metadata config) strictly into
 atppnet_ref.ATPPNet, runs kitti_full_16x128_b1.io.safetensors' `past` in
@@ -19,9 +19,8 @@ import numpy as np
 import torch
 from safetensors.torch import load_file
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from atppnet_ref import load_safetensors_model  # noqa: E402
-import loss_ref  # noqa: E402
+from . import loss_ref
+from .atppnet_ref import load_safetensors_model
 
 DEFAULT_DIR = os.environ.get("ATPPNET_SHARED_GOLDEN", "/work/shared/reference/golden")
 

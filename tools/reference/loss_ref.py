@@ -12,6 +12,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from . import metrics_np
+
 
 def _fov(data_cfg):
     up = abs(float(data_cfg["FOV_UP"])) * math.pi / 180.0
@@ -79,22 +81,13 @@ def masked_range(rv, mask_logits, threshold=0.5):
     return out
 
 
-def _nn_sq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """For each point of a, squared distance to the nearest point of b."""
-    try:
-        from scipy.spatial import cKDTree
-        d, _ = cKDTree(b).query(a, k=1)
-        return d * d
-    except ImportError:  # exact brute force fallback
-        ta, tb = torch.from_numpy(a), torch.from_numpy(b)
-        return (torch.cdist(ta, tb) ** 2).min(dim=1).values.numpy()
-
-
 def chamfer(p: np.ndarray, q: np.ndarray) -> float:
-    """mean_p min_q |p-q|^2 + mean_q min_p |q-p|^2 (squared metres)."""
+    """mean_p min_q |p-q|^2 + mean_q min_p |q-p|^2 (squared metres), NaN when a cloud
+    is empty. The nearest-neighbour search is metrics_np's (one Chamfer reference)."""
     if len(p) == 0 or len(q) == 0:
         return float("nan")
-    return float(_nn_sq(p, q).mean() + _nn_sq(q, p).mean())
+    pq, qp = metrics_np.chamfer(p, q)
+    return float(pq + qp)
 
 
 def metrics(rv, mask_logits, future, cfg: dict) -> dict:

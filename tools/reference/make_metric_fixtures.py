@@ -3,7 +3,7 @@
 metrics_np.py (never with atppnet itself), so the Rust tests compare against numbers
 this engine did not produce.
 
-    /work/venv-np/bin/python tools/reference/make_metric_fixtures.py
+    /work/venv-np/bin/python -m tools.reference.make_metric_fixtures
 
 Files (all little-endian float32 unless noted):
 - scan_kitti.bin                KITTI velodyne scan (x, y, z, intensity), with points
@@ -17,13 +17,11 @@ Files (all little-endian float32 unless noted):
                                 the expected metrics (see below), metadata `config`
 """
 import os
-import sys
 
 import numpy as np
 from safetensors.numpy import save_file
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import metrics_np as ref  # noqa: E402
+from . import metrics_np as ref
 
 OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests", "fixtures")
 

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from loss_ref import project_scan
+from .loss_ref import project_scan
 
 SENSOR_HEIGHT = 1.73
 

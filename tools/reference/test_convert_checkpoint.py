@@ -1,6 +1,6 @@
 """Self-test of tools/convert_checkpoint.py on fake Lightning checkpoints.
 
-    /work/venv/bin/python tools/reference/test_convert_checkpoint.py
+    /work/venv/bin/python -m tools.reference.test_convert_checkpoint
 
 Builds the golden m3 model, saves Lightning-style .ckpt files (with and without
 a `model.` prefix, config in `hyper_parameters` or in a separate hparams.yaml),
@@ -20,11 +20,11 @@ from safetensors import safe_open
 from safetensors.torch import load_file
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-import atppnet_ref as ar  # noqa: E402
+from . import atppnet_ref as ar
 
 ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
-CONVERT = os.path.join(ROOT, "tools", "convert_checkpoint.py")
+# Run as the users do: `python -m tools.convert_checkpoint` from the repository root.
+CONVERT = ["-m", "tools.convert_checkpoint"]
 
 
 def main():
@@ -46,8 +46,8 @@ def main():
                 (ck1, [], "f16"), (ck2, ["--hparams", hp], "bf16")]
         for ck, extra, dt in runs:
             out = os.path.join(d, f"{os.path.basename(ck)}.{dt}.safetensors")
-            subprocess.run([sys.executable, CONVERT, ck, "-o", out, "--dtype", dt, "--check"] + extra,
-                           check=True)
+            subprocess.run([sys.executable, *CONVERT, ck, "-o", out, "--dtype", dt, "--check"] + extra,
+                           check=True, cwd=ROOT)
             got = load_file(out)
             assert set(got) == set(sd), "key names differ"
             want = {"f32": torch.float32, "f16": torch.float16, "bf16": torch.bfloat16}[dt]
@@ -70,12 +70,12 @@ def main():
         ck3 = os.path.join(d, "pickled.ckpt")
         import argparse
         torch.save({"state_dict": dict(sd), "hyper_parameters": argparse.Namespace(**cfg)}, ck3)
-        r = subprocess.run([sys.executable, CONVERT, ck3, "-o", os.path.join(d, "x.safetensors")],
-                           capture_output=True, text=True)
+        r = subprocess.run([sys.executable, *CONVERT, ck3, "-o", os.path.join(d, "x.safetensors")],
+                           capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and "trust-pickle" in (r.stderr + r.stdout), r
         print("refuses unsafe pickle without --trust-pickle: OK")
-        r = subprocess.run([sys.executable, CONVERT, ck3, "-o", os.path.join(d, "x.safetensors"),
-                            "--trust-pickle"], capture_output=True, text=True)
+        r = subprocess.run([sys.executable, *CONVERT, ck3, "-o", os.path.join(d, "x.safetensors"),
+                            "--trust-pickle"], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode == 0, r
         print("converts it with --trust-pickle: OK")
     print("OK")

@@ -1,6 +1,6 @@
 """Reload every golden from tests/golden/ the way a consumer would and recheck it.
 
-    /work/venv/bin/python tools/reference/verify_goldens.py
+    /work/venv/bin/python -m tools.reference.verify_goldens
 
 Net cases: weights rebuilt from the file plus metadata `generated` (gen_weights),
 loaded strictly, run in float32; rv / mask_logits compared with the io file and
@@ -20,9 +20,8 @@ from safetensors import safe_open
 from safetensors.torch import load_file
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-import atppnet_ref as ar  # noqa: E402
-import loss_ref  # noqa: E402
+from . import atppnet_ref as ar
+from . import loss_ref
 
 ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
 G = os.path.join(ROOT, "tests", "golden")
