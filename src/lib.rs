@@ -2,6 +2,7 @@
 
 #![warn(missing_docs)]
 
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod cloud;
 pub mod config;
@@ -16,6 +17,7 @@ pub mod rng;
 pub mod session;
 pub mod sim;
 pub mod tensors;
+#[cfg(feature = "images")]
 pub mod viz;
 
 pub use config::SensorConfig;
@@ -24,3 +26,8 @@ pub use gpu::Context;
 pub use model::{Model, ModelOptions};
 pub use plan::graph::Tuning;
 pub use session::{Prediction, Session, SessionOptions};
+
+/// The README's code, compiled by `cargo test --doc` so its library example stays true.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
