@@ -80,14 +80,7 @@ fn box_d2(q: vec3<f32>, node: u32) -> f32 {
     return d.x * d.x + d.y * d.y + d.z * d.z;
 }
 
-fn spread10(v: u32) -> u32 {
-    var x = v & 0x3ffu;
-    x = (x | (x << 16u)) & 0x030000ffu;
-    x = (x | (x << 8u)) & 0x0300f00fu;
-    x = (x | (x << 4u)) & 0x030c30c3u;
-    x = (x | (x << 2u)) & 0x09249249u;
-    return x;
-}
+//! include morton.wgsl
 
 fn sq_dist_to(q: vec3<f32>, i: u32) -> f32 {
     let d = q - tpts[i].xyz;

@@ -36,14 +36,7 @@ const TILE: u32 = 256u;
 var<workgroup> masks: array<atomic<u32>, 128>;
 var<workgroup> sums: array<u32, 256>;
 
-fn spread10(v: u32) -> u32 {
-    var x = v & 0x3ffu;
-    x = (x | (x << 16u)) & 0x030000ffu;
-    x = (x | (x << 8u)) & 0x0300f00fu;
-    x = (x | (x << 4u)) & 0x030c30c3u;
-    x = (x | (x << 2u)) & 0x09249249u;
-    return x;
-}
+//! include morton.wgsl
 
 @compute @workgroup_size(256)
 fn morton(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {

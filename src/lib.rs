@@ -22,5 +22,5 @@ pub use config::SensorConfig;
 pub use error::{Error, Result};
 pub use gpu::Context;
 pub use model::{Model, ModelOptions};
-pub use plan::graph::Tuning;
+pub use plan::tuning::Tuning;
 pub use session::{Prediction, Session, SessionOptions};

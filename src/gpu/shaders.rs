@@ -1,4 +1,5 @@
-//! The WGSL sources, embedded at compile time, one file per kernel family.
+//! The WGSL sources, embedded at compile time: kernel files by family and the shared
+//! files they include.
 //!
 //! Each source is validated with naga before wgpu sees it (see [`validate`]), so a
 //! shader error comes back as [`Error::Shader`] naming `shaders/<file>` and the line,
@@ -6,58 +7,37 @@
 
 use crate::error::{Error, Result};
 
-/// `(file name under shaders/, WGSL source)` for every kernel family.
-pub const ALL: &[(&str, &str)] = &[
-    ("math.wgsl", include_str!("../../shaders/math.wgsl")),
-    (
-        "conv_params.wgsl",
-        include_str!("../../shaders/conv_params.wgsl"),
-    ),
-    (
-        "lstm_common.wgsl",
-        include_str!("../../shaders/lstm_common.wgsl"),
-    ),
-    (
-        "row_common.wgsl",
-        include_str!("../../shaders/row_common.wgsl"),
-    ),
-    ("conv.wgsl", include_str!("../../shaders/conv.wgsl")),
-    (
-        "conv_tiled.wgsl",
-        include_str!("../../shaders/conv_tiled.wgsl"),
-    ),
-    ("conv_sg.wgsl", include_str!("../../shaders/conv_sg.wgsl")),
-    ("convt.wgsl", include_str!("../../shaders/convt.wgsl")),
-    ("lstm.wgsl", include_str!("../../shaders/lstm.wgsl")),
-    (
-        "lstm_tiled.wgsl",
-        include_str!("../../shaders/lstm_tiled.wgsl"),
-    ),
-    ("lstm_sg.wgsl", include_str!("../../shaders/lstm_sg.wgsl")),
-    (
-        "attention.wgsl",
-        include_str!("../../shaders/attention.wgsl"),
-    ),
-    ("norm.wgsl", include_str!("../../shaders/norm.wgsl")),
-    ("window.wgsl", include_str!("../../shaders/window.wgsl")),
-    ("heads.wgsl", include_str!("../../shaders/heads.wgsl")),
-    ("util.wgsl", include_str!("../../shaders/util.wgsl")),
-    (
-        "chamfer_sort.wgsl",
-        include_str!("../../shaders/chamfer_sort.wgsl"),
-    ),
-    (
-        "chamfer_query.wgsl",
-        include_str!("../../shaders/chamfer_query.wgsl"),
-    ),
-    (
-        "chamfer_grid.wgsl",
-        include_str!("../../shaders/chamfer_grid.wgsl"),
-    ),
-    (
-        "chamfer_brute.wgsl",
-        include_str!("../../shaders/chamfer_brute.wgsl"),
-    ),
+/// `(file, include_str!(shaders/file))` for each file name.
+macro_rules! registry {
+    ($($f:literal),* $(,)?) => {
+        &[$(($f, include_str!(concat!("../../shaders/", $f)))),*]
+    };
+}
+
+/// `(file name under shaders/, WGSL source)` for every shader file: the kernel files,
+/// then the files they include, then the metrics' Chamfer kernels.
+pub const ALL: &[(&str, &str)] = registry![
+    "conv.wgsl",
+    "conv_tiled.wgsl",
+    "conv_sg.wgsl",
+    "convt.wgsl",
+    "lstm.wgsl",
+    "lstm_tiled.wgsl",
+    "lstm_sg.wgsl",
+    "attention.wgsl",
+    "norm.wgsl",
+    "window.wgsl",
+    "heads.wgsl",
+    "util.wgsl",
+    "math.wgsl",
+    "conv_params.wgsl",
+    "lstm_common.wgsl",
+    "row_common.wgsl",
+    "morton.wgsl",
+    "chamfer_sort.wgsl",
+    "chamfer_query.wgsl",
+    "chamfer_grid.wgsl",
+    "chamfer_brute.wgsl",
 ];
 
 /// A line `//! include <file>` in a shader is replaced by `shaders/<file>` (one level:
