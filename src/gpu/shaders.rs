@@ -147,35 +147,27 @@ fn raw_source(file: &str) -> Result<std::borrow::Cow<'static, str>> {
 /// errors to the file, line and column they come from (an included file's own).
 pub fn validate(file: &str, src: &str) -> Result<naga::Module> {
     let path = format!("shaders/{file}");
-    let at = |line: Option<u32>| match line {
-        Some(l) => locate(file, src, l as usize),
-        None => (path.clone(), 0),
-    };
-    let module = naga::front::wgsl::parse_str(src).map_err(|e| {
-        let loc = e.location(src);
-        let (f, line) = at(loc.map(|l| l.line_number));
+    // Both naga error types give a location and a rendered message.
+    let error = |loc: Option<naga::SourceLocation>, message: String| {
+        let (f, line) = match loc {
+            Some(l) => locate(file, src, l.line_number as usize),
+            None => (path.clone(), 0),
+        };
         Error::Shader {
             file: f,
             line,
             column: loc.map_or(0, |l| l.line_position as usize),
-            message: e.emit_to_string_with_path(src, &path),
+            message,
         }
-    })?;
+    };
+    let module = naga::front::wgsl::parse_str(src)
+        .map_err(|e| error(e.location(src), e.emit_to_string_with_path(src, &path)))?;
     naga::valid::Validator::new(
         naga::valid::ValidationFlags::all(),
         naga::valid::Capabilities::all(),
     )
     .validate(&module)
-    .map_err(|e| {
-        let loc = e.location(src);
-        let (f, line) = at(loc.map(|l| l.line_number));
-        Error::Shader {
-            file: f,
-            line,
-            column: loc.map_or(0, |l| l.line_position as usize),
-            message: e.emit_to_string_with_path(src, &path),
-        }
-    })?;
+    .map_err(|e| error(e.location(src), e.emit_to_string_with_path(src, &path)))?;
     Ok(module)
 }
 
