@@ -24,7 +24,7 @@ pub use config::SensorConfig;
 pub use error::{Error, Result};
 pub use gpu::Context;
 pub use model::{Model, ModelOptions};
-pub use plan::graph::Tuning;
+pub use plan::tuning::Tuning;
 pub use session::{Prediction, Session, SessionOptions};
 
 /// The README's code, compiled by `cargo test --doc` so its library example stays true.
