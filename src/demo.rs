@@ -5,16 +5,15 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::cloud::write_ply;
 use crate::config::SensorConfig;
-use crate::data::{masked_range, project, reproject, target_points};
+use crate::data::project;
 use crate::error::{Error, Result};
+use crate::eval::{copy_last, ArtifactWriter, SampleImages};
 use crate::gpu::Context;
 use crate::metrics::{evaluate_batch, summarize, ChamferOptions, Dims, SampleMetrics, Summary};
 use crate::model::Model;
 use crate::session::Session;
 use crate::sim::{Scenario, SensorModel, SimConfig, Simulator};
-use crate::viz::{write_range_comparison_png, RangeScale};
 
 /// The weights `cargo run --release` uses when none are given.
 pub const DEFAULT_WEIGHTS: &str = "weights/atppnet_sim_16x512.safetensors";
@@ -28,7 +27,8 @@ pub struct DemoOptions {
     pub scenario: Scenario,
     /// Prediction windows along the drive (each M past + N future scans).
     pub windows: usize,
-    /// Where pictures and clouds go (`None`: write nothing).
+    /// Where pictures and clouds go (`None`: write nothing), in the layout of
+    /// [`ArtifactWriter`] with the drive's seed as the sequence name.
     pub out: Option<PathBuf>,
 }
 
@@ -114,6 +114,7 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
     if let Some(dir) = &opts.out {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
+    let writer = opts.out.as_deref().map(ArtifactWriter::new);
     let hw = h * w;
     let dims = Dims {
         batch: 1,
@@ -136,15 +137,8 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
         let t = Instant::now();
         let pred = session.predict(&past)?;
         predict_seconds += t.elapsed().as_secs_f64();
-        // Copy-last: the last past range image as every future step, its valid pixels
-        // as the mask (confident logits of +-20).
-        let last = &images[m - 1][..hw];
-        let mut b_rv = Vec::with_capacity(n * hw);
-        let mut b_ml = Vec::with_capacity(n * hw);
-        for _ in 0..n {
-            b_rv.extend(last.iter().map(|&r| r.max(0.0)));
-            b_ml.extend(last.iter().map(|&r| if r > 0.0 { 20.0 } else { -20.0 }));
-        }
+        // Copy-last: the last past range image as every future step.
+        let (b_rv, b_ml) = copy_last(&past, 1, m, 4, hw, n);
         model_samples.extend(evaluate_batch(
             ctx,
             &pred.rv,
@@ -158,18 +152,17 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
         base_samples.extend(evaluate_batch(
             ctx, &b_rv, &b_ml, &future, dims, &sensor, &cd, k,
         )?);
-        if let Some(dir) = &opts.out {
-            write_window(
-                dir,
-                k,
-                &pred.rv,
-                &pred.mask_logits,
-                &future,
-                n,
-                h,
-                w,
-                &sensor,
-            )?;
+        if let Some(wr) = &writer {
+            let images = SampleImages {
+                rv: &pred.rv,
+                mask_logits: &pred.mask_logits,
+                future: &future,
+                steps: n,
+                height: h,
+                width: w,
+            };
+            // The reference names a prediction after its last past frame.
+            wr.write(&opts.seed.to_string(), t0 + m - 1, &images, &sensor)?;
         }
     }
     Ok(DemoReport {
@@ -184,49 +177,4 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
         total_seconds: t_all.elapsed().as_secs_f64(),
         out: opts.out.clone(),
     })
-}
-
-/// Pictures (truth / prediction / error per step) and PLY clouds of one window.
-#[allow(clippy::too_many_arguments)]
-fn write_window(
-    dir: &Path,
-    k: usize,
-    rv: &[f32],
-    ml: &[f32],
-    future: &[f32],
-    n: usize,
-    h: usize,
-    w: usize,
-    sensor: &SensorConfig,
-) -> Result<()> {
-    let hw = h * w;
-    let masked = masked_range(rv, ml, sensor.mask_threshold);
-    let truth: Vec<f32> = (0..n)
-        .flat_map(|s| future[s * 4 * hw..][..hw].iter().copied())
-        .collect();
-    let scale = RangeScale::new(0.0, sensor.max_range.min(60.0), h, w);
-    write_range_comparison_png(
-        &dir.join(format!("window{k}_range.png")),
-        &truth,
-        &masked,
-        n,
-        h,
-        w,
-        &scale,
-    )?;
-    for s in 0..n {
-        let pred = reproject(&masked[s * hw..][..hw], h, w, sensor);
-        let tgt = target_points(&future[s * 4 * hw..][..4 * hw], h, w);
-        write_ply(
-            &dir.join(format!("window{k}_step{}_pred.ply", s + 1)),
-            &pred,
-            None,
-        )?;
-        write_ply(
-            &dir.join(format!("window{k}_step{}_true.ply", s + 1)),
-            &tgt,
-            None,
-        )?;
-    }
-    Ok(())
 }

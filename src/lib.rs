@@ -6,6 +6,7 @@ pub mod config;
 pub mod data;
 pub mod demo;
 pub mod error;
+pub mod eval;
 pub mod gpu;
 pub mod metrics;
 pub mod model;

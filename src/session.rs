@@ -259,6 +259,33 @@ impl Session {
         Ok(self.wrap(outs))
     }
 
+    /// Like [`Session::predict`] for `past` holding 1 to `batch` samples: the missing
+    /// samples are padded with empty (-1) frames and their outputs dropped, so the last,
+    /// short batch of an evaluation runs on the same plan.
+    pub fn predict_samples(&mut self, past: &[f32]) -> Result<Prediction> {
+        let per: usize = self.input_shape()[1..].iter().product();
+        let samples = past.len() / per.max(1);
+        if samples == 0 || samples > self.batch || samples * per != past.len() {
+            return Err(Error::Shape(format!(
+                "past has {} values: not 1 to {} samples of {:?}",
+                past.len(),
+                self.batch,
+                &self.input_shape()[1..]
+            )));
+        }
+        if samples == self.batch {
+            return self.predict(past);
+        }
+        let mut padded = past.to_vec();
+        padded.resize(self.batch * per, -1.0);
+        let mut p = self.predict(&padded)?;
+        let keep = samples * p.steps * p.height * p.width;
+        p.rv.truncate(keep);
+        p.mask_logits.truncate(keep);
+        p.batch = samples;
+        Ok(p)
+    }
+
     /// Like [`Session::predict`], also returning per-stage GPU times where available.
     pub fn predict_timed(&mut self, past: &[f32]) -> Result<(Prediction, StageTimes)> {
         self.check_input(past)?;

@@ -262,10 +262,25 @@ fn eval_sequence_raw_and_processed_agree() {
     // The further ahead, the worse a no-motion prediction gets.
     let c = &j["chamfer_distance"];
     assert!(c[1].as_f64().unwrap() > c[0].as_f64().unwrap(), "{c}");
-    for name in ["pred_0.ply", "true_1.ply", "range.png"] {
-        assert!(save.join("sample_000003").join(name).exists(), "{name}");
+    // The reference's layout: the last sample (3) is predicted from frame 3 + M - 1 = 4,
+    // steps numbered from 1; the sequence is named after its folder.
+    let name = dir.file_name().unwrap().to_str().unwrap();
+    let clouds = save.join("point_clouds").join(name);
+    for rel in [
+        "gt/000005.ply",
+        "gt/000006.ply",
+        "pred/000004/000005.ply",
+        "pred/000004/000006.ply",
+        "pred/000001/000002.ply",
+    ] {
+        assert!(clouds.join(rel).exists(), "{rel}");
     }
-    let ply = std::fs::read(save.join("sample_000000/true_0.ply")).unwrap();
+    assert!(
+        !clouds.join("pred/000004/000004.ply").exists(),
+        "steps start at 1"
+    );
+    assert!(save.join("range").join(name).join("000004.png").exists());
+    let ply = std::fs::read(clouds.join("gt/000002.ply")).unwrap();
     assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
 
     // Preprocess the same scans, then evaluate the processed layout: same numbers.

@@ -126,8 +126,9 @@ pub fn run(cli: &Cli, a: &DemoArgs) -> Result<()> {
     );
     if let Some(out) = &r.out {
         println!(
-            "wrote window*_range.png (truth | prediction | error per step) and PLY clouds to {}",
-            out.display()
+            "wrote range/{seed}/<frame>.png (truth | prediction | error per step) and PLY clouds\n(point_clouds/{seed}/gt, pred/<frame>: the reference's layout) to {}",
+            out.display(),
+            seed = r.seed
         );
     }
     Ok(())

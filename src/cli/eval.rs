@@ -1,425 +1,251 @@
 //! `atppnet eval`: the reference's metrics of predictions, from files, from the model
-//! run on a data file's `past`, or over every window of a sequence folder.
+//! run on a data file's `past`, or over every window of one or more sequences (as the
+//! reference's `test.py`). Parsing and printing only: the work is in [`crate::eval`].
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use super::SensorArgs;
-use crate::cloud::write_ply;
 use crate::config::SensorConfig;
-use crate::data::{masked_range, reproject, target_points, Sequence};
 use crate::error::{Error, Result};
+use crate::eval::{
+    data_root, evaluate_files, evaluate_samples, select_samples, summarize_results, write_stats,
+    ArtifactWriter, EvalOptions, EvalSet, FilePredictions, Predictor, RunConfig, SampleResult,
+    Shard, ShardResults,
+};
 use crate::gpu::Context;
-use crate::metrics::{evaluate_batch, summarize, ChamferOptions, Dims, SampleMetrics, Summary};
-use crate::tensors::TensorFile;
-use crate::viz::{write_range_comparison_png, RangeScale};
+use crate::metrics::{ChamferOptions, Summary};
 
 /// Arguments of `atppnet eval`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct EvalArgs {
     /// safetensors with `future` [B,N,4,H,W] (range, x, y, z); with --weights or
     /// --baseline it also needs `past` [B,M,C,H,W].
-    #[arg(long, conflicts_with = "sequence")]
+    #[arg(long, conflicts_with_all = ["sequence", "sequences", "data_root"])]
     pub data: Option<PathBuf>,
     /// safetensors with `rv` and `mask_logits` [B,N,H,W] (what `atppnet predict` writes).
     #[arg(long, requires = "data", conflicts_with_all = ["weights", "baseline"])]
     pub predictions: Option<PathBuf>,
-    /// Model weights: predictions are computed on the GPU from `past` (or the sequence).
+    /// Model weights: predictions are computed on the GPU from `past` (or the sequences).
     #[arg(long, conflicts_with = "baseline")]
     pub weights: Option<PathBuf>,
-    /// A KITTI-format sequence folder (`velodyne/*.bin` or the processed layout):
-    /// every window of M past and N future scans is evaluated.
-    #[arg(long)]
+    /// One sequence folder (`velodyne/*.bin` or the processed layout): every window of
+    /// M past and N future scans is evaluated.
+    #[arg(long, conflicts_with_all = ["sequences", "data_root"])]
     pub sequence: Option<PathBuf>,
+    /// The reference's YAML (`parameters.yml` / a run's `hparams.yaml`): DATA_CONFIG,
+    /// MODEL.N_PAST_STEPS / N_FUTURE_STEPS, TEST.N_DOWNSAMPLED_POINTS_CD and
+    /// DATA_CONFIG.SPLIT.TEST (when --sequences is absent). Flags override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Root holding the sequences: the reference's processed root (`ROOT/08/processed/
+    /// range/*.npy`) or a KITTI `sequences/` folder (`ROOT/08/velodyne/*.bin`).
+    /// Default: $PCF_DATA_PROCESSED, as the reference.
+    #[arg(long)]
+    pub data_root: Option<PathBuf>,
+    /// Sequence numbers under --data-root, pooled into one test set in this order.
+    #[arg(long, num_args = 1..)]
+    pub sequences: Option<Vec<u32>>,
     /// A model-free baseline instead of --weights: `last-frame` predicts the last past
     /// scan for every future step (the classic "no motion" reference point).
     #[arg(long, value_parser = ["last-frame"])]
     pub baseline: Option<String>,
-    /// Past/future steps for --baseline on a sequence (models carry their own).
-    #[arg(long, default_value_t = 5)]
-    pub steps: usize,
+    /// Past and future steps for --baseline (default: the config's, else 5).
+    #[arg(long)]
+    pub steps: Option<usize>,
     /// Samples per GPU batch with --weights.
     #[arg(long, default_value_t = 1)]
     pub batch: usize,
-    /// Evaluate at most this many windows of the sequence.
+    /// Evaluate at most this many windows (of the pooled set, before --shard).
     #[arg(long)]
     pub limit: Option<usize>,
-    /// Sampled Chamfer variant: this many points drawn from each cloud (the paper uses 65536).
+    /// Only every N-th window, starting at the K-th (0 <= K < N), e.g. 2/8; with
+    /// --stats-dir its per-sample results are written for `atppnet merge-stats`.
+    #[arg(long, requires = "stats_dir")]
+    pub shard: Option<Shard>,
+    /// Sampled Chamfer variant: this many points drawn from each cloud (the paper uses
+    /// 65536); default: TEST.N_DOWNSAMPLED_POINTS_CD of --config, else all points.
     #[arg(long)]
     pub cd_samples: Option<usize>,
     /// Seed of the sampled Chamfer variant.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Write predicted and true clouds (PLY) and range images (PNG) per sample here.
+    /// Write the reference's `stats_<time>.yml` (mean, std, quantile, chamfer_distances
+    /// per step) into this folder.
+    #[arg(long)]
+    pub stats_dir: Option<PathBuf>,
+    /// Write clouds in the reference's layout (DIR/point_clouds/<seq>/gt/<frame>.ply,
+    /// pred/<frame>/<frame+s>.ply) and range images (DIR/range/<seq>/<frame>.png).
     #[arg(long)]
     pub save: Option<PathBuf>,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
-    /// Sensor geometry overrides (default: the files' `config` metadata).
+    /// Sensor geometry overrides (default: --config, else the files' `config` metadata).
     #[command(flatten)]
     pub sensor: SensorArgs,
 }
 
-/// Where predictions come from.
-enum Predictor {
-    Model {
-        model: crate::Model,
-        ctx: Context,
-        /// Planned on first use, for the channel count the data actually has.
-        session: Option<(usize, Box<crate::Session>)>,
-        n_future: usize,
-    },
-    LastFrame {
-        n_future: usize,
-    },
-}
-
-impl Predictor {
-    /// `past` is `[B, M, C, H, W]`; returns `rv`, `mask_logits` `[B, N, H, W]`.
-    fn predict(
-        &mut self,
-        past: &[f32],
-        dims: Dims,
-        m: usize,
-        c: usize,
-    ) -> Result<(Vec<f32>, Vec<f32>)> {
-        match self {
-            Predictor::Model {
-                model,
-                ctx,
-                session,
-                n_future,
-            } => {
-                if session.as_ref().map(|(ch, _)| *ch) != Some(c) {
-                    let s = crate::Session::with_channels(
-                        ctx,
-                        model,
-                        dims.batch,
-                        c,
-                        dims.height,
-                        dims.width,
-                    )?;
-                    *session = Some((c, Box::new(s)));
-                }
-                let Some((_, sess)) = session.as_mut() else {
-                    return Err(Error::Gpu("no session".into()));
-                };
-                let p = sess.predict(past)?;
-                if (p.batch, p.steps, p.height, p.width)
-                    != (dims.batch, *n_future, dims.height, dims.width)
-                {
-                    return Err(Error::Shape(format!(
-                        "prediction is [{}, {}, {}, {}], expected [{}, {}, {}, {}]",
-                        p.batch,
-                        p.steps,
-                        p.height,
-                        p.width,
-                        dims.batch,
-                        n_future,
-                        dims.height,
-                        dims.width
-                    )));
-                }
-                Ok((p.rv, p.mask_logits))
-            }
-            Predictor::LastFrame { n_future } => {
-                let hw = dims.pixels();
-                let mut rv = Vec::with_capacity(dims.batch * *n_future * hw);
-                let mut ml = Vec::with_capacity(rv.capacity());
-                for b in 0..dims.batch {
-                    let last = &past[((b * m + m - 1) * c) * hw..][..hw];
-                    for _ in 0..*n_future {
-                        rv.extend(last.iter().map(|&r| if r > 0.0 { r } else { 0.0 }));
-                        ml.extend(last.iter().map(|&r| if r > 0.0 { 20.0 } else { -20.0 }));
-                    }
-                }
-                Ok((rv, ml))
-            }
-        }
+/// Runs `atppnet eval`.
+pub fn run(cli: &super::Cli, a: &EvalArgs) -> Result<()> {
+    if a.cd_samples == Some(0) {
+        return Err(Error::Config("--cd-samples must be positive".into()));
     }
+    let run_cfg = a.config.as_deref().map(RunConfig::read).transpose()?;
+    let cd_samples = a
+        .cd_samples
+        .or(run_cfg.as_ref().and_then(|c| c.cd_samples.flatten()));
+    let chamfer = ChamferOptions {
+        samples: cd_samples,
+        seed: a.seed,
+    };
+    if a.data.is_none() && a.sequence.is_none() && a.sequences.is_none() && run_cfg.is_none() {
+        return Err(Error::Config(
+            "give --data, --sequence DIR, or --sequences (or --config with DATA_CONFIG.SPLIT.TEST)"
+                .into(),
+        ));
+    }
+    let ctx = super::context(&cli.adapter)?;
+    let save = a.save.as_deref().map(ArtifactWriter::new);
+    let (results, total) = if let Some(data) = &a.data {
+        let base = run_cfg.as_ref().map(|c| c.sensor.clone());
+        let resolve = |meta: Option<SensorConfig>| a.sensor.resolve(base.clone().or(meta));
+        let mut pred;
+        let preds = match &a.predictions {
+            Some(p) => FilePredictions::File(p),
+            None => {
+                pred = make_predictor(a, &ctx, run_cfg.as_ref())?;
+                FilePredictions::Predictor(&mut pred)
+            }
+        };
+        let r = evaluate_files(&ctx, data, preds, &resolve, &chamfer, save.as_ref())?;
+        let n = r.len();
+        (r, n)
+    } else {
+        eval_sequences(a, &ctx, run_cfg.as_ref(), chamfer, save)?
+    };
+    finish(a, results, total, cd_samples)
 }
 
-fn make_predictor(
+fn finish(
     a: &EvalArgs,
-    ctx: &Context,
-    batch: usize,
-    h: usize,
-    w: usize,
-) -> Result<(Predictor, Option<SensorConfig>, usize, usize)> {
+    results: Vec<SampleResult>,
+    total: usize,
+    cd_samples: Option<usize>,
+) -> Result<()> {
+    let summary = summarize_results(&results, cd_samples)?;
+    if let Some(dir) = &a.stats_dir {
+        let shard = a.shard.map(|shard| ShardResults {
+            shard,
+            total_samples: total,
+            cd_samples,
+            samples: results.clone(),
+        });
+        let path = write_stats(dir, &results, shard.as_ref())?;
+        eprintln!("wrote {}", path.display());
+    }
+    print_summary(&summary, a.json)
+}
+
+/// Prints a summary as the table or as JSON (shared with `merge-stats`).
+pub(super) fn print_summary(summary: &Summary, json: bool) -> Result<()> {
+    if json {
+        let text = serde_json::to_string_pretty(summary)
+            .map_err(|e| Error::Input(format!("JSON: {e}")))?;
+        println!("{text}");
+    } else {
+        print!("{}", table(summary));
+    }
+    Ok(())
+}
+
+fn make_predictor(a: &EvalArgs, ctx: &Context, cfg: Option<&RunConfig>) -> Result<Predictor> {
+    let (cm, cn) = (cfg.and_then(|c| c.n_past), cfg.and_then(|c| c.n_future));
     if let Some(wp) = &a.weights {
         let model = crate::Model::load(wp)?;
-        model.check_shape(batch, model.n_past(), model.arch().in_channels, h, w)?;
-        let (m, n) = (model.n_past(), model.n_future());
-        let cfg = model.sensor().clone();
-        return Ok((
-            Predictor::Model {
-                model,
-                ctx: ctx.clone(),
-                session: None,
-                n_future: n,
-            },
-            Some(cfg),
-            m,
-            n,
-        ));
+        for (key, want, have) in [
+            ("N_PAST_STEPS", cm, model.n_past()),
+            ("N_FUTURE_STEPS", cn, model.n_future()),
+        ] {
+            if want.is_some_and(|w| w != have) {
+                return Err(Error::Config(format!(
+                    "--config has MODEL.{key} = {}, but {} has {have}",
+                    want.unwrap_or(0),
+                    wp.display()
+                )));
+            }
+        }
+        return Ok(Predictor::model(ctx, model, a.batch));
     }
     if a.baseline.is_some() {
-        if a.steps == 0 {
+        let (m, n) = match a.steps {
+            Some(s) => (s, s),
+            None => (cm.unwrap_or(5), cn.unwrap_or(5)),
+        };
+        if m == 0 || n == 0 {
             return Err(Error::Config("--steps must be at least 1".into()));
         }
-        return Ok((
-            Predictor::LastFrame { n_future: a.steps },
-            None,
-            a.steps,
-            a.steps,
-        ));
+        return Ok(Predictor::CopyLast {
+            n_past: m,
+            n_future: n,
+        });
     }
     Err(Error::Config(
         "give --predictions, --weights or --baseline".into(),
     ))
 }
 
-/// Runs `atppnet eval`.
-pub fn run(cli: &super::Cli, a: &EvalArgs) -> Result<()> {
-    let cd = ChamferOptions {
-        samples: a.cd_samples,
-        seed: a.seed,
-    };
-    if a.cd_samples == Some(0) {
-        return Err(Error::Config("--cd-samples must be positive".into()));
-    }
-    let ctx = super::context(&cli.adapter)?;
-    let summary = if let Some(seq) = &a.sequence {
-        eval_sequence(a, &ctx, seq, &cd)?
-    } else if let Some(data) = &a.data {
-        eval_files(a, &ctx, data, &cd)?
-    } else {
-        return Err(Error::Config(
-            "give --data (with --predictions, --weights or --baseline) or --sequence".into(),
-        ));
-    };
-    if a.json {
-        let text = serde_json::to_string_pretty(&summary)
-            .map_err(|e| Error::Input(format!("JSON: {e}")))?;
-        println!("{text}");
-    } else {
-        print!("{}", table(&summary));
-    }
-    Ok(())
-}
-
-fn eval_files(a: &EvalArgs, ctx: &Context, data: &Path, cd: &ChamferOptions) -> Result<Summary> {
-    let df = TensorFile::read(data)?;
-    let (fshape, future) = df.f32_rank("future", 5)?;
-    if fshape[2] != 4 {
-        return Err(Error::tensor(
-            "future",
-            format!(
-                "{}: shape {fshape:?}, expected [B, N, 4, H, W]",
-                data.display()
-            ),
-        ));
-    }
-    let (b, n, h, w) = (fshape[0], fshape[1], fshape[3], fshape[4]);
-    let (rv, ml, meta_cfg) = if let Some(pp) = &a.predictions {
-        let pf = TensorFile::read(pp)?;
-        let (rs, rv) = pf.f32_rank("rv", 4)?;
-        let (ms, ml) = pf.f32_rank("mask_logits", 4)?;
-        if rs != [b, n, h, w] || ms != rs {
-            return Err(Error::Shape(format!(
-                "{}: rv {rs:?} and mask_logits {ms:?} must both be [{b}, {n}, {h}, {w}] like `future` in {}",
-                pp.display(),
-                data.display()
-            )));
+fn eval_sequences(
+    a: &EvalArgs,
+    ctx: &Context,
+    run_cfg: Option<&RunConfig>,
+    chamfer: ChamferOptions,
+    save: Option<ArtifactWriter>,
+) -> Result<(Vec<SampleResult>, usize)> {
+    let set = match &a.sequence {
+        Some(dir) => EvalSet::single(dir)?,
+        None => {
+            let ids = match (&a.sequences, run_cfg) {
+                (Some(ids), _) => ids.clone(),
+                (None, Some(c)) => c.test_sequences.clone(),
+                (None, None) => Vec::new(),
+            };
+            EvalSet::open_root(&data_root(a.data_root.as_deref())?, &ids)?
         }
-        (rv, ml, pf.sensor_config()?.or(df.sensor_config()?))
-    } else {
-        let (pshape, past) = df.f32_rank("past", 5)?;
-        let (m, c) = (pshape[1], pshape[2]);
-        if m == 0 || c == 0 {
-            return Err(Error::tensor(
-                "past",
-                format!(
-                    "{}: shape {pshape:?} has no frames or channels",
-                    data.display()
-                ),
-            ));
-        }
-        if pshape[0] != b || pshape[3] != h || pshape[4] != w {
-            return Err(Error::Shape(format!(
-                "{}: past {pshape:?} does not match future {fshape:?}",
-                data.display()
-            )));
-        }
-        let (mut pred, model_cfg, _, nf) = make_predictor(a, ctx, b, h, w)?;
-        let pred_dims = Dims {
-            batch: b,
-            steps: n,
-            height: h,
-            width: w,
-        };
-        if nf != n {
-            return Err(Error::Shape(format!(
-                "the predictor gives {nf} future steps, `future` has {n}"
-            )));
-        }
-        let (rv, ml) = pred.predict(&past, pred_dims, m, c)?;
-        (rv, ml, model_cfg.or(df.sensor_config()?))
     };
-    let mut cfg = a.sensor.resolve(meta_cfg)?;
-    // The tensors decide the image size; the config gives the angles and ranges.
-    cfg.height = h;
-    cfg.width = w;
-    let dims = Dims {
-        batch: b,
-        steps: n,
-        height: h,
-        width: w,
+    let mut pred = make_predictor(a, ctx, run_cfg)?;
+    let base = match (run_cfg, &pred) {
+        (Some(c), _) => c.sensor.clone(),
+        (None, Predictor::Model { model, .. }) => model.sensor().clone(),
+        (None, _) => SensorConfig::kitti(),
     };
-    let samples = evaluate_batch(ctx, &rv, &ml, &future, dims, &cfg, cd, 0)?;
-    if let Some(dir) = &a.save {
-        save_batch(dir, 0, &rv, &ml, &future, dims, &cfg)?;
-    }
-    summarize(&samples, a.cd_samples)
-}
-
-fn eval_sequence(a: &EvalArgs, ctx: &Context, root: &Path, cd: &ChamferOptions) -> Result<Summary> {
-    let seq = Sequence::open(root)?;
-    // The image size must be known before the model session is planned: from the
-    // flags, else the preset/KITTI default, refined below by the model's own config.
-    let pre = a.sensor.resolve(None)?;
-    let batch = a.batch.max(1);
-    let (mut pred, model_cfg, m, n) = make_predictor(a, ctx, batch, pre.height, pre.width)?;
-    let cfg = a.sensor.resolve(model_cfg)?;
-    let (h, w) = (cfg.height, cfg.width);
-    let mut windows = seq.windows(m, n);
-    if let Some(l) = a.limit {
-        windows.truncate(l);
-    }
-    if windows.is_empty() {
-        return Err(Error::Input(format!(
-            "{}: {} frames are too few for one window of {m} past + {n} future",
-            root.display(),
-            seq.len()
-        )));
-    }
-    let bar = indicatif::ProgressBar::new(windows.len() as u64);
+    let cfg = a.sensor.apply(&base)?;
+    let opts = EvalOptions {
+        chamfer,
+        limit: a.limit,
+        shard: a.shard,
+        save,
+    };
+    let (samples, total) = select_samples(&set, pred.n_past(), pred.n_future(), &opts)?;
+    let bar = indicatif::ProgressBar::new(samples.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "{bar:40} {pos}/{len} windows [{elapsed_precise} < {eta}] {msg}",
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let hw = h * w;
-    // Frames are shared by up to M+N overlapping windows: keep the recent ones.
-    let mut cache: std::collections::HashMap<usize, Vec<f32>> = std::collections::HashMap::new();
-    let mut all: Vec<SampleMetrics> = Vec::with_capacity(windows.len());
-    for chunk in windows.chunks(batch) {
-        let mut past = Vec::with_capacity(chunk.len() * m * 4 * hw);
-        let mut future = Vec::with_capacity(chunk.len() * n * 4 * hw);
-        for win in chunk {
-            for (&i, dst) in win
-                .past
-                .iter()
-                .map(|i| (i, 0))
-                .chain(win.future.iter().map(|i| (i, 1)))
-            {
-                if let std::collections::hash_map::Entry::Vacant(e) = cache.entry(i) {
-                    e.insert(seq.frame(i, &cfg)?.channels);
-                }
-                let f = &cache[&i];
-                if dst == 0 {
-                    past.extend_from_slice(f)
-                } else {
-                    future.extend_from_slice(f)
-                }
-            }
-        }
-        let first = chunk[0].sample;
-        cache.retain(|&k, _| k >= first + chunk.len());
-        let dims = Dims {
-            batch: chunk.len(),
-            steps: n,
-            height: h,
-            width: w,
-        };
-        // A model session is planned for a fixed batch: pad the last chunk.
-        let (rv, ml) = if chunk.len() < batch && matches!(pred, Predictor::Model { .. }) {
-            let per = m * 4 * hw;
-            let mut padded = past.clone();
-            for _ in chunk.len()..batch {
-                padded.extend_from_slice(&past[past.len() - per..]);
-            }
-            let full = Dims { batch, ..dims };
-            let (rv, ml) = pred.predict(&padded, full, m, 4)?;
-            let keep = chunk.len() * n * hw;
-            (rv[..keep].to_vec(), ml[..keep].to_vec())
-        } else {
-            pred.predict(&past, dims, m, 4)?
-        };
-        let res = evaluate_batch(ctx, &rv, &ml, &future, dims, &cfg, cd, first)?;
-        if let Some(dir) = &a.save {
-            save_batch(dir, first, &rv, &ml, &future, dims, &cfg)?;
-        }
-        all.extend(res);
-        bar.inc(chunk.len() as u64);
-        if let Some(last) = all.last() {
+    let mut progress = |done: &[SampleResult]| {
+        bar.set_position(done.len() as u64);
+        if let Some(last) = done.last() {
+            let n = last.chamfer.len().max(1) as f64;
             bar.set_message(format!(
                 "last CD {:.3}",
-                last.chamfer.iter().sum::<f64>() / n as f64
+                last.chamfer.iter().sum::<f64>() / n
             ));
         }
-    }
+    };
+    let results = evaluate_samples(ctx, &set, &samples, &mut pred, &cfg, &opts, &mut progress)?;
     bar.finish_and_clear();
-    summarize(&all, a.cd_samples)
-}
-
-/// Writes, per sample, `pred_<step>.ply`, `true_<step>.ply` and `range.png`
-/// (truth / prediction / |error| per step) under `dir/sample_NNNNNN/`.
-fn save_batch(
-    dir: &Path,
-    first: usize,
-    rv: &[f32],
-    ml: &[f32],
-    future: &[f32],
-    dims: Dims,
-    cfg: &SensorConfig,
-) -> Result<()> {
-    let hw = dims.pixels();
-    for b in 0..dims.batch {
-        let sdir = dir.join(format!("sample_{:06}", first + b));
-        std::fs::create_dir_all(&sdir).map_err(|e| Error::io(&sdir, e))?;
-        let mut truth = Vec::with_capacity(dims.steps * hw);
-        let mut pred = Vec::with_capacity(dims.steps * hw);
-        for s in 0..dims.steps {
-            let off = (b * dims.steps + s) * hw;
-            let fr = &future[(b * dims.steps + s) * 4 * hw..][..4 * hw];
-            let masked = masked_range(&rv[off..off + hw], &ml[off..off + hw], cfg.mask_threshold);
-            write_ply(
-                &sdir.join(format!("pred_{s}.ply")),
-                &reproject(&masked, dims.height, dims.width, cfg),
-                None,
-            )?;
-            write_ply(
-                &sdir.join(format!("true_{s}.ply")),
-                &target_points(fr, dims.height, dims.width),
-                None,
-            )?;
-            truth.extend_from_slice(&fr[..hw]);
-            pred.extend_from_slice(&masked);
-        }
-        let scale = RangeScale::new(cfg.min_range, cfg.max_range, dims.height, dims.width);
-        write_range_comparison_png(
-            &sdir.join("range.png"),
-            &truth,
-            &pred,
-            dims.steps,
-            dims.height,
-            dims.width,
-            &scale,
-        )?;
-    }
-    Ok(())
+    Ok((results, total))
 }
 
 fn table(s: &Summary) -> String {

@@ -6,6 +6,7 @@ mod bench;
 mod demo;
 mod eval;
 mod info;
+mod merge_stats;
 mod predict;
 mod preprocess;
 mod simulate;
@@ -49,7 +50,9 @@ pub enum Command {
     /// Project raw scans into the reference's preprocessed layout (range/, xyz/, intensity/ .npy).
     Preprocess(PreprocessArgs),
     /// Compute the reference's metrics (Chamfer distance, range L1, mask BCE) of predictions.
-    Eval(EvalArgs),
+    Eval(Box<EvalArgs>),
+    /// Pool the stats files of `eval --shard K/N` runs into the statistics of one run.
+    MergeStats(merge_stats::MergeStatsArgs),
 }
 
 /// Sensor overrides shared by several subcommands (applied over the checkpoint's config).
@@ -161,6 +164,7 @@ where
         Some(Command::Simulate(a)) => simulate::run_simulate(a),
         Some(Command::Preprocess(a)) => preprocess::run(a),
         Some(Command::Eval(a)) => eval::run(&cli, a),
+        Some(Command::MergeStats(a)) => merge_stats::run(a),
         None => {
             // No subcommand: the demo with its defaults (what `cargo run --release` does).
             let d = demo::DemoArgs::parse_defaults();

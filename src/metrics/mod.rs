@@ -1,6 +1,7 @@
 //! The reference's evaluation metrics (ATPPNET_SPEC.md "Metrics"), per future step:
 //! range L1, mask BCE and the Chamfer distance, plus their statistics over the samples of
-//! a sequence (mean, population standard deviation, numpy-style linear quartiles).
+//! a sequence (mean, standard deviation with Bessel's correction and linear quartiles, as
+//! the reference's `torch.std` / `torch.quantile`).
 //!
 //! Layouts: `rv` and `mask_logits` are `[B, N, H, W]`, `future` is `[B, N, 4, H, W]`
 //! (range, x, y, z; `-1` where empty), all row-major f32.
@@ -15,7 +16,7 @@ pub use chamfer::{
     chamfer, chamfer_brute, chamfer_sampled, nearest_sq_distances, ChamferResult, LEAF,
 };
 pub use sample::{derive_seed, sample_indices, SplitMix64};
-pub use stats::{mean, quantile_linear, quartiles, std_population};
+pub use stats::{mean, quantile_linear, quartiles, std_population, std_sample};
 
 use crate::config::SensorConfig;
 use crate::data::{masked_range, reproject, target_points};
@@ -219,15 +220,16 @@ pub struct Summary {
     pub mean_chamfer_distance: f64,
     /// Chamfer distance of the last step (the reference's `final_chamfer_distance`).
     pub final_chamfer_distance: f64,
-    /// Population standard deviation of the per-sample Chamfer distance, per step.
+    /// Standard deviation (Bessel's correction, `torch.std`) of the per-sample Chamfer
+    /// distance, per step; `NaN` (JSON `null`) for a single sample.
     pub chamfer_std: Vec<f64>,
-    /// `[q25, q50, q75]` of the per-sample Chamfer distance per step (numpy linear).
+    /// `[q25, q50, q75]` of the per-sample Chamfer distance per step (`torch.quantile`).
     pub chamfer_quartiles: Vec<[f64; 3]>,
     /// Mean range L1 per step (metres).
     pub range_l1: Vec<f64>,
     /// Range L1 over all steps (the reference's `loss_range_view`).
     pub range_l1_mean: f64,
-    /// Population standard deviation of the per-sample range L1, per step.
+    /// Standard deviation (Bessel's correction) of the per-sample range L1, per step.
     pub range_l1_std: Vec<f64>,
     /// `[q25, q50, q75]` of the per-sample range L1 per step.
     pub range_l1_quartiles: Vec<[f64; 3]>,
@@ -273,10 +275,10 @@ pub fn summarize(samples: &[SampleMetrics], cd_samples: Option<usize>) -> Result
         samples: samples.len(),
         mean_chamfer_distance: mean(&chamfer_distance),
         final_chamfer_distance: chamfer_distance.last().copied().unwrap_or(f64::NAN),
-        chamfer_std: map(&cd, std_population),
+        chamfer_std: map(&cd, std_sample),
         chamfer_quartiles: cd.iter().map(|c| quartiles(c)).collect(),
         range_l1_mean: mean(&range_l1),
-        range_l1_std: map(&l1, std_population),
+        range_l1_std: map(&l1, std_sample),
         range_l1_quartiles: l1.iter().map(|c| quartiles(c)).collect(),
         mask_bce: mean(&mask_bce_per_step),
         chamfer_distance,

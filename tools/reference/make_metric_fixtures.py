@@ -112,7 +112,7 @@ def main():
         "expected_range_l1_per_step": l1.astype(np.float64),
         "expected_range_l1_per_sample": per_sample_l1.astype(np.float64),
         "expected_mask_bce": np.array([bce], np.float64),
-        "expected_chamfer_std": cd.std(axis=0).astype(np.float64),
+        "expected_chamfer_std": cd.std(axis=0, ddof=1).astype(np.float64),  # torch.std (Bessel), as the reference
         "expected_chamfer_quartiles": q.astype(np.float64),
         "expected_reprojection_b0s0": pred_pts,
     }

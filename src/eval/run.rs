@@ -1,0 +1,164 @@
+//! The evaluation loop: batches of pooled samples -> predictor -> the reference's
+//! metrics (and artifacts), in sample order.
+
+use crate::config::SensorConfig;
+use crate::error::{Error, Result};
+use crate::gpu::Context;
+use crate::metrics::{evaluate_batch, ChamferOptions, Dims, SampleMetrics};
+
+use super::artifacts::{ArtifactWriter, SampleImages};
+use super::dataset::{EvalSample, EvalSet, FrameCache, Shard};
+use super::predictor::Predictor;
+
+/// How to run an evaluation over an [`EvalSet`].
+#[derive(Clone, Debug, Default)]
+pub struct EvalOptions {
+    /// Chamfer variant (all points, or sampled).
+    pub chamfer: ChamferOptions,
+    /// Only the first this many samples of the pooled set (before sharding).
+    pub limit: Option<usize>,
+    /// Only this shard's samples.
+    pub shard: Option<Shard>,
+    /// Write each sample's clouds and picture here.
+    pub save: Option<ArtifactWriter>,
+}
+
+/// The metrics of one evaluated sample, with where it came from.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SampleResult {
+    /// Index in the pooled set (the order of one unsharded run).
+    pub index: usize,
+    /// Sequence name (`08`).
+    pub sequence: String,
+    /// The reference's `scan_idx`: the last past frame.
+    pub frame: usize,
+    /// Chamfer distance per step.
+    pub chamfer: Vec<f64>,
+    /// Range L1 per step.
+    pub range_l1: Vec<f64>,
+    /// Mask BCE per step.
+    pub mask_bce: Vec<f64>,
+    /// Predicted points per step.
+    pub predicted_points: Vec<usize>,
+    /// Target points per step.
+    pub target_points: Vec<usize>,
+}
+
+impl SampleResult {
+    fn new(s: &EvalSample, set: &EvalSet, m: SampleMetrics) -> Self {
+        Self {
+            index: s.index,
+            sequence: set.sequences[s.sequence].name.clone(),
+            frame: s.frame(),
+            chamfer: m.chamfer,
+            range_l1: m.range_l1,
+            mask_bce: m.mask_bce,
+            predicted_points: m.predicted_points,
+            target_points: m.target_points,
+        }
+    }
+
+    /// The metrics alone (what [`crate::metrics::summarize`] takes).
+    pub fn metrics(&self) -> SampleMetrics {
+        SampleMetrics {
+            chamfer: self.chamfer.clone(),
+            range_l1: self.range_l1.clone(),
+            mask_bce: self.mask_bce.clone(),
+            predicted_points: self.predicted_points.clone(),
+            target_points: self.target_points.clone(),
+        }
+    }
+}
+
+/// The samples an evaluation of `set` visits: every window of the predictor's `M` past
+/// and `N` future frames, limited, then sharded. An error if there are none.
+pub fn select_samples(
+    set: &EvalSet,
+    m: usize,
+    n: usize,
+    opts: &EvalOptions,
+) -> Result<(Vec<EvalSample>, usize)> {
+    let mut all = set.samples(m, n);
+    if let Some(l) = opts.limit {
+        all.truncate(l);
+    }
+    let total = all.len();
+    if total == 0 {
+        let names: Vec<&str> = set.sequences.iter().map(|s| s.name.as_str()).collect();
+        return Err(Error::Input(format!(
+            "sequences {names:?} ({} frames) are too short for one window of {m} past + {n} future",
+            set.frames()
+        )));
+    }
+    let shard = opts.shard.unwrap_or(Shard::ALL);
+    all.retain(|s| shard.contains(s.index));
+    Ok((all, total))
+}
+
+/// Evaluates `samples` (from [`select_samples`]) of `set` with `predictor`, frames
+/// read with `cfg`; writes artifacts when `opts.save` is given; calls `progress` after each
+/// batch with the samples done so far.
+pub fn evaluate_samples(
+    ctx: &Context,
+    set: &EvalSet,
+    samples: &[EvalSample],
+    predictor: &mut Predictor,
+    cfg: &SensorConfig,
+    opts: &EvalOptions,
+    progress: &mut dyn FnMut(&[SampleResult]),
+) -> Result<Vec<SampleResult>> {
+    let (m, n) = (predictor.n_past(), predictor.n_future());
+    let (h, w) = (cfg.height, cfg.width);
+    let hw = h * w;
+    let batch = predictor.batch();
+    let mut cache = FrameCache::default();
+    let mut out: Vec<SampleResult> = Vec::with_capacity(samples.len());
+    for (ci, chunk) in samples.chunks(batch).enumerate() {
+        let mut past = Vec::with_capacity(chunk.len() * m * 4 * hw);
+        let mut future = Vec::with_capacity(chunk.len() * n * 4 * hw);
+        for s in chunk {
+            cache.gather(set, s, cfg, &mut past, &mut future)?;
+        }
+        cache.keep_from(samples.get((ci + 1) * batch));
+        let (rv, ml) = predictor.predict(&past, chunk.len(), 4, h, w)?;
+        let dims = Dims {
+            batch: chunk.len(),
+            steps: n,
+            height: h,
+            width: w,
+        };
+        // The sampled Chamfer variant seeds each sample by its pooled index, so a shard
+        // draws the same points as one run.
+        for (b, s) in chunk.iter().enumerate() {
+            let one = Dims { batch: 1, ..dims };
+            let (o, f) = (b * n * hw, b * n * 4 * hw);
+            let images = SampleImages {
+                rv: &rv[o..o + n * hw],
+                mask_logits: &ml[o..o + n * hw],
+                future: &future[f..f + n * 4 * hw],
+                steps: n,
+                height: h,
+                width: w,
+            };
+            let mut met = evaluate_batch(
+                ctx,
+                images.rv,
+                images.mask_logits,
+                images.future,
+                one,
+                cfg,
+                &opts.chamfer,
+                s.index,
+            )?;
+            let Some(met) = met.pop() else {
+                return Err(Error::Shape("no metrics for a sample".into()));
+            };
+            if let Some(wr) = &opts.save {
+                wr.write(&set.sequences[s.sequence].name, s.frame(), &images, cfg)?;
+            }
+            out.push(SampleResult::new(s, set, met));
+        }
+        progress(&out);
+    }
+    Ok(out)
+}
