@@ -136,6 +136,7 @@ fn three_shards_merged_equal_one_run() {
             shard,
             total_samples: total,
             cd_samples: None,
+            cd_seed: 0,
             samples: r.clone(),
         };
         let f = write_stats(&shards, &r, Some(&info)).unwrap();
@@ -285,7 +286,13 @@ fn cli_shards_of_the_baseline_merge_into_one_run() {
         "--width",
         "128",
         "--json",
+        "--cd-samples",
+        "300",
+        "--seed",
+        "5",
     ];
+    // The sampled Chamfer variant seeds each sample by its pooled index: shards draw
+    // the same points as one run.
     let (ok, one, err) = atppnet(&base, &[]);
     assert!(ok, "{err}");
     let shards = d.join("shards");
@@ -318,6 +325,26 @@ fn cli_shards_of_the_baseline_merge_into_one_run() {
         serde_json::from_str(&merged).unwrap(),
     );
     assert_eq!(a, b);
+    assert_eq!(a["cd_samples"], 300);
+    // A shard drawn with another seed does not belong to the run.
+    let d6 = d.join("seed6");
+    let d6s = d6.to_string_lossy().into_owned();
+    let mut other_seed = base.to_vec();
+    *other_seed.last_mut().unwrap() = "6";
+    other_seed.extend(["--shard", "0/3", "--stats-dir", &d6s]);
+    let (ok, _, err) = atppnet(&other_seed, &[]);
+    assert!(ok, "{err}");
+    let f6 = std::fs::read_dir(&d6)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let (ok, _, err) = atppnet(
+        &["merge-stats", f6.to_str().unwrap(), &files[1], &files[2]],
+        &[],
+    );
+    assert!(!ok && err.contains("Chamfer variant"), "{err}");
     let (ok, _, err) = atppnet(
         &[
             "eval",

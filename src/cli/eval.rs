@@ -60,7 +60,7 @@ pub struct EvalArgs {
     pub limit: Option<usize>,
     /// Only every N-th window, starting at the K-th (0 <= K < N), e.g. 2/8; with
     /// --stats-dir its per-sample results are written for `atppnet merge-stats`.
-    #[arg(long, requires = "stats_dir")]
+    #[arg(long, requires = "stats_dir", conflicts_with = "data")]
     pub shard: Option<Shard>,
     /// Sampled Chamfer variant: this many points drawn from each cloud (the paper uses
     /// 65536); default: TEST.N_DOWNSAMPLED_POINTS_CD of --config, else all points.
@@ -138,6 +138,7 @@ fn finish(
             shard,
             total_samples: total,
             cd_samples,
+            cd_seed: a.seed,
             samples: results.clone(),
         });
         let path = write_stats(dir, &results, shard.as_ref())?;
@@ -162,17 +163,8 @@ fn make_predictor(a: &EvalArgs, ctx: &Context, cfg: Option<&RunConfig>) -> Resul
     let (cm, cn) = (cfg.and_then(|c| c.n_past), cfg.and_then(|c| c.n_future));
     if let Some(wp) = &a.weights {
         let model = crate::Model::load(wp)?;
-        for (key, want, have) in [
-            ("N_PAST_STEPS", cm, model.n_past()),
-            ("N_FUTURE_STEPS", cn, model.n_future()),
-        ] {
-            if want.is_some_and(|w| w != have) {
-                return Err(Error::Config(format!(
-                    "--config has MODEL.{key} = {}, but {} has {have}",
-                    want.unwrap_or(0),
-                    wp.display()
-                )));
-            }
+        if let Some(c) = cfg {
+            c.check_steps(model.n_past(), model.n_future(), &wp.display().to_string())?;
         }
         return Ok(Predictor::model(ctx, model, a.batch));
     }

@@ -77,6 +77,22 @@ impl RunConfig {
             test_sequences,
         })
     }
+
+    /// Checks `MODEL.N_PAST_STEPS` / `N_FUTURE_STEPS`, where given, against what the
+    /// weights `what` were built for.
+    pub fn check_steps(&self, n_past: usize, n_future: usize, what: &str) -> Result<()> {
+        for (key, want, have) in [
+            ("N_PAST_STEPS", self.n_past, n_past),
+            ("N_FUTURE_STEPS", self.n_future, n_future),
+        ] {
+            if let Some(w) = want.filter(|&w| w != have) {
+                return Err(Error::Config(format!(
+                    "the config has MODEL.{key} = {w}, but {what} has {have}"
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 fn steps(model: Option<&serde_norway::Value>, key: &str) -> Result<Option<usize>> {
@@ -122,6 +138,15 @@ mod tests {
         let empty = RunConfig::from_yaml("{}\n").unwrap();
         assert_eq!((empty.n_past, empty.cd_samples), (None, None));
         assert!(empty.test_sequences.is_empty());
+        assert!(c.check_steps(5, 3, "w").is_ok());
+        let e = c
+            .check_steps(5, 5, "w.safetensors")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("N_FUTURE_STEPS = 3") && e.contains("w.safetensors"),
+            "{e}"
+        );
     }
 
     #[test]

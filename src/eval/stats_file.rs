@@ -76,6 +76,8 @@ pub struct ShardResults {
     pub total_samples: usize,
     /// Points per cloud of the sampled Chamfer variant (`None`: all points).
     pub cd_samples: Option<usize>,
+    /// Seed of the sampled Chamfer variant (shards must share it).
+    pub cd_seed: u64,
     /// This shard's samples, in pooled order.
     pub samples: Vec<SampleResult>,
 }
@@ -110,6 +112,8 @@ impl ShardResults {
                 "cd_samples".into(),
                 Yaml::Int(self.cd_samples.map_or(-1, |k| k as i64)),
             ),
+            // A string: a u64 seed may not fit YAML readers' i64.
+            ("cd_seed".into(), Yaml::Str(self.cd_seed.to_string())),
             ("samples".into(), Yaml::Seq(samples)),
         ])
     }
@@ -155,6 +159,7 @@ struct ShardDe {
     shard: Shard,
     total_samples: usize,
     cd_samples: i64,
+    cd_seed: String,
     samples: Vec<SampleResult>,
 }
 
@@ -176,6 +181,10 @@ pub fn read_shard(path: &Path) -> Result<ShardResults> {
         shard: s.shard,
         total_samples: s.total_samples,
         cd_samples: usize::try_from(s.cd_samples).ok(),
+        cd_seed: s
+            .cd_seed
+            .parse()
+            .map_err(|_| Error::format(path, format!("bad cd_seed `{}`", s.cd_seed)))?,
         samples: s.samples,
     })
 }
@@ -205,7 +214,8 @@ pub fn merge_shards(
                 ),
             ));
         }
-        if s.cd_samples != first.cd_samples {
+        let seed_matters = s.cd_samples.is_some();
+        if s.cd_samples != first.cd_samples || (seed_matters && s.cd_seed != first.cd_seed) {
             return Err(Error::format(
                 p,
                 format!("Chamfer variant differs from {}", p0.display()),
