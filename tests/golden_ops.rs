@@ -9,6 +9,7 @@ mod common;
 use atppnet::model::params::{
     pack_conv_tiled, pack_lstm, transpose_io, AttentionW, Branch3dW, ConvW,
 };
+use atppnet::model::schema::attention_parts;
 use atppnet::plan::graph::{Graph, Tuning};
 use atppnet::plan::network::{self, at, whole, AttScratch};
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
@@ -55,27 +56,8 @@ impl Pack {
             Some(b) => self.push(&b.data),
             None => self.push(&vec![0.0; if transposed { w.shape[1] } else { w.shape[0] }]),
         });
-        let k = &w.shape[2..];
-        let (kt, kh, kw) = match k.len() {
-            1 => (1, 1, k[0]),
-            2 => (1, k[0], k[1]),
-            _ => (k[0], k[1], k[2]),
-        };
-        let (cout, cin) = if transposed {
-            (w.shape[1], w.shape[0])
-        } else {
-            (w.shape[0], w.shape[1])
-        };
-        let mut cw = ConvW {
-            off,
-            bias,
-            cout,
-            cin,
-            kt,
-            kh,
-            kw,
-            tiled: None,
-        };
+        let mut cw = ConvW::from_shape(off, bias, &w.shape, transposed);
+        let cout = cw.cout;
         // Packed for the tiled kernels too, as in the network (transposed convs as
         // [out, in, taps], the layout convt_tiled4 reads).
         let bias_data = b.map(|b| b.data.clone()).unwrap_or_else(|| vec![0.0; cout]);
@@ -143,7 +125,7 @@ fn conv_case(name: &str) {
     for tuning in [
         Tuning::default(),
         Tuning::for_device_type(wgpu::DeviceType::Cpu),
-        common::ctx().tuning(),
+        Tuning::for_context(common::ctx()),
     ] {
         let mut g = Graph {
             tuning,
@@ -359,6 +341,12 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
             g.ops.iter().all(|o| o.entry == entry),
             "{name}: kernel under test"
         );
+    } else if cw.tiled.is_some() {
+        // Few pixels: every block in one dispatch, weights from storage.
+        assert!(
+            g.ops.iter().all(|o| o.entry == "lstm_tiled_small"),
+            "{name}: kernel under test"
+        );
     }
     let r = run(
         &g,
@@ -399,7 +387,7 @@ fn lstm_cell_uniform_four_pixels() {
 /// input channels (blocks of 3, the second partial).
 #[test]
 fn lstm_cell_subgroup_rows_hb4() {
-    let t = common::ctx().tuning();
+    let t = Tuning::for_context(common::ctx());
     assert_eq!(
         t.lstm_pixels, 4,
         "CPU adapter expected (lavapipe / llvmpipe)"
@@ -411,32 +399,32 @@ fn lstm_cell_subgroup_rows_hb4() {
 /// channels per invocation), then one partial block.
 #[test]
 fn lstm_cell_subgroup_sixteen_channels() {
-    lstm_case_tuned("lstm_4x64_c17", common::ctx().tuning());
+    lstm_case_tuned("lstm_4x64_c17", Tuning::for_context(common::ctx()));
 }
 
 /// 2 frames of 2x8 pixels: below SMALL_PIXELS, where the other kernels switch to
 /// weights from storage; the subgroup kernel takes it as it is (`lstm_sg_w2`).
 #[test]
 fn lstm_cell_subgroup_small_image() {
-    lstm_case_tuned("lstm_2x8_small", common::ctx().tuning());
+    lstm_case_tuned("lstm_2x8_small", Tuning::for_context(common::ctx()));
 }
 
 /// One block of 3 hidden channels: one window per dispatch (`lstm_sg_w1`).
 #[test]
 fn lstm_cell_subgroup_rows_one_block() {
-    lstm_case_tuned("lstm_8x32_c3", common::ctx().tuning());
+    lstm_case_tuned("lstm_8x32_c3", Tuning::for_context(common::ctx()));
 }
 
 #[test]
 fn lstm_cell_subgroup_rows_hb3() {
-    lstm_case_tuned("lstm_4x64_hb3", common::ctx().tuning());
+    lstm_case_tuned("lstm_4x64_hb3", Tuning::for_context(common::ctx()));
 }
 
 /// 159 input channels: two hidden channels per 64 KiB window, eight windows per
 /// dispatch (`lstm_sg_w8`; 17 = 16 + 1 hidden channels).
 #[test]
 fn lstm_cell_subgroup_four_windows() {
-    lstm_case_tuned("lstm_4x64_hb2", common::ctx().tuning());
+    lstm_case_tuned("lstm_4x64_hb2", Tuning::for_context(common::ctx()));
 }
 
 /// 228 input channels: one hidden channel per 64 KiB window, so the subgroup kernel
@@ -444,7 +432,7 @@ fn lstm_cell_subgroup_four_windows() {
 /// dispatch, then one whose last 7 windows repeat the ninth and store nothing).
 #[test]
 fn lstm_cell_subgroup_eight_windows() {
-    lstm_case_tuned("lstm_4x64_hb1", common::ctx().tuning());
+    lstm_case_tuned("lstm_4x64_hb1", Tuning::for_context(common::ctx()));
 }
 
 /// The 4-pixel kernel without subgroups (what llvmpipe-GL runs) on the same rows.
@@ -462,21 +450,14 @@ fn attention_case(name: &str) {
     let chw = c * h * w;
     let mut pack = Pack { data: Vec::new() };
     let t = |n: &str| f.f32(n).unwrap();
-    let cv = |p: &mut Pack, n: &str| {
-        p.conv(
-            &t(&format!("{n}.weight")),
-            Some(&t(&format!("{n}.bias"))),
-            false,
-        )
-    };
-    let att = AttentionW {
-        w_l: cv(&mut pack, "W_l"),
-        w_g: cv(&mut pack, "W_g"),
-        gate_c: cv(&mut pack, "gate_c.gate_c_fc_reduce0"),
-        s_reduce: cv(&mut pack, "gate_s.gate_s_conv_reduce0"),
-        s_dil: cv(&mut pack, "gate_s.gate_s_conv_reduce_di_0"),
-        s_final: cv(&mut pack, "gate_s.gate_s_conv_final"),
-    };
+    // The schema's parts of one attention block, by the golden's (unprefixed) names;
+    // the reference's shapes must be the schema's.
+    let att = AttentionW::from_parts(attention_parts(0, c).map(|part| {
+        let local = |n: &str| n.strip_prefix("attention.0.").unwrap().to_string();
+        let (w, b) = (t(&local(&part.weight)), t(&local(&part.bias_name())));
+        assert_eq!(w.shape, part.shape, "{}", part.weight);
+        pack.conv(&w, Some(&b), false)
+    }));
     // The engine's window is slot-major [M, B, C, h, w]; put the query in an extra slot.
     let mut win = vec![0f32; (m + 1) * b * chw];
     for bi in 0..b {
@@ -488,7 +469,7 @@ fn attention_case(name: &str) {
     }
     // GPU choices and the adapter's own (lavapipe: the 1x1 subgroup convs and the
     // one-invocation-per-plane reductions).
-    for tuning in [Tuning::default(), common::ctx().tuning()] {
+    for tuning in [Tuning::default(), Tuning::for_context(common::ctx())] {
         attention_run(name, &att, &win, &want, (m, b, c, h, w), tuning, &pack);
     }
 }
