@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 
 use atppnet::eval::{RunStats, SampleResult};
+use atppnet::metrics::SampleMetrics;
 
 fn golden(name: &str) -> String {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -23,11 +24,13 @@ fn samples_of(text: &str) -> Vec<SampleResult> {
             index: i,
             sequence: "08".into(),
             frame: i + 4,
-            chamfer: cd.iter().map(|row| row[i]).collect(),
-            range_l1: vec![0.0; cd.len()],
-            mask_bce: vec![0.0; cd.len()],
-            predicted_points: vec![0; cd.len()],
-            target_points: vec![0; cd.len()],
+            metrics: SampleMetrics {
+                chamfer: cd.iter().map(|row| row[i]).collect(),
+                range_l1: vec![0.0; cd.len()],
+                mask_bce: vec![0.0; cd.len()],
+                predicted_points: vec![0; cd.len()],
+                target_points: vec![0; cd.len()],
+            },
         })
         .collect()
 }

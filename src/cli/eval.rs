@@ -227,12 +227,9 @@ fn eval_sequences(
     );
     let mut progress = |done: &[SampleResult]| {
         bar.set_position(done.len() as u64);
-        if let Some(last) = done.last() {
-            let n = last.chamfer.len().max(1) as f64;
-            bar.set_message(format!(
-                "last CD {:.3}",
-                last.chamfer.iter().sum::<f64>() / n
-            ));
+        if let Some(cd) = done.last().map(|r| &r.metrics.chamfer) {
+            let n = cd.len().max(1) as f64;
+            bar.set_message(format!("last CD {:.3}", cd.iter().sum::<f64>() / n));
         }
     };
     let results = evaluate_samples(ctx, &set, &samples, &mut pred, &cfg, &opts, &mut progress)?;

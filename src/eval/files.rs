@@ -100,11 +100,7 @@ pub fn evaluate_files(
             index: i,
             sequence: name.clone(),
             frame: i,
-            chamfer: m.chamfer,
-            range_l1: m.range_l1,
-            mask_bce: m.mask_bce,
-            predicted_points: m.predicted_points,
-            target_points: m.target_points,
+            metrics: m,
         });
     }
     Ok(out)

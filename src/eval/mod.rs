@@ -48,6 +48,6 @@ use crate::metrics::{summarize, Summary};
 pub fn summarize_results(results: &[SampleResult], cd_samples: Option<usize>) -> Result<Summary> {
     let mut sorted: Vec<&SampleResult> = results.iter().collect();
     sorted.sort_by_key(|r| r.index);
-    let metrics: Vec<_> = sorted.iter().map(|r| r.metrics()).collect();
+    let metrics: Vec<_> = sorted.iter().map(|r| r.metrics.clone()).collect();
     summarize(&metrics, cd_samples)
 }

@@ -32,42 +32,9 @@ pub struct SampleResult {
     pub sequence: String,
     /// The reference's `scan_idx`: the last past frame.
     pub frame: usize,
-    /// Chamfer distance per step.
-    pub chamfer: Vec<f64>,
-    /// Range L1 per step.
-    pub range_l1: Vec<f64>,
-    /// Mask BCE per step.
-    pub mask_bce: Vec<f64>,
-    /// Predicted points per step.
-    pub predicted_points: Vec<usize>,
-    /// Target points per step.
-    pub target_points: Vec<usize>,
-}
-
-impl SampleResult {
-    fn new(s: &EvalSample, set: &EvalSet, m: SampleMetrics) -> Self {
-        Self {
-            index: s.index,
-            sequence: set.sequences[s.sequence].name.clone(),
-            frame: s.frame(),
-            chamfer: m.chamfer,
-            range_l1: m.range_l1,
-            mask_bce: m.mask_bce,
-            predicted_points: m.predicted_points,
-            target_points: m.target_points,
-        }
-    }
-
-    /// The metrics alone (what [`crate::metrics::summarize`] takes).
-    pub fn metrics(&self) -> SampleMetrics {
-        SampleMetrics {
-            chamfer: self.chamfer.clone(),
-            range_l1: self.range_l1.clone(),
-            mask_bce: self.mask_bce.clone(),
-            predicted_points: self.predicted_points.clone(),
-            target_points: self.target_points.clone(),
-        }
-    }
+    /// Its metrics per step (fields inline in JSON and shard files).
+    #[serde(flatten)]
+    pub metrics: SampleMetrics,
 }
 
 /// The samples an evaluation of `set` visits: every window of the predictor's `M` past
@@ -156,7 +123,12 @@ pub fn evaluate_samples(
             if let Some(wr) = &opts.save {
                 wr.write(&set.sequences[s.sequence].name, s.frame(), &images, cfg)?;
             }
-            out.push(SampleResult::new(s, set, met));
+            out.push(SampleResult {
+                index: s.index,
+                sequence: set.sequences[s.sequence].name.clone(),
+                frame: s.frame(),
+                metrics: met,
+            });
         }
         progress(&out);
     }

@@ -30,9 +30,9 @@ pub struct RunStats {
 impl RunStats {
     /// From samples in pooled order.
     pub fn from_samples(samples: &[SampleResult]) -> Self {
-        let steps = samples.first().map_or(0, |s| s.chamfer.len());
+        let steps = samples.first().map_or(0, |s| s.metrics.chamfer.len());
         let chamfer_distances: Vec<Vec<f64>> = (0..steps)
-            .map(|k| samples.iter().map(|s| s.chamfer[k]).collect())
+            .map(|k| samples.iter().map(|s| s.metrics.chamfer[k]).collect())
             .collect();
         let quantile = [0.25, 0.5, 0.75]
             .iter()
@@ -88,11 +88,12 @@ impl ShardResults {
         let samples = self
             .samples
             .iter()
-            .map(|s| {
+            .map(|r| {
+                let s = &r.metrics;
                 Yaml::Map(vec![
-                    ("index".into(), Yaml::Int(s.index as i64)),
-                    ("sequence".into(), Yaml::Str(s.sequence.clone())),
-                    ("frame".into(), Yaml::Int(s.frame as i64)),
+                    ("index".into(), Yaml::Int(r.index as i64)),
+                    ("sequence".into(), Yaml::Str(r.sequence.clone())),
+                    ("frame".into(), Yaml::Int(r.frame as i64)),
                     ("chamfer".into(), Yaml::floats(&s.chamfer)),
                     ("range_l1".into(), Yaml::floats(&s.range_l1)),
                     ("mask_bce".into(), Yaml::floats(&s.mask_bce)),

@@ -136,7 +136,7 @@ pub struct ChamferOptions {
 }
 
 /// The metrics of one sample (one window), per future step.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SampleMetrics {
     /// Chamfer distance per step.
     pub chamfer: Vec<f64>,
