@@ -13,6 +13,7 @@ pub mod plan;
 pub mod rng;
 pub mod session;
 pub mod sim;
+pub mod stream;
 pub mod tensors;
 pub mod viz;
 
@@ -22,3 +23,4 @@ pub use gpu::Context;
 pub use model::{Model, ModelOptions};
 pub use plan::graph::Tuning;
 pub use session::{Prediction, Session, SessionOptions};
+pub use stream::{ScanInput, StreamOptions, StreamPrediction, StreamPredictor};

@@ -100,6 +100,8 @@ pub struct Plan {
     gpu_bytes: u64,
     flops: u64,
     timestamps: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
+    /// `(tensor, buffer)` of every pinned tensor, for [`Plan::pinned_buffer`].
+    pinned: Vec<(usize, usize)>,
 }
 
 impl Plan {
@@ -307,6 +309,10 @@ impl Plan {
             gpu_bytes,
             flops: graph.flops(),
             timestamps,
+            pinned: (0..graph.tensors.len())
+                .filter(|&t| graph.tensors[t].pinned)
+                .map(|t| (t, assign[t]))
+                .collect(),
         })
     }
 
@@ -323,6 +329,32 @@ impl Plan {
     /// Number of dispatches per run.
     pub fn dispatch_count(&self) -> usize {
         self.dispatches.len()
+    }
+
+    /// The buffer holding pinned tensor `t` (from offset 0; `None` if `t` is not pinned),
+    /// so a caller can chain plans with GPU-side copies (see `crate::stream`).
+    pub fn pinned_buffer(&self, t: usize) -> Option<&wgpu::Buffer> {
+        self.pinned
+            .iter()
+            .find(|p| p.0 == t)
+            .map(|p| &self.buffers[p.1])
+    }
+
+    /// Records every dispatch into `enc` (one compute pass per stage, no timestamps, no
+    /// upload or readback): for callers that write the pinned inputs and copy the
+    /// outputs themselves around it.
+    pub fn record(&self, enc: &mut wgpu::CommandEncoder) {
+        for stage in &self.stages {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(&stage.name),
+                timestamp_writes: None,
+            });
+            for d in &self.dispatches[stage.range.clone()] {
+                pass.set_pipeline(&d.pipeline);
+                pass.set_bind_group(0, &d.bind_group, &[]);
+                pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+            }
+        }
     }
 
     /// Host-side per-stage timing for adapters without timestamp queries: each stage is

@@ -37,11 +37,50 @@ pub fn at(t: TensorId, off: usize, fs: usize) -> Slice {
     }
 }
 
-struct Level {
-    feat: TensorId,
-    c: usize,
-    h: usize,
-    w: usize,
+/// One encoder output the recurrent part reads: a b-major `[frames, c, h, w]` tensor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Feature {
+    /// The tensor.
+    pub t: TensorId,
+    /// Channels.
+    pub c: usize,
+    /// Rows.
+    pub h: usize,
+    /// Columns.
+    pub w: usize,
+}
+
+impl Feature {
+    /// Elements per frame.
+    pub fn frame_len(&self) -> usize {
+        self.c * self.h * self.w
+    }
+}
+
+/// What the 2D encoder hands the recurrent part: the feature of each attention level
+/// (`arch.levels`, in order; the last is the deepest down block's output, which the 3D
+/// branch also reads). Skips come from the decoder outputs, not from these.
+pub type Features = Vec<Feature>;
+
+/// Pinned tensors of [`build_encoder`]: the frames in, the features out.
+#[derive(Clone, Debug)]
+pub struct EncoderIo {
+    /// `[frames, C, H, W]`.
+    pub input: TensorId,
+    /// The features, each pinned.
+    pub features: Features,
+}
+
+/// Pinned tensors of [`build_recurrent`]: the encoder features of the M frames in
+/// (b-major, time order), the heads out.
+#[derive(Clone, Debug)]
+pub struct RecurrentIo {
+    /// Pinned `[B * M, c, h, w]` inputs, one per level.
+    pub features: Features,
+    /// `rv` `[B, N, H, W]`.
+    pub rv: TensorId,
+    /// `mask_logits` `[B, N, H, W]`.
+    pub mask: TensorId,
 }
 
 /// Builds the whole pass for `batch` samples of `channels`-channel `height x width` input.
@@ -56,7 +95,8 @@ pub fn build(
     build_tuned(model, batch, channels, height, width, Tuning::default())
 }
 
-/// [`build`] with the kernel choices of `tuning` (see [`Tuning::for_device_type`]).
+/// [`build`] with the kernel choices of `tuning` (see [`Tuning::for_device_type`]): the
+/// encoder on all `B * M` frames, then the recurrent part, in one graph.
 pub fn build_tuned(
     model: &Model,
     batch: usize,
@@ -65,10 +105,7 @@ pub fn build_tuned(
     width: usize,
     tuning: Tuning,
 ) -> (Graph, Io) {
-    let arch = model.arch();
-    let prm = model.params();
-    let sensor = model.sensor();
-    let (b, m, n) = (batch, arch.n_past, arch.n_future);
+    let (b, m, n) = (batch, model.n_past(), model.n_future());
     let mut g = Graph {
         tuning,
         ..Graph::default()
@@ -77,14 +114,96 @@ pub fn build_tuned(
     let past = g.pinned(b * m * channels * hw0, "past");
     let rv = g.pinned(b * n * hw0, "rv");
     let mask = g.pinned(b * n * hw0, "mask_logits");
+    let feats = encoder(&mut g, model, past, b * m, channels, height, width);
+    recurrent(&mut g, model, &feats, b, rv, mask, hw0);
+    (g, Io { past, rv, mask })
+}
 
-    // 1. Input layer and down blocks on all B*M frames.
+/// The 2D encoder alone on `frames` frames, its features pinned. Every encoder op works
+/// per frame (the frame is the dispatch's z axis; kernel choice depends on the frame's
+/// size, not on the frame count), so each frame's features are bit-identical to that
+/// frame's in [`build_tuned`]: a streaming predictor can encode each scan once.
+pub fn build_encoder(
+    model: &Model,
+    frames: usize,
+    channels: usize,
+    height: usize,
+    width: usize,
+    tuning: Tuning,
+) -> (Graph, EncoderIo) {
+    let mut g = Graph {
+        tuning,
+        ..Graph::default()
+    };
+    let input = g.pinned(frames * channels * height * width, "frames");
+    let features = encoder(&mut g, model, input, frames, channels, height, width);
+    for f in &features {
+        g.tensors[f.t].pinned = true;
+    }
+    (g, EncoderIo { input, features })
+}
+
+/// The recurrent part alone (3D branch, levels, 2D decoder) for `batch` samples, reading
+/// pinned encoder features `[B * M, c, h, w]` (b-major, time order). Same ops, in the
+/// same order, as the recurrent part of [`build_tuned`].
+pub fn build_recurrent(
+    model: &Model,
+    batch: usize,
+    height: usize,
+    width: usize,
+    tuning: Tuning,
+) -> (Graph, RecurrentIo) {
+    let (b, m, n) = (batch, model.n_past(), model.n_future());
+    let mut g = Graph {
+        tuning,
+        ..Graph::default()
+    };
+    let hw0 = height * width;
+    let rv = g.pinned(b * n * hw0, "rv");
+    let mask = g.pinned(b * n * hw0, "mask_logits");
+    let mut features = Vec::new();
+    for (s, (c, h, w)) in feature_shapes(model, height, width).into_iter().enumerate() {
+        let t = g.pinned(b * m * c * h * w, format!("level{s}.features"));
+        features.push(Feature { t, c, h, w });
+    }
+    recurrent(&mut g, model, &features, b, rv, mask, hw0);
+    (g, RecurrentIo { features, rv, mask })
+}
+
+/// Shapes `(c, h, w)` of the level features [`build_encoder`] produces for
+/// `height x width` frames.
+pub fn feature_shapes(model: &Model, height: usize, width: usize) -> Vec<(usize, usize, usize)> {
+    let arch = model.arch();
+    let (mut h, mut w) = (height, width);
+    let mut levels = Vec::new();
+    for i in 0..model.params().down.len() {
+        (h, w) = (h / 2, w / 4);
+        if arch.levels.contains(&i) {
+            levels.push((arch.channels[i + 1], h, w));
+        }
+    }
+    levels
+}
+
+/// Input layer and down blocks on `frames` frames of `past`; returns the features.
+fn encoder(
+    g: &mut Graph,
+    model: &Model,
+    past: TensorId,
+    frames: usize,
+    channels: usize,
+    height: usize,
+    width: usize,
+) -> Features {
+    let arch = model.arch();
+    let prm = model.params();
+    let hw0 = height * width;
     g.stage = "encoder2d".into();
-    let bm = b * m;
+    let bm = frames;
     let ch = &arch.channels;
     let mut cur = g.tensor(bm * ch[0] * hw0, "input_layer");
     ops::conv(
-        &mut g,
+        g,
         Src {
             s: whole(past, channels * hw0),
             ch: arch.in_channels,
@@ -100,24 +219,12 @@ pub fn build_tuned(
     let mut levels = Vec::new();
     for (i, d) in prm.down.iter().enumerate() {
         let a = g.tensor(bm * ch[i] * h * w, format!("down{i}.conv0"));
-        conv2d(
-            &mut g,
-            cur,
-            None,
-            a,
-            &d.conv0,
-            bm,
-            h,
-            w,
-            1,
-            true,
-            Act::Leaky,
-        );
+        conv2d(g, cur, None, a, &d.conv0, bm, h, w, 1, true, Act::Leaky);
         let (h2, w2) = (h / 2, w / 4);
         let o = g.tensor(bm * ch[i + 1] * h2 * w2, format!("down{i}.conv1"));
         let geom = ConvGeom::down(bm, (1, h, w));
         ops::conv(
-            &mut g,
+            g,
             src(cur_slice(a, ch[i] * h * w), ch[i]),
             None,
             whole(o, ch[i + 1] * h2 * w2),
@@ -126,8 +233,8 @@ pub fn build_tuned(
             Act::Leaky,
         );
         if arch.levels.contains(&i) {
-            levels.push(Level {
-                feat: o,
+            levels.push(Feature {
+                t: o,
                 c: ch[i + 1],
                 h: h2,
                 w: w2,
@@ -137,21 +244,46 @@ pub fn build_tuned(
         h = h2;
         w = w2;
     }
+    levels
+}
+
+/// The recurrent part on `b` samples of encoder features: 3D branch, levels, decoder,
+/// heads into `rv` / `mask` (`hw0` pixels per output frame).
+fn recurrent(
+    g: &mut Graph,
+    model: &Model,
+    feats: &Features,
+    b: usize,
+    rv: TensorId,
+    mask: TensorId,
+    hw0: usize,
+) {
+    let arch = model.arch();
+    let prm = model.params();
+    let sensor = model.sensor();
+    let (m, n) = (arch.n_past, arch.n_future);
+    let ch = &arch.channels;
+    let levels: Vec<Level> = feats
+        .iter()
+        .map(|f| Level {
+            feat: f.t,
+            c: f.c,
+            h: f.h,
+            w: f.w,
+        })
+        .collect();
 
     // 2. The 3D branch on the last level, in the reinterpreted [B, C, M, h, w] view.
     g.stage = "branch3d".into();
-    let last =
-        levels
-            .last()
-            .map(|l| (l.feat, l.c, l.h, l.w))
-            .unwrap_or((cur, ch[ch.len() - 1], h, w));
-    let t3 = branch3d(&mut g, &prm.branch3d, last.0, b, m, last.1, last.2, last.3);
+    // The architecture always makes the deepest down block a level (model::arch).
+    let last = levels.last().expect("at least one level");
+    let t3 = branch3d(g, &prm.branch3d, last.feat, b, m, last.c, last.h, last.w);
 
     // 3. Per level: encoder stack, window, decoder with attention.
     let mut dec_out = Vec::new();
     for (s, lv) in levels.iter().enumerate() {
         g.stage = format!("level{s}");
-        dec_out.push(level(&mut g, model, s, lv, b));
+        dec_out.push(level(g, model, s, lv, b));
     }
 
     // 4. Deepest level joins the 3D branch; up blocks with skips; heads.
@@ -161,7 +293,7 @@ pub fn build_tuned(
     let (c, mut h, mut w) = (deep.c, deep.h, deep.w);
     let mut x = g.tensor(bn * c * h * w, "conv_skip");
     conv2d(
-        &mut g,
+        g,
         *dec_out.last().expect("level"),
         Some((t3, c)),
         x,
@@ -184,7 +316,7 @@ pub fn build_tuned(
                 .expect("skip level");
             let y = g.tensor(bn * c * h * w, format!("up{j}.skip"));
             conv2d(
-                &mut g,
+                g,
                 x,
                 Some((dec_out[s], c)),
                 y,
@@ -200,7 +332,7 @@ pub fn build_tuned(
         }
         let y = g.tensor(bn * c * h * 2 * w * 4, format!("up{j}.convt"));
         ops::convt(
-            &mut g,
+            g,
             whole(x, c * h * w),
             whole(y, c * h * w * 8),
             &up.convt,
@@ -211,11 +343,11 @@ pub fn build_tuned(
         h *= 2;
         w *= 4;
         let z = g.tensor(bn * ch[i] * h * w, format!("up{j}.conv1"));
-        conv2d(&mut g, y, None, z, &up.conv1, bn, h, w, 1, true, Act::Leaky);
+        conv2d(g, y, None, z, &up.conv1, bn, h, w, 1, true, Act::Leaky);
         x = z;
     }
     ops::heads(
-        &mut g,
+        g,
         whole(x, ch[0] * hw0),
         whole(rv, hw0),
         whole(mask, hw0),
@@ -225,7 +357,13 @@ pub fn build_tuned(
         sensor.min_range,
         sensor.max_range,
     );
-    (g, Io { past, rv, mask })
+}
+
+struct Level {
+    feat: TensorId,
+    c: usize,
+    h: usize,
+    w: usize,
 }
 
 fn src(s: Slice, ch: usize) -> Src {
