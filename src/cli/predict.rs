@@ -1,7 +1,8 @@
-//! `atppnet predict`: past range images in, rv and mask logits out.
+//! `atppnet predict`: past range images in, rv and mask logits out (`--input`), or a
+//! folder of raw scans in, predicted clouds out (`--scans`, the streaming predictor).
 
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 
@@ -9,20 +10,46 @@ use super::{Cli, SensorArgs};
 use crate::error::{Error, Result};
 use crate::model::{Model, ModelOptions};
 use crate::session::Session;
+use crate::stream::{predict_folder, CloudFormat, ScanFolder, StreamPredictor};
 use crate::tensors::{write_f32, TensorFile};
 
 /// Flags of `atppnet predict`.
 #[derive(Args, Debug)]
 pub struct PredictArgs {
-    /// Checkpoint (safetensors, original state-dict names).
+    /// Checkpoint (safetensors, original state-dict names); default: the shipped demo
+    /// weights (16 x 512, trained on simulated drives).
     #[arg(long)]
-    pub weights: PathBuf,
+    pub weights: Option<PathBuf>,
     /// Input safetensors holding `past` f32 [B, M, C, H, W] (channel 0 = range, -1 = empty).
-    #[arg(long)]
-    pub input: PathBuf,
+    #[arg(
+        long,
+        required_unless_present = "scans",
+        conflicts_with = "scans",
+        requires = "output"
+    )]
+    pub input: Option<PathBuf>,
     /// Output safetensors: `rv` and `mask_logits` f32 [B, N, H, W], config in metadata.
+    #[arg(long, requires = "input")]
+    pub output: Option<PathBuf>,
+    /// A folder of raw scans (`velodyne/*.bin`, `*.bin` or nuScenes `*.pcd.bin`, sorted by
+    /// name): every M consecutive scans of one scene give N predicted clouds.
+    #[arg(long, requires = "out")]
+    pub scans: Option<PathBuf>,
+    /// Where `--scans` writes `<frame>/<frame+k>.<ext>` (frame: 6-digit index of the
+    /// window's newest scan in sorted order; k = 1..N).
+    #[arg(long, requires = "scans")]
+    pub out: Option<PathBuf>,
+    /// Cloud format of `--scans`: bin (KITTI float32 x, y, z, 0) or ply.
+    #[arg(long, default_value = "bin", requires = "scans")]
+    pub format: String,
+    /// Scene list for `--scans` (one line per scan: `<scene>` in sorted order, or
+    /// `<scan file> <scene>`); windows never cross scenes. Without it nuScenes folders are
+    /// split where the sweeps' timestamps jump by more than 3 sweeps.
+    #[arg(long, requires = "scans")]
+    pub scenes: Option<PathBuf>,
+    /// Print a JSON summary of `--scans` on stdout.
     #[arg(long)]
-    pub output: PathBuf,
+    pub json: bool,
     #[command(flatten)]
     pub sensor: SensorArgs,
 }
@@ -39,15 +66,91 @@ pub fn load_model(weights: &std::path::Path, sensor: &SensorArgs) -> Result<Mode
 
 /// Runs `predict`.
 pub fn run(cli: &Cli, a: &PredictArgs) -> Result<()> {
-    let model = load_model(&a.weights, &a.sensor)?;
-    let input = TensorFile::read(&a.input)?;
+    let weights = match &a.weights {
+        Some(w) => w.clone(),
+        None => crate::demo::default_weights()?,
+    };
+    let model = load_model(&weights, &a.sensor)?;
+    match (&a.scans, &a.out, &a.input, &a.output) {
+        (Some(scans), Some(out), _, _) => run_scans(cli, a, &model, scans, out),
+        (_, _, Some(input), Some(output)) => run_tensor(cli, &model, input, output),
+        _ => Err(Error::Input(
+            "predict needs --input and --output, or --scans and --out".into(),
+        )),
+    }
+}
+
+/// `--scans DIR --out DIR`: the streaming predictor over a scan folder.
+fn run_scans(cli: &Cli, a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result<()> {
+    let format = CloudFormat::parse(&a.format)?;
+    let mut folder = ScanFolder::open(scans)?;
+    if let Some(list) = &a.scenes {
+        folder = folder.with_scene_list(list)?;
+    }
+    let m = model.n_past();
+    let windows = folder.windows(m).len();
+    if windows == 0 {
+        return Err(Error::Input(format!(
+            "{}: {} scans in {} scene(s) are too few for one window of {m}",
+            scans.display(),
+            folder.len(),
+            folder.scene_count()
+        )));
+    }
+    let ctx = super::context(&cli.adapter)?;
+    let mut stream = StreamPredictor::new(&ctx, model, model.sensor())?;
+    let bar = indicatif::ProgressBar::new(windows as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} windows [{elapsed_precise} < {eta}] {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let summary = predict_folder(&mut stream, &folder, out, format, |k| {
+        bar.set_position(k as u64)
+    });
+    bar.finish_and_clear();
+    let summary = summary?;
+    if a.json {
+        let js = serde_json::json!({
+            "adapter": ctx.info().name,
+            "backend": format!("{:?}", ctx.info().backend),
+            "weights": a.weights.as_ref().map_or_else(|| "demo".into(), |p| p.display().to_string()),
+            "past": m,
+            "future": model.n_future(),
+            "height": model.sensor().height,
+            "width": model.sensor().width,
+            "summary": summary,
+        });
+        println!("{js}");
+    } else {
+        let c = &summary.cost;
+        eprintln!(
+            "wrote {} clouds ({} points) for {} windows of {} scans in {} scene(s) to {}; per scan median {:.1} ms, p95 {:.1} ms on {}",
+            summary.clouds,
+            summary.points,
+            summary.windows,
+            summary.scans,
+            summary.scenes,
+            out.display(),
+            c.per_scan_ms.median,
+            c.per_scan_ms.p95,
+            ctx.info().name
+        );
+    }
+    Ok(())
+}
+
+/// `--input FILE --output FILE`: one forward on a `past` tensor.
+fn run_tensor(cli: &Cli, model: &Model, input_path: &Path, output: &Path) -> Result<()> {
+    let input = TensorFile::read(input_path)?;
     let past = input.f32("past")?;
     if past.shape.len() != 5 {
         return Err(Error::tensor(
             "past",
             format!(
                 "in {} has shape {:?}, expected [B, M, C, H, W]",
-                a.input.display(),
+                input_path.display(),
                 past.shape
             ),
         ));
@@ -55,19 +158,19 @@ pub fn run(cli: &Cli, a: &PredictArgs) -> Result<()> {
     let s = &past.shape;
     model
         .check_shape(s[0], s[1], s[2], s[3], s[4])
-        .map_err(|e| Error::tensor("past", format!("in {}: {e}", a.input.display())))?;
+        .map_err(|e| Error::tensor("past", format!("in {}: {e}", input_path.display())))?;
     if let Some(i) = past.data.iter().position(|v| !v.is_finite()) {
         return Err(Error::tensor(
             "past",
             format!(
                 "in {} holds {} at flat index {i}",
-                a.input.display(),
+                input_path.display(),
                 past.data[i]
             ),
         ));
     }
     let ctx = super::context(&cli.adapter)?;
-    let mut sess = Session::with_channels(&ctx, &model, s[0], s[2], s[3], s[4])?;
+    let mut sess = Session::with_channels(&ctx, model, s[0], s[2], s[3], s[4])?;
     let pred = sess.predict(&past.data)?;
     let shape = pred.shape();
     let mut meta = HashMap::new();
@@ -89,7 +192,7 @@ pub fn run(cli: &Cli, a: &PredictArgs) -> Result<()> {
         format!("{} ({:?})", ctx.info().name, ctx.info().backend),
     );
     write_f32(
-        &a.output,
+        output,
         &[
             ("rv", &shape, &pred.rv),
             ("mask_logits", &shape, &pred.mask_logits),
@@ -98,7 +201,7 @@ pub fn run(cli: &Cli, a: &PredictArgs) -> Result<()> {
     )?;
     eprintln!(
         "wrote {} (rv, mask_logits {:?}) on {}",
-        a.output.display(),
+        output.display(),
         shape,
         ctx.info().name
     );

@@ -20,9 +20,16 @@
 
 mod folder;
 mod input;
+mod write;
 
-pub use folder::{scene_breaks_from_gaps, scenes_from_list, ScanFolder, ScanWindow};
+pub use folder::{
+    scene_breaks_from_gaps, scenes_from_list, timestamp_us, ScanFolder, ScanWindow,
+    NUSCENES_SWEEP_US,
+};
 pub use input::ScanInput;
+pub use write::{
+    predict_folder, summarize_costs, CloudFormat, CostSummary, FolderSummary, Quantiles,
+};
 
 use std::collections::VecDeque;
 use std::time::Instant;
