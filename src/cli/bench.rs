@@ -9,7 +9,9 @@ use crate::config::SensorConfig;
 use crate::error::{Error, Result};
 use crate::model::synth::{random_checkpoint, ArchSpec};
 use crate::model::{Model, ModelOptions};
+use crate::plan::StageTimes;
 use crate::session::Session;
+use crate::stream::{summarize_costs, Quantiles, ScanCost, ScanInput, StreamPredictor};
 use crate::tensors::TensorFile;
 
 /// Flags of `atppnet bench`.
@@ -54,6 +56,10 @@ pub struct BenchArgs {
     /// `cpu-nosg` (four, without them), to compare them on one adapter.
     #[arg(long, default_value = "auto")]
     pub tuning: String,
+    /// Also time the streaming predictor (one scan in, the clouds out; batch 1),
+    /// interleaved with the plain forward: per-scan latency and stage medians.
+    #[arg(long)]
+    pub stream: bool,
 }
 
 fn tuning(name: &str, ctx: &crate::Context) -> Result<crate::Tuning> {
@@ -109,15 +115,49 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
     if a.chamfer {
         return run_chamfer(cli, a);
     }
+    if a.iters == 0 {
+        return Err(Error::Config("--iters must be at least 1".into()));
+    }
+    if a.stream && a.batch != 1 {
+        return Err(Error::Config(
+            "--stream compares batch-1 forwards with one scan at a time: drop --batch".into(),
+        ));
+    }
+    let (model, sensor) = bench_model(a)?;
+    let ctx = super::context(&cli.adapter)?;
+    let tuning = tuning(&a.tuning, &ctx)?;
+    let opts = crate::SessionOptions {
+        tuning: Some(tuning),
+        ..Default::default()
+    };
+    let mut sess =
+        Session::with_options(&ctx, &model, a.batch, sensor.height, sensor.width, &opts)?;
+    if a.stream {
+        return run_stream(a, &ctx, &model, &sensor, &mut sess, tuning);
+    }
+    let past = random_frames(a.batch * model.n_past(), &sensor);
+    let fwd = time_forwards(a, &mut sess, &past)?;
+    let kernels = if a.kernels {
+        sess.profile_kernels(&past)?
+    } else {
+        Vec::new()
+    };
+    if a.json {
+        print_forward_json(a, &ctx, &sess, &fwd, &kernels, tuning);
+    } else {
+        print_forward_table(a, &ctx, &sess, &fwd, &kernels);
+    }
+    Ok(())
+}
+
+/// The preset's sensor (with overrides) and the checkpoint, or random KITTI weights.
+fn bench_model(a: &BenchArgs) -> Result<(Model, SensorConfig)> {
     let mut sensor = SensorConfig::preset(&a.preset)?;
     if let Some(h) = a.height {
         sensor.height = h;
     }
     if let Some(w) = a.width {
         sensor.width = w;
-    }
-    if a.iters == 0 {
-        return Err(Error::Config("--iters must be at least 1".into()));
     }
     let model = match &a.weights {
         Some(p) => Model::load_with(
@@ -132,19 +172,13 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
             Model::from_file(&f, &ModelOptions::default())?
         }
     };
-    let ctx = super::context(&cli.adapter)?;
-    let (h, w) = (sensor.height, sensor.width);
-    let m = model.n_past();
-    let tuning = tuning(&a.tuning, &ctx)?;
-    let opts = crate::SessionOptions {
-        tuning: Some(tuning),
-        ..Default::default()
-    };
-    let mut sess = Session::with_options(&ctx, &model, a.batch, h, w, &opts)?;
-    // A plausible input: ranges 2..60 m with 10% holes, deterministic.
-    let n = a.batch * m * h * w;
+    Ok((model, sensor))
+}
+
+/// `frames` plausible range frames: 2..60 m with 10% holes, deterministic.
+fn random_frames(frames: usize, sensor: &SensorConfig) -> Vec<f32> {
     let mut rng = crate::rng::SplitMix64::new(1);
-    let past: Vec<f32> = (0..n)
+    (0..frames * sensor.height * sensor.width)
         .map(|_| {
             let r = rng.next_u64();
             if r % 10 == 0 {
@@ -153,119 +187,396 @@ pub fn run(cli: &Cli, a: &BenchArgs) -> Result<()> {
                 2.0 + (r >> 40) as f32 / (1u64 << 24) as f32 * 58.0
             }
         })
-        .collect();
+        .collect()
+}
+
+/// Forward latencies (sorted, ms) and per-stage times.
+struct ForwardTimes {
+    lat: Vec<f64>,
+    stages: Vec<(String, f64)>,
+    gpu_ts: bool,
+}
+
+impl ForwardTimes {
+    fn quantiles(&self) -> Quantiles {
+        Quantiles {
+            median: percentile(&self.lat, 0.5),
+            p95: percentile(&self.lat, 0.95),
+        }
+    }
+
+    fn stage(&self, name: &str) -> f64 {
+        self.stages
+            .iter()
+            .find(|s| s.0 == name)
+            .map_or(0.0, |s| s.1)
+    }
+}
+
+/// One timed forward; its stage times are added to `acc` when they are GPU timestamps.
+fn timed_forward(sess: &mut Session, past: &[f32], acc: &mut ForwardTimes) -> Result<()> {
+    let t = std::time::Instant::now();
+    let (_, st): (_, StageTimes) = sess.predict_timed(past)?;
+    acc.lat.push(t.elapsed().as_secs_f64() * 1e3);
+    if st.gpu_timestamps {
+        acc.gpu_ts = true;
+        crate::plan::add_stage_times(&mut acc.stages, &st.stages);
+    }
+    Ok(())
+}
+
+/// Sorts the latencies and turns summed GPU stage times into means, or profiles the
+/// stages on the host (one submission each) where the adapter has no timestamps.
+fn finish_forwards(mut f: ForwardTimes, sess: &Session, past: &[f32]) -> Result<ForwardTimes> {
+    if f.gpu_ts {
+        let n = f.lat.len() as f64;
+        for s in &mut f.stages {
+            s.1 /= n;
+        }
+    } else {
+        f.stages = sess.profile_stages(past)?;
+    }
+    f.lat.sort_by(|x, y| x.total_cmp(y));
+    Ok(f)
+}
+
+fn time_forwards(a: &BenchArgs, sess: &mut Session, past: &[f32]) -> Result<ForwardTimes> {
     for _ in 0..a.warmup {
-        sess.predict(&past)?;
+        sess.predict(past)?;
     }
-    let mut lat = Vec::with_capacity(a.iters);
-    let mut stages: Vec<(String, f64)> = Vec::new();
-    let mut gpu_ts = false;
-    for _ in 0..a.iters {
-        let t = std::time::Instant::now();
-        let (_, st) = sess.predict_timed(&past)?;
-        lat.push(t.elapsed().as_secs_f64() * 1e3);
-        if st.gpu_timestamps {
-            gpu_ts = true;
-            crate::plan::add_stage_times(&mut stages, &st.stages);
-        }
-    }
-    if gpu_ts {
-        for s in &mut stages {
-            s.1 /= a.iters as f64;
-        }
-    } else {
-        stages = sess.profile_stages(&past)?;
-    }
-    let kernels = if a.kernels {
-        sess.profile_kernels(&past)?
-    } else {
-        Vec::new()
+    let mut f = ForwardTimes {
+        lat: Vec::with_capacity(a.iters),
+        stages: Vec::new(),
+        gpu_ts: false,
     };
-    lat.sort_by(|x, y| x.total_cmp(y));
-    let median = percentile(&lat, 0.5);
-    let p95 = percentile(&lat, 0.95);
-    let flops = sess.flops() as f64;
-    let gflop_per_sample = flops / 1e9 / a.batch as f64;
-    let gflops = flops / 1e9 / (median / 1e3);
+    for _ in 0..a.iters {
+        timed_forward(sess, past, &mut f)?;
+    }
+    finish_forwards(f, sess, past)
+}
+
+fn stage_label(gpu_ts: bool) -> &'static str {
+    if gpu_ts {
+        "gpu-timestamps"
+    } else {
+        "host-per-stage-submission"
+    }
+}
+
+fn adapter_json(ctx: &crate::Context) -> serde_json::Value {
     let info = ctx.info();
+    serde_json::json!({
+        "adapter": info.name,
+        "backend": format!("{:?}", info.backend),
+        "device_type": format!("{:?}", info.device_type),
+        "driver": info.driver_info,
+    })
+}
+
+fn print_forward_json(
+    a: &BenchArgs,
+    ctx: &crate::Context,
+    sess: &Session,
+    f: &ForwardTimes,
+    kernels: &[crate::plan::KernelTime],
+    tuning: crate::Tuning,
+) {
+    let q = f.quantiles();
+    let flops = sess.flops() as f64;
+    let st: serde_json::Map<String, serde_json::Value> = f
+        .stages
+        .iter()
+        .map(|(k, v)| (k.clone(), serde_json::json!(v)))
+        .collect();
+    let [_, _, _, h, w] = sess.input_shape();
+    let mut js = adapter_json(ctx);
+    let extra = serde_json::json!({
+        "preset": a.preset,
+        "height": h,
+        "width": w,
+        "batch": a.batch,
+        "chunk": sess.chunk(),
+        "tuning": {"lstm_pixels": tuning.lstm_pixels, "conv_pixels": tuning.conv_pixels, "subgroups": tuning.subgroups},
+        "iters": a.iters,
+        "latency_ms": {"median": q.median, "p95": q.p95, "all": f.lat},
+        "gflop_per_sample": flops / 1e9 / a.batch as f64,
+        "gflops": flops / 1e9 / (q.median / 1e3),
+        "gpu_memory_bytes": sess.gpu_bytes(),
+        "dispatches": sess.dispatch_count(),
+        "stage_timing": stage_label(f.gpu_ts),
+        "stages": st,
+        "kernels": kernels.iter().map(|k| serde_json::json!({
+            "stage": k.stage, "kernel": k.kernel, "dispatches": k.count,
+            "ms": k.ms, "gflop": k.flops as f64 / 1e9,
+        })).collect::<Vec<_>>(),
+        "weights": weights_name(a),
+    });
+    merge(&mut js, extra);
+    println!("{js}");
+}
+
+fn weights_name(a: &BenchArgs) -> String {
+    a.weights
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| "random-kitti".into())
+}
+
+fn merge(into: &mut serde_json::Value, from: serde_json::Value) {
+    if let (Some(a), serde_json::Value::Object(b)) = (into.as_object_mut(), from) {
+        a.extend(b);
+    }
+}
+
+fn print_forward_table(
+    a: &BenchArgs,
+    ctx: &crate::Context,
+    sess: &Session,
+    f: &ForwardTimes,
+    kernels: &[crate::plan::KernelTime],
+) {
+    let info = ctx.info();
+    let q = f.quantiles();
+    let flops = sess.flops() as f64;
+    let [_, _, _, h, w] = sess.input_shape();
+    println!(
+        "adapter        {} ({:?}, {:?})",
+        info.name, info.backend, info.device_type
+    );
+    println!(
+        "preset         {} {h}x{w}, batch {} ({} per pass)",
+        a.preset,
+        a.batch,
+        sess.chunk()
+    );
+    println!(
+        "latency        median {:.1} ms, p95 {:.1} ms over {} runs",
+        q.median, q.p95, a.iters
+    );
+    println!(
+        "work           {:.2} GFLOP/sample, {:.2} GFLOP/s",
+        flops / 1e9 / a.batch as f64,
+        flops / 1e9 / (q.median / 1e3)
+    );
+    println!(
+        "GPU memory     {:.1} MiB, {} dispatches",
+        sess.gpu_bytes() as f64 / 1048576.0,
+        sess.dispatch_count()
+    );
+    print_stages(&f.stages, f.gpu_ts);
+    if !kernels.is_empty() {
+        println!("kernels (host timing, one submission per dispatch)");
+        for k in kernels {
+            println!(
+                "  {:<10} {:<32} {:>5} x {:>9.1} ms {:>7.2} GFLOP/s",
+                k.stage,
+                k.kernel,
+                k.count,
+                k.ms,
+                k.flops as f64 / 1e6 / k.ms.max(1e-9)
+            );
+        }
+    }
+}
+
+fn print_stages(stages: &[(String, f64)], gpu_ts: bool) {
+    println!(
+        "stages ({})",
+        if gpu_ts {
+            "GPU timestamps"
+        } else {
+            "host timing, one submission per stage"
+        }
+    );
+    for (k, v) in stages {
+        println!("  {k:<12} {v:>10.1} ms");
+    }
+}
+
+/// Raw KITTI-layout points of each frame (its pixels re-projected, intensity 0), so the
+/// streaming path pays a real projection.
+fn frames_as_points(frames: &[f32], sensor: &SensorConfig) -> Vec<Vec<f32>> {
+    let hw = sensor.height * sensor.width;
+    frames
+        .chunks_exact(hw)
+        .map(|f| {
+            crate::data::reproject(f, sensor.height, sensor.width, sensor)
+                .iter()
+                .flat_map(|p| [p[0], p[1], p[2], 0.0])
+                .collect()
+        })
+        .collect()
+}
+
+/// `--stream`: batch-1 forwards and streaming pushes, interleaved one for one.
+fn run_stream(
+    a: &BenchArgs,
+    ctx: &crate::Context,
+    model: &Model,
+    sensor: &SensorConfig,
+    sess: &mut Session,
+    tuning: crate::Tuning,
+) -> Result<()> {
+    let m = model.n_past();
+    let total = m - 1 + a.warmup + a.iters;
+    let scans = frames_as_points(&random_frames(total, sensor), sensor);
+    let opts = crate::StreamOptions {
+        channels: None,
+        tuning: Some(tuning),
+    };
+    let mut stream = StreamPredictor::with_options(ctx, model, sensor, &opts)?;
+    // The forward's input: the first window's frames, re-projected like the stream's.
+    let mut past = Vec::new();
+    for s in &scans[..m] {
+        let pts: Vec<[f32; 4]> = s
+            .chunks_exact(4)
+            .map(|p| [p[0], p[1], p[2], p[3]])
+            .collect();
+        past.extend(crate::data::project(&pts, sensor).range);
+    }
+    let mut fwd = ForwardTimes {
+        lat: Vec::new(),
+        stages: Vec::new(),
+        gpu_ts: false,
+    };
+    let mut costs: Vec<ScanCost> = Vec::new();
+    for (i, scan) in scans.iter().enumerate() {
+        let timed = i >= m - 1 + a.warmup;
+        if i + 1 >= m && i < m - 1 + a.warmup {
+            sess.predict(&past)?;
+        }
+        if timed && costs.len() < a.iters {
+            timed_forward(sess, &past, &mut fwd)?;
+        }
+        let p = stream.push(ScanInput::Kitti(scan), i as u64)?;
+        if timed && p.is_some() && costs.len() < a.iters {
+            costs.push(stream.last_cost());
+        }
+    }
+    let fwd = finish_forwards(fwd, sess, &past)?;
+    let report = StreamReport::new(&fwd, &costs, m);
     if a.json {
-        let st: serde_json::Map<String, serde_json::Value> = stages
+        let mut js = adapter_json(ctx);
+        merge(&mut js, report.json(a, sensor, &fwd, stream.gpu_bytes()));
+        println!("{js}");
+    } else {
+        report.print(a, ctx, sensor, &fwd);
+    }
+    Ok(())
+}
+
+/// The streaming numbers beside the forward's, and the target.
+struct StreamReport {
+    per_scan: Quantiles,
+    forward: Quantiles,
+    stages: ScanCost,
+    /// Forward median minus (M-1)/M of its encoder stage.
+    target_ms: f64,
+    /// Per-scan median without projection and re-projection.
+    network_ms: f64,
+    /// Projection + re-projection over the forward median.
+    host_share: f64,
+}
+
+impl StreamReport {
+    fn new(fwd: &ForwardTimes, costs: &[ScanCost], m: usize) -> Self {
+        let sum = summarize_costs(costs);
+        let forward = fwd.quantiles();
+        let enc = fwd.stage("encoder2d");
+        let net: Vec<f64> = costs
+            .iter()
+            .map(|c| c.total_ms() - c.projection_ms - c.reprojection_ms)
+            .collect();
+        let s = sum.stages;
+        Self {
+            per_scan: sum.per_scan_ms,
+            forward,
+            stages: s,
+            target_ms: forward.median - (m - 1) as f64 / m as f64 * enc,
+            network_ms: Quantiles::of(&net).median,
+            host_share: (s.projection_ms + s.reprojection_ms) / forward.median,
+        }
+    }
+
+    fn meets_target(&self) -> bool {
+        self.network_ms <= self.target_ms && self.host_share <= 0.05
+    }
+
+    fn json(
+        &self,
+        a: &BenchArgs,
+        sensor: &SensorConfig,
+        fwd: &ForwardTimes,
+        gpu_bytes: u64,
+    ) -> serde_json::Value {
+        let fst: serde_json::Map<String, serde_json::Value> = fwd
+            .stages
             .iter()
             .map(|(k, v)| (k.clone(), serde_json::json!(v)))
             .collect();
-        let js = serde_json::json!({
-            "adapter": info.name,
-            "backend": format!("{:?}", info.backend),
-            "device_type": format!("{:?}", info.device_type),
-            "driver": info.driver_info,
+        serde_json::json!({
+            "mode": "stream",
             "preset": a.preset,
-            "height": h,
-            "width": w,
-            "batch": a.batch,
-            "chunk": sess.chunk(),
-            "tuning": {"lstm_pixels": tuning.lstm_pixels, "conv_pixels": tuning.conv_pixels, "subgroups": tuning.subgroups},
+            "height": sensor.height,
+            "width": sensor.width,
             "iters": a.iters,
-            "latency_ms": {"median": median, "p95": p95, "all": lat},
-            "gflop_per_sample": gflop_per_sample,
-            "gflops": gflops,
-            "gpu_memory_bytes": sess.gpu_bytes(),
-            "dispatches": sess.dispatch_count(),
-            "stage_timing": if gpu_ts { "gpu-timestamps" } else { "host-per-stage-submission" },
-            "stages": st,
-            "kernels": kernels.iter().map(|k| serde_json::json!({
-                "stage": k.stage, "kernel": k.kernel, "dispatches": k.count,
-                "ms": k.ms, "gflop": k.flops as f64 / 1e9,
-            })).collect::<Vec<_>>(),
-            "weights": a.weights.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "random-kitti".into()),
-        });
-        println!("{js}");
-    } else {
+            "per_scan_ms": self.per_scan,
+            "forward_ms": self.forward,
+            "stages": self.stages,
+            "forward_stages": fst,
+            "forward_stage_timing": stage_label(fwd.gpu_ts),
+            "per_scan_network_ms": self.network_ms,
+            "target_ms": self.target_ms,
+            "projection_share": self.host_share,
+            "meets_target": self.meets_target(),
+            "stream_gpu_memory_bytes": gpu_bytes,
+            "weights": weights_name(a),
+        })
+    }
+
+    fn print(
+        &self,
+        a: &BenchArgs,
+        ctx: &crate::Context,
+        sensor: &SensorConfig,
+        fwd: &ForwardTimes,
+    ) {
+        let info = ctx.info();
         println!(
             "adapter        {} ({:?}, {:?})",
             info.name, info.backend, info.device_type
         );
         println!(
-            "preset         {} {}x{}, batch {} ({} per pass)",
-            a.preset,
-            h,
-            w,
-            a.batch,
-            sess.chunk()
+            "preset         {} {}x{}, streaming vs batch-1 forward, interleaved, {} runs each",
+            a.preset, sensor.height, sensor.width, a.iters
         );
         println!(
-            "latency        median {median:.1} ms, p95 {p95:.1} ms over {} runs",
-            a.iters
-        );
-        println!("work           {gflop_per_sample:.2} GFLOP/sample, {gflops:.2} GFLOP/s");
-        println!(
-            "GPU memory     {:.1} MiB, {} dispatches",
-            sess.gpu_bytes() as f64 / 1048576.0,
-            sess.dispatch_count()
+            "forward        median {:.1} ms, p95 {:.1} ms",
+            self.forward.median, self.forward.p95
         );
         println!(
-            "stages ({})",
-            if gpu_ts {
-                "GPU timestamps"
-            } else {
-                "host timing, one submission per stage"
-            }
+            "per scan       median {:.1} ms, p95 {:.1} ms",
+            self.per_scan.median, self.per_scan.p95
         );
-        for (k, v) in &stages {
-            println!("  {k:<12} {v:>10.1} ms");
+        let s = &self.stages;
+        for (k, v) in [
+            ("projection", s.projection_ms),
+            ("upload", s.upload_ms),
+            ("encoder", s.encoder_ms),
+            ("recurrent", s.recurrent_ms),
+            ("readback", s.readback_ms),
+            ("reprojection", s.reprojection_ms),
+        ] {
+            println!("  {k:<12} {v:>10.1} ms (median)");
         }
-        if !kernels.is_empty() {
-            println!("kernels (host timing, one submission per dispatch)");
-            for k in &kernels {
-                println!(
-                    "  {:<10} {:<32} {:>5} x {:>9.1} ms {:>7.2} GFLOP/s",
-                    k.stage,
-                    k.kernel,
-                    k.count,
-                    k.ms,
-                    k.flops as f64 / 1e6 / k.ms.max(1e-9)
-                );
-            }
-        }
+        println!(
+            "target         network part {:.1} ms <= {:.1} ms (forward - (M-1)/M encoder), projection + re-projection {:.1}% <= 5% of the forward: {}",
+            self.network_ms,
+            self.target_ms,
+            100.0 * self.host_share,
+            if self.meets_target() { "met" } else { "NOT met" }
+        );
+        println!("forward stages");
+        print_stages(&fwd.stages, fwd.gpu_ts);
     }
-    Ok(())
 }
