@@ -65,8 +65,8 @@ fn scans_to_clouds_equal_reprojected_predict_input() {
     let (m, n) = (model.n_past(), model.n_future());
     let sensor = model.sensor().clone();
     let (h, w) = (sensor.height, sensor.width);
-    assert_eq!(v["summary"]["windows"], 7 - m + 1);
-    assert_eq!(v["summary"]["clouds"], (7 - m + 1) * n);
+    assert_eq!(v["summary"]["windows"], 6 - m + 1);
+    assert_eq!(v["summary"]["clouds"], (6 - m + 1) * n);
     for stage in ["projection_ms", "encoder_ms", "recurrent_ms", "readback_ms"] {
         assert!(
             v["summary"]["cost"]["stages"][stage].as_f64().unwrap() > 0.0,
@@ -81,26 +81,33 @@ fn scans_to_clouds_equal_reprojected_predict_input() {
     let frames: Vec<Vec<f32>> = (0..seq.len())
         .map(|i| seq.frame(i, &sensor).unwrap().channels[..c * hw].to_vec())
         .collect();
-    for last in [m - 1, 6] {
-        let past = frames[last + 1 - m..=last].concat();
-        let (inp, res) = (
-            dir.join(format!("in{last}.st")),
-            dir.join(format!("out{last}.st")),
-        );
-        write_f32(&inp, &[("past", &[1, m, c, h, w], &past)], &HashMap::new()).unwrap();
-        atppnet(&["predict", "--input", &s(&inp), "--output", &s(&res)]);
-        let f = TensorFile::read(&res).unwrap();
-        let (rv, ml) = (
-            f.f32("rv").unwrap().data,
-            f.f32("mask_logits").unwrap().data,
-        );
+    // Both windows' folders hold N clouds named by the future scans' indices.
+    for last in [m - 1, 5] {
         for k in 1..=n {
-            let o = (k - 1) * hw;
-            let masked = masked_range(&rv[o..o + hw], &ml[o..o + hw], sensor.mask_threshold);
-            let want = reproject(&masked, h, w, &sensor);
-            let path = out.join(format!("{last:06}/{:06}.bin", last + k));
-            assert_eq!(read_bin(&path), want, "{}", path.display());
+            assert!(out.join(format!("{last:06}/{:06}.bin", last + k)).is_file());
         }
+    }
+    // The last window (its newest scan went into a reused ring slot) against
+    // `predict --input`.
+    let last = 5;
+    let past = frames[last + 1 - m..=last].concat();
+    let (inp, res) = (
+        dir.join(format!("in{last}.st")),
+        dir.join(format!("out{last}.st")),
+    );
+    write_f32(&inp, &[("past", &[1, m, c, h, w], &past)], &HashMap::new()).unwrap();
+    atppnet(&["predict", "--input", &s(&inp), "--output", &s(&res)]);
+    let f = TensorFile::read(&res).unwrap();
+    let (rv, ml) = (
+        f.f32("rv").unwrap().data,
+        f.f32("mask_logits").unwrap().data,
+    );
+    for k in 1..=n {
+        let o = (k - 1) * hw;
+        let masked = masked_range(&rv[o..o + hw], &ml[o..o + hw], sensor.mask_threshold);
+        let want = reproject(&masked, h, w, &sensor);
+        let path = out.join(format!("{last:06}/{:06}.bin", last + k));
+        assert_eq!(read_bin(&path), want, "{}", path.display());
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

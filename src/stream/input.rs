@@ -99,3 +99,53 @@ pub(super) fn to_frame(
     }
     Ok(frame)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::{nuscenes_to_reference_axes, Scan};
+
+    #[test]
+    fn raw_scans_project_like_the_reference_loaders() {
+        let mut cfg = SensorConfig::nuscenes();
+        (cfg.height, cfg.width) = (8, 32);
+        // A few points around the sensor, one NaN, one beyond the range.
+        let pts: Vec<[f32; 4]> = (0..40)
+            .map(|i| {
+                let a = i as f32 * 0.7;
+                [
+                    10.0 * a.cos(),
+                    7.0 * a.sin(),
+                    -1.0 + 0.05 * i as f32,
+                    i as f32,
+                ]
+            })
+            .chain([[f32::NAN, 0.0, 0.0, 1.0], [500.0, 0.0, 0.0, 1.0]])
+            .collect();
+        let five: Vec<f32> = pts
+            .iter()
+            .flat_map(|p| [p[0], p[1], p[2], p[3], 9.0])
+            .collect();
+        let mut scan = Scan {
+            points: pts.clone(),
+        };
+        nuscenes_to_reference_axes(&mut scan);
+        let want = project_with(&scan.points, &cfg, Precision::F64).channels();
+        assert_eq!(to_frame(ScanInput::NuScenes(&five), 4, &cfg).unwrap(), want);
+        let four: Vec<f32> = pts.iter().flatten().copied().collect();
+        let want = project_with(&pts, &cfg, Precision::F32).channels();
+        assert_eq!(
+            to_frame(ScanInput::Kitti(&four), 1, &cfg).unwrap(),
+            want[..8 * 32]
+        );
+        let img = project_with(&pts, &cfg, Precision::F32);
+        assert_eq!(
+            to_frame(ScanInput::Image(&img), 2, &cfg).unwrap(),
+            want[..2 * 8 * 32]
+        );
+        assert!(to_frame(ScanInput::Image(&img), 5, &cfg).is_err());
+        let small = RangeImage::empty(4, 32);
+        let e = to_frame(ScanInput::Image(&small), 1, &cfg).unwrap_err();
+        assert!(e.to_string().contains("4x32"), "{e}");
+    }
+}
