@@ -440,21 +440,32 @@ fn run_stream(
         gpu_ts: false,
     };
     let mut costs: Vec<ScanCost> = Vec::new();
+    // Per timed pair: push minus forward, run back to back, so load drift cancels.
+    let mut diffs: Vec<f64> = Vec::new();
     for (i, scan) in scans.iter().enumerate() {
         let timed = i >= m - 1 + a.warmup;
-        if i + 1 >= m && i < m - 1 + a.warmup {
+        if i + 1 >= m && !timed {
             sess.predict(&past)?;
         }
-        if timed && costs.len() < a.iters {
+        // Alternate which of the pair runs first (ABBA), so neither always follows
+        // the other.
+        let forward_first = i % 2 == 0;
+        if timed && forward_first {
             timed_forward(sess, &past, &mut fwd)?;
         }
         let p = stream.push(ScanInput::Kitti(scan), i as u64)?;
-        if timed && p.is_some() && costs.len() < a.iters {
-            costs.push(stream.last_cost());
+        if timed && !forward_first {
+            timed_forward(sess, &past, &mut fwd)?;
+        }
+        if timed && p.is_some() {
+            let c = stream.last_cost();
+            diffs.push(c.total_ms() - fwd.lat.last().copied().unwrap_or(f64::NAN));
+            costs.push(c);
         }
     }
     let fwd = finish_forwards(fwd, sess, &past)?;
-    let report = StreamReport::new(&fwd, &costs, m);
+    let mut report = StreamReport::new(&fwd, &costs, m);
+    report.paired_diff = Quantiles::of(&diffs);
     if a.json {
         let mut js = adapter_json(ctx);
         merge(&mut js, report.json(a, sensor, &fwd, stream.gpu_bytes()));
@@ -476,6 +487,8 @@ struct StreamReport {
     network_ms: f64,
     /// Projection + re-projection over the forward median.
     host_share: f64,
+    /// Push minus forward, per back-to-back pair.
+    paired_diff: Quantiles,
 }
 
 impl StreamReport {
@@ -495,6 +508,7 @@ impl StreamReport {
             target_ms: forward.median - (m - 1) as f64 / m as f64 * enc,
             network_ms: Quantiles::of(&net).median,
             host_share: (s.projection_ms + s.reprojection_ms) / forward.median,
+            paired_diff: Quantiles::default(),
         }
     }
 
@@ -526,6 +540,7 @@ impl StreamReport {
             "forward_stages": fst,
             "forward_stage_timing": stage_label(fwd.gpu_ts),
             "per_scan_network_ms": self.network_ms,
+            "per_scan_minus_forward_ms": self.paired_diff,
             "target_ms": self.target_ms,
             "projection_share": self.host_share,
             "meets_target": self.meets_target(),
@@ -575,6 +590,10 @@ impl StreamReport {
             self.target_ms,
             100.0 * self.host_share,
             if self.meets_target() { "met" } else { "NOT met" }
+        );
+        println!(
+            "paired         push - forward: median {:.1} ms, p95 {:.1} ms",
+            self.paired_diff.median, self.paired_diff.p95
         );
         println!("forward stages");
         print_stages(&fwd.stages, fwd.gpu_ts);
