@@ -380,14 +380,8 @@ fn print_forward_table(
 }
 
 fn print_stages(stages: &[(String, f64)], gpu_ts: bool) {
-    println!(
-        "stages ({})",
-        if gpu_ts {
-            "GPU timestamps"
-        } else {
-            "host timing, one submission per stage"
-        }
-    );
+    let how = ["host timing, one submission per stage", "GPU timestamps"];
+    println!("stages ({})", how[gpu_ts as usize]);
     for (k, v) in stages {
         println!("  {k:<12} {v:>10.1} ms");
     }
