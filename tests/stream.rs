@@ -28,7 +28,8 @@ fn bits(v: &[f32]) -> Vec<u32> {
 }
 
 /// Pushes `frames` one by one and checks every prediction against a fresh session on
-/// the window it was made from; returns how many predictions were compared.
+/// the window it was made from (`single`: one submission per prediction where the
+/// device has timestamps); returns how many predictions were compared.
 fn check_stream(
     model: &Model,
     frames: &[Vec<f32>],
@@ -36,6 +37,7 @@ fn check_stream(
     h: usize,
     w: usize,
     tuning: Tuning,
+    single: bool,
 ) -> usize {
     let ctx = common::ctx();
     let sensor = atppnet::SensorConfig {
@@ -46,6 +48,7 @@ fn check_stream(
     let opts = StreamOptions {
         channels: Some(c),
         tuning: Some(tuning),
+        single_submission: Some(single),
     };
     let mut stream = StreamPredictor::with_options(ctx, model, &sensor, &opts).unwrap();
     let sopts = SessionOptions {
@@ -101,16 +104,25 @@ fn stream_equals_fresh_forwards_general_3d_branch() {
     // the ring's time order matters.
     let (model, past, s) = golden_model("cnn3d2");
     let frames = frames_of(&past, &s, 2);
-    let n = check_stream(&model, &frames, s[2], s[3], s[4], common::ctx().tuning());
+    let n = check_stream(
+        &model,
+        &frames,
+        s[2],
+        s[3],
+        s[4],
+        common::ctx().tuning(),
+        true,
+    );
     assert_eq!(n, 3);
 }
 
 #[test]
 fn stream_equals_fresh_forwards_gpu_tuning_m3() {
-    // m3 (M = 3) with the one-pixel kernels hardware GPUs get; the ring wraps twice.
+    // m3 (M = 3) with the one-pixel kernels hardware GPUs get; the ring wraps twice;
+    // encoder, recurrent part and readback as separate submissions.
     let (model, past, s) = golden_model("m3");
     let frames = frames_of(&past, &s, 4);
-    let n = check_stream(&model, &frames, s[2], s[3], s[4], Tuning::default());
+    let n = check_stream(&model, &frames, s[2], s[3], s[4], Tuning::default(), false);
     assert_eq!(n, 5);
 }
 
@@ -191,7 +203,7 @@ fn bad_scans_are_errors_and_leave_the_window() {
     let ctx = common::ctx();
     let opts = StreamOptions {
         channels: Some(s[2]),
-        tuning: None,
+        ..StreamOptions::default()
     };
     let mut stream = StreamPredictor::with_options(ctx, &model, &sensor, &opts).unwrap();
     let frames = frames_of(&past, &s, 0);

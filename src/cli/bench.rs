@@ -415,8 +415,8 @@ fn run_stream(
     let total = m - 1 + a.warmup + a.iters;
     let scans = frames_as_points(&random_frames(total, sensor), sensor);
     let opts = crate::StreamOptions {
-        channels: None,
         tuning: Some(tuning),
+        ..Default::default()
     };
     let mut stream = StreamPredictor::with_options(ctx, model, sensor, &opts)?;
     // The forward's input: the first window's frames, re-projected like the stream's.

@@ -20,6 +20,7 @@
 
 mod folder;
 mod input;
+mod passes;
 mod write;
 
 pub use folder::{
@@ -36,7 +37,7 @@ use std::time::Instant;
 
 use crate::config::SensorConfig;
 use crate::data::{masked_range, reproject};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::gpu::Context;
 use crate::model::Model;
 use crate::plan::graph::Tuning;
@@ -51,6 +52,11 @@ pub struct StreamOptions {
     pub channels: Option<usize>,
     /// Kernel choices (default: [`Tuning::for_device`] of the context's adapter).
     pub tuning: Option<Tuning>,
+    /// `false`: submit the encoder, the recurrent part and the readback separately and
+    /// time them on the host, even where the device has timestamp queries (default:
+    /// one submission per prediction, stages timed by GPU timestamps, where it has).
+    /// The outputs are the same either way.
+    pub single_submission: Option<bool>,
 }
 
 /// Host-timed cost of one push, in milliseconds. `recurrent_ms`, `readback_ms` and
@@ -139,10 +145,15 @@ pub struct StreamPredictor {
     rec_io: RecurrentIo,
     /// Per level: M slots of one frame's features.
     ring: Vec<wgpu::Buffer>,
-    /// `rv` then `mask_logits` of one prediction.
+    /// `rv` then `mask_logits` of one prediction (then the timestamps, with a timer).
     staging: wgpu::Buffer,
+    /// Bytes of `rv` and `mask_logits` together.
+    out_bytes: u64,
     /// 4 bytes copied at the end of a submission, so mapping it awaits that submission.
     fence: wgpu::Buffer,
+    /// Timestamp queries (where the device has them): a prediction is then one
+    /// submission, its stages timed on the GPU (see `passes.rs`).
+    timer: Option<passes::Timer>,
     /// Stamps of the scans in the ring, oldest first (at most M).
     stamps: VecDeque<u64>,
     /// Ring slot the next scan goes into.
@@ -150,7 +161,12 @@ pub struct StreamPredictor {
     last_cost: ScanCost,
 }
 
-fn buffer(ctx: &Context, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+pub(super) fn buffer(
+    ctx: &Context,
+    label: &str,
+    size: u64,
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
     ctx.device().create_buffer(&wgpu::BufferDescriptor {
         label: Some(label),
         size: size.max(4),
@@ -159,7 +175,7 @@ fn buffer(ctx: &Context, label: &str, size: u64, usage: wgpu::BufferUsages) -> w
     })
 }
 
-fn ms(t: Instant) -> f64 {
+pub(super) fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
@@ -204,6 +220,15 @@ impl StreamPredictor {
             .collect();
         let out_bytes = (2 * model.n_future() * h * w * 4) as u64;
         let read = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
+        let timer = match opts.single_submission {
+            Some(false) => None,
+            _ => passes::Timer::new(ctx),
+        };
+        let tail = if timer.is_some() {
+            passes::TIMER_BYTES
+        } else {
+            0
+        };
         Ok(Self {
             ctx: ctx.clone(),
             model: model.clone(),
@@ -214,8 +239,10 @@ impl StreamPredictor {
             rec,
             rec_io,
             ring,
-            staging: buffer(ctx, "stream staging", out_bytes, read),
+            staging: buffer(ctx, "stream staging", out_bytes + tail, read),
+            out_bytes,
             fence: buffer(ctx, "stream fence", 4, read),
+            timer,
             stamps: VecDeque::with_capacity(m),
             next_slot: 0,
             last_cost: ScanCost::default(),
@@ -306,24 +333,29 @@ impl StreamPredictor {
             .write_buffer(input, 0, bytemuck::cast_slice(frame));
         cost.upload_ms = ms(t);
 
-        let t = Instant::now();
-        self.encode().await?;
-        cost.encoder_ms = ms(t);
+        let full = self.stamps.len() + 1 >= m;
+        // After this push the oldest scan sits in the slot after the new one.
+        let oldest = (self.next_slot + 1) % m;
+        let outputs = if full && self.timer.is_some() {
+            Some(self.fused(oldest, cost).await?)
+        } else {
+            let t = Instant::now();
+            self.encode().await?;
+            cost.encoder_ms = ms(t);
+            if full {
+                Some(self.staged(oldest, cost).await?)
+            } else {
+                None
+            }
+        };
         if self.stamps.len() == m {
             self.stamps.pop_front();
         }
         self.stamps.push_back(stamp);
         self.next_slot = (self.next_slot + 1) % m;
-        if self.stamps.len() < m {
+        let Some((rv, mask)) = outputs else {
             return Ok(None);
-        }
-
-        let t = Instant::now();
-        self.recur().await?;
-        cost.recurrent_ms = ms(t);
-        let t = Instant::now();
-        let (rv, mask) = self.read_outputs().await?;
-        cost.readback_ms = ms(t);
+        };
         let t = Instant::now();
         let steps = self.steps(&rv, &mask);
         cost.reprojection_ms = ms(t);
@@ -333,80 +365,6 @@ impl StreamPredictor {
             steps,
             cost: *cost,
         }))
-    }
-
-    fn pinned<'a>(&self, plan: &'a Plan, t: usize) -> Result<&'a wgpu::Buffer> {
-        plan.pinned_buffer(t)
-            .ok_or_else(|| Error::Gpu(format!("stream plan: tensor {t} is not pinned")))
-    }
-
-    /// Submits `enc` after copying 4 bytes of `last` into the fence, and awaits it.
-    async fn submit(&self, mut enc: wgpu::CommandEncoder, last: &wgpu::Buffer) -> Result<()> {
-        enc.copy_buffer_to_buffer(last, 0, &self.fence, 0, 4);
-        self.ctx.queue().submit(Some(enc.finish()));
-        crate::gpu::map_and_copy_async(&self.ctx, &self.fence).await?;
-        Ok(())
-    }
-
-    fn encoder(&self, label: &str) -> wgpu::CommandEncoder {
-        self.ctx
-            .device()
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) })
-    }
-
-    /// The encoder on the uploaded frame; its features go into ring slot `next_slot`.
-    async fn encode(&self) -> Result<()> {
-        let mut enc = self.encoder("stream encoder");
-        self.enc.record(&mut enc);
-        for (f, ring) in self.enc_io.features.iter().zip(&self.ring) {
-            let bytes = (f.frame_len() * 4) as u64;
-            let src = self.pinned(&self.enc, f.t)?;
-            enc.copy_buffer_to_buffer(src, 0, ring, self.next_slot as u64 * bytes, bytes);
-        }
-        self.submit(enc, &self.ring[0]).await
-    }
-
-    /// Copies the ring into the recurrent plan's inputs in time order and runs it.
-    async fn recur(&self) -> Result<()> {
-        let m = self.model.n_past();
-        // After a push, `next_slot` is the oldest scan's slot.
-        let oldest = self.next_slot;
-        let mut enc = self.encoder("stream recurrent");
-        for ((f, ring), dst) in self
-            .enc_io
-            .features
-            .iter()
-            .zip(&self.ring)
-            .zip(&self.rec_io.features)
-        {
-            let bytes = (f.frame_len() * 4) as u64;
-            let dst = self.pinned(&self.rec, dst.t)?;
-            for t in 0..m {
-                let slot = ((oldest + t) % m) as u64;
-                enc.copy_buffer_to_buffer(ring, slot * bytes, dst, t as u64 * bytes, bytes);
-            }
-        }
-        self.rec.record(&mut enc);
-        let rv = self.pinned(&self.rec, self.rec_io.rv)?;
-        self.submit(enc, rv).await
-    }
-
-    /// `rv` and `mask_logits` `[N, H, W]` of the latest recurrent run.
-    async fn read_outputs(&self) -> Result<(Vec<f32>, Vec<f32>)> {
-        let half = self.staging.size() / 2;
-        let mut enc = self.encoder("stream readback");
-        let rv = self.pinned(&self.rec, self.rec_io.rv)?;
-        let mask = self.pinned(&self.rec, self.rec_io.mask)?;
-        enc.copy_buffer_to_buffer(rv, 0, &self.staging, 0, half);
-        enc.copy_buffer_to_buffer(mask, 0, &self.staging, half, half);
-        self.ctx.queue().submit(Some(enc.finish()));
-        let bytes = crate::gpu::map_and_copy_async(&self.ctx, &self.staging).await?;
-        let mut floats: Vec<f32> = bytes
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
-        let mask = floats.split_off(floats.len() / 2);
-        Ok((floats, mask))
     }
 
     fn steps(&self, rv: &[f32], mask: &[f32]) -> Vec<FutureStep> {
