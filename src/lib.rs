@@ -17,6 +17,7 @@ pub mod plan;
 pub mod rng;
 pub mod session;
 pub mod sim;
+pub mod stream;
 pub mod tensors;
 #[cfg(feature = "images")]
 pub mod viz;
@@ -27,6 +28,7 @@ pub use gpu::Context;
 pub use model::{Model, ModelOptions};
 pub use plan::tuning::Tuning;
 pub use session::{Prediction, Session, SessionOptions};
+pub use stream::{ScanInput, StreamOptions, StreamPrediction, StreamPredictor};
 
 /// The README's code, compiled by `cargo test --doc` so its library example stays true.
 #[cfg(doctest)]
