@@ -54,7 +54,7 @@ fn scans_to_clouds_equal_reprojected_predict_input() {
         "--out",
         &s(&sim),
         "--frames",
-        "7",
+        "6",
         "--seed",
         "3",
         "-q",
