@@ -212,8 +212,7 @@ fn grid_nearest(
     let base = select(0u, gp.cnt.w, j < gp.cnt.x);
     let last = gp.dims.xyz - vec3<u32>(1u);
     let slop = 1.0e-5 * (abs(q) + abs(gp.g0.xyz)) + vec3<f32>(1.0e-30);
-    var best = BIG;
-    left = gp.misc.z;
+    var st = Scan(BIG, gp.misc.z);
     var r = gp.nbf.w;
     // The previous pass's block (none yet: an empty range).
     var plo = vec3<u32>(1u);
@@ -224,24 +223,29 @@ fn grid_nearest(
         let hi = slab_at(q, m);
         // Blocks only grow, so rows through the previous block only need the parts
         // on either side of it (the previous pass scanned the middle).
-        for (var z = lo.z; z <= hi.z; z++) {
-            for (var y = lo.y; y <= hi.y; y++) {
+        // Every loop iteration is charged to the budget (rows and passes too, not only
+        // points): see `Scan`.
+        st.left -= min(st.left, 2u);
+        for (var z = lo.z; z <= hi.z && st.left > 0u; z++) {
+            st.left -= 1u;
+            for (var y = lo.y; y <= hi.y && st.left > 0u; y++) {
+                st.left -= min(st.left, 3u);
                 let row = base + (z * gp.dims.y + y) * gp.dims.x;
                 let inside = y >= plo.y && y <= phi.y && z >= plo.z && z <= phi.z;
                 let e1 = select(hi.x + 1u, plo.x, inside);
                 let s2 = select(hi.x + 1u, phi.x + 1u, inside);
-                scan_range(q, &best, start_in[row + lo.x], start_in[row + e1]);
-                scan_range(q, &best, start_in[row + s2], start_in[row + hi.x + 1u]);
+                st = scan_range(q, st, start_in[row + lo.x], start_in[row + e1]);
+                st = scan_range(q, st, start_in[row + s2], start_in[row + hi.x + 1u]);
             }
         }
         plo = lo;
         phi = hi;
         let full = all(lo == vec3<u32>(0u)) && all(hi == last);
-        if (best <= r * r || full || left == 0u) {
+        if (st.best <= r * r || full || st.left == 0u) {
             break;
         }
         // A point at distance sqrt(best) exists, so the block of that radius is final.
-        r = select(max(2.0 * r, gp.grow.x), sqrt(best) * 1.000001, best < BIG);
+        r = select(max(2.0 * r, gp.grow.x), sqrt(st.best) * 1.000001, st.best < BIG);
     }
     // Points outside the grid box: at least as far as the box's surface from q.
     let ob = start_in[base + gp.dims.w];
@@ -250,29 +254,35 @@ fn grid_nearest(
         let g1 = gp.g0.xyz + gp.nbf.xyz / gp.inv_w.xyz;
         let inner = min(q - gp.g0.xyz, g1 - q) - 2.0 * slop - 1.0e-3 / gp.inv_w.xyz;
         let d_out = max(min(min(inner.x, inner.y), inner.z), 0.0);
-        if (best > d_out * d_out) {
-            scan_range(q, &best, ob, oe);
+        if (st.best > d_out * d_out) {
+            st = scan_range(q, st, ob, oe);
         }
     }
     // Over budget: -1 asks the host for the tree search (the distance may be incomplete).
     // (Spending the budget exactly also counts: the fallback is exact either way.)
-    dist[sidx[j]] = select(best, -1.0, left == 0u);
+    dist[sidx[j]] = select(st.best, -1.0, st.left == 0u);
 }
 
-// Points this invocation's query may still scan (set from the budget per query).
-var<private> left: u32;
+// A query's search state: the best squared distance so far and the loop iterations it
+// may still spend (set from the budget per query). Software adapters end a shader's
+// loops after a fixed number of iterations shared by all loops of an invocation's SIMD
+// group (llvmpipe: LP_MAX_TGSI_LOOP_ITERATIONS = 65535), silently, so an exhausted
+// search would look complete; the host sizes the budget so that the group's total stays
+// under that cap (lanes x budget) and answers the queries that run out of it itself.
+struct Scan {
+    best: f32,
+    left: u32,
+}
 
 // Scans sorted[s..e), as far as the budget allows (a query that runs out of it is
 // handed to the host's fallback anyway, so the rest need not be scanned).
-fn scan_range(q: vec3<f32>, best: ptr<function, f32>, s: u32, e: u32) {
-    let n = min(e - s, left);
-    left -= n;
-    let stop = s + n;
-    var b = *best;
-    for (var i = s; i < stop; i++) {
+fn scan_range(q: vec3<f32>, st: Scan, s: u32, e: u32) -> Scan {
+    let n = min(e - s, st.left);
+    var b = st.best;
+    for (var i = s; i < s + n; i++) {
         let d = q - sorted[i].xyz;
         b = min(b, dot(d, d));
     }
-    *best = b;
+    return Scan(b, st.left - n);
 }
 

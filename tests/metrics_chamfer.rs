@@ -11,7 +11,8 @@
 
 use std::sync::OnceLock;
 
-use atppnet::metrics::{chamfer, chamfer_brute, chamfer_sampled, nearest_sq_distances, SplitMix64};
+use atppnet::metrics::{chamfer, chamfer_brute, chamfer_sampled, nearest_sq_distances};
+use atppnet::rng::SplitMix64;
 use atppnet::Context;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 

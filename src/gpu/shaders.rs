@@ -37,14 +37,6 @@ pub const ALL: &[(&str, &str)] = &[
     ("window.wgsl", include_str!("../../shaders/window.wgsl")),
     ("heads.wgsl", include_str!("../../shaders/heads.wgsl")),
     (
-        "chamfer_sort.wgsl",
-        include_str!("../../shaders/chamfer_sort.wgsl"),
-    ),
-    (
-        "chamfer_query.wgsl",
-        include_str!("../../shaders/chamfer_query.wgsl"),
-    ),
-    (
         "chamfer_grid.wgsl",
         include_str!("../../shaders/chamfer_grid.wgsl"),
     ),

@@ -10,9 +10,10 @@
 use std::time::Instant;
 
 use super::chamfer::{chamfer, ChamferResult};
-use super::sample::{sample_indices, SplitMix64};
+use super::sample::sample_indices;
 use crate::error::Result;
 use crate::gpu::Context;
+use crate::rng::SplitMix64;
 
 /// Timings of [`bench_chamfer`].
 #[derive(Clone, Debug, serde::Serialize)]

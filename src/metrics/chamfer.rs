@@ -13,10 +13,13 @@
 //! the grid's box (far outliers) sit in one list per cloud that a query scans only
 //! when the box's surface is nearer than its best distance.
 //!
-//! A query that would scan more than `WORK_BUDGET` (16384) points (cells crowded by massive
-//! duplicates, far-apart clusters: where a grid turns quadratic) stops and is answered
-//! afterwards by the all-pairs kernel or, for many such queries, by the previous
-//! search, a box tree over the Morton-sorted cloud (`chamfer_tree.rs`); both are exact.
+//! A query whose search would take more than its work budget of loop iterations (cells
+//! crowded by massive duplicates, far-apart clusters: where a grid turns quadratic)
+//! stops and is answered afterwards on the host by an exact box tree
+//! (`chamfer_cpu.rs`). The budget also keeps every shader invocation under software
+//! adapters' silent cap on loop iterations (llvmpipe ends all loops of a SIMD group
+//! after 65535 iterations in total): before it was counted, crowded clouds came back
+//! with some queries unanswered (3e38) or answered by a farther point.
 //!
 //! Squared distances are computed in f32 from the f32 coordinates (as the reference's
 //! CUDA kernel does); the per-point values are read back and summed in f64 on the host,
@@ -25,26 +28,35 @@
 use crate::error::{Error, Result};
 use crate::gpu::{read_f32, Context};
 
-#[path = "chamfer_tree.rs"]
-mod tree;
+#[path = "chamfer_cpu.rs"]
+mod cpu;
 
-/// Points per leaf of the box tree that the fallback search uses (the `LEAF` override
-/// of `chamfer_query.wgsl`). Measured on a simulated 120k-point KITTI pair on lavapipe,
-/// when the tree was the only search: 8 beats 4 (deeper tree, more box tests) and
-/// 16/32 (more points scanned per leaf).
-pub const LEAF: u32 = 8;
-
-/// Points scanned after which a grid query gives up and is answered by the fallback
-/// instead. Queries of the simulated 120k pair scan ~120 on average, but a few (far
-/// from the other cloud, next to dense walls) scan thousands: with this budget almost
-/// none of them is handed over (4096 hands over ~1300, 8192 ~130, each costing the
-/// fallback). The budget bites where many points crowd into few cells (massive
-/// duplicates, far-apart clusters), which would make the grid search quadratic.
+/// Loop iterations (points scanned, rows and passes) after which a grid query gives up
+/// and is answered by the host's box tree instead, on adapters without a loop cap.
+/// Queries of the simulated 120k pair scan ~120 points on average, but a few (far from
+/// the other cloud, next to dense walls) scan thousands: with this budget almost none
+/// is handed over (4096 hands over ~1300, 8192 ~130).
 const WORK_BUDGET: u32 = 16384;
 
-/// Fallback work (queries x targets) up to which the all-pairs kernel answers the
-/// queries over budget; beyond it, the tree search (whose build costs about as much).
-const BRUTE_FALLBACK_MAX: usize = 1 << 25;
+/// Loop iterations a software adapter runs per SIMD group and shader invocation before
+/// it silently ends every loop (llvmpipe's `LP_MAX_TGSI_LOOP_ITERATIONS` is 65535;
+/// some margin kept).
+const SOFTWARE_LOOP_CAP: u32 = 60_000;
+
+/// The per-query budget on `ctx`: on CPU adapters the SIMD group's lanes share the
+/// loop cap, so each lane gets `cap / lanes` (lavapipe: 8 lanes, 7500 iterations).
+fn work_budget(ctx: &Context) -> u32 {
+    let info = ctx.info();
+    if info.device_type != wgpu::DeviceType::Cpu {
+        return WORK_BUDGET;
+    }
+    // Unknown width (0, e.g. the GL backend): assume the widest workgroup.
+    let lanes = match info.subgroup_max_size {
+        0 => 64,
+        n => n.max(4),
+    };
+    (SOFTWARE_LOOP_CAP / lanes).min(WORK_BUDGET)
+}
 
 /// Grid cells allowed per point of both clouds together (the prefix sum runs over all
 /// cells, empty or not). Measured on the simulated 120k-point pair on lavapipe: 2..8
@@ -157,7 +169,7 @@ pub fn chamfer_sampled(
     seed: u64,
 ) -> Result<ChamferResult> {
     let k = samples.min(a.len()).min(b.len());
-    let mut rng = super::sample::SplitMix64::new(seed);
+    let mut rng = crate::rng::SplitMix64::new(seed);
     let ia = super::sample::sample_indices(&mut rng, a.len(), k);
     let ib = super::sample::sample_indices(&mut rng, b.len(), k);
     let sa: Vec<[f32; 3]> = ia.iter().map(|&i| a[i]).collect();
@@ -252,7 +264,7 @@ fn nearest_grid(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]], both: bool) -> Re
     u[19] = k;
     u[20] = m;
     u[21] = blocks;
-    u[22] = WORK_BUDGET;
+    u[22] = work_budget(ctx);
     // First pass: the query's own cell (radius 0); if that is empty, grow from h / 4.
     u[28] = (spec.h * 0.25).to_bits();
     let axes = g.storage(spec.tables.len() as u64 * 4, "chamfer slab tables")?;
@@ -327,25 +339,32 @@ fn nearest_grid(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]], both: bool) -> Re
     ctx.queue().submit(Some(enc.finish()));
     let mut out = read_f32(ctx, &dist, 0, nq as usize)?;
     ctx.take_error()?;
-    // Queries over budget came back negative: answer them exactly by another search.
-    let over_a: Vec<usize> = (0..a.len()).filter(|&i| out[i] < 0.0).collect();
-    let over_b: Vec<usize> = (a.len()..nq as usize).filter(|&i| out[i] < 0.0).collect();
+    answer_over_budget(&mut out, a, b);
+    Ok(out)
+}
+
+/// Queries over budget came back negative (and anything not a distance, which would
+/// mean the search was cut short): answers them exactly on the host.
+fn answer_over_budget(out: &mut [f32], a: &[[f32; 3]], b: &[[f32; 3]]) {
+    let unanswered = |v: f32| !(0.0..BIG_DISTANCE).contains(&v);
+    let over_a: Vec<usize> = (0..a.len()).filter(|&i| unanswered(out[i])).collect();
+    let over_b: Vec<usize> = (a.len()..out.len())
+        .filter(|&i| unanswered(out[i]))
+        .collect();
     for (over, queries, targets, first) in [(over_a, a, b, 0), (over_b, b, a, a.len())] {
         if over.is_empty() {
             continue;
         }
         let qs: Vec<[f32; 3]> = over.iter().map(|&i| queries[i - first]).collect();
-        let d = if qs.len() * targets.len() <= BRUTE_FALLBACK_MAX {
-            brute_nearest(ctx, &qs, targets)?
-        } else {
-            tree::nearest(ctx, &qs, targets)?
-        };
-        for (&i, v) in over.iter().zip(d) {
+        for (&i, v) in over.iter().zip(cpu::nearest(&qs, targets)) {
             out[i] = v;
         }
     }
-    Ok(out)
 }
+
+/// The shaders' "nothing found yet" (3e38): no real squared distance comes near it,
+/// as coordinates are within ±1e15 m.
+const BIG_DISTANCE: f32 = 1.0e38;
 
 /// Elements per workgroup of the prefix sum (`BLOCK` in `chamfer_grid.wgsl`).
 const SCAN_BLOCK: u32 = 4096;
@@ -553,6 +572,9 @@ impl<'a> Gpu<'a> {
     }
 }
 
+/// Targets per all-pairs dispatch (`CHUNK` in `chamfer_brute.wgsl`).
+const BRUTE_CHUNK: usize = 16384;
+
 fn brute_nearest(ctx: &Context, queries: &[[f32; 3]], targets: &[[f32; 3]]) -> Result<Vec<f32>> {
     let g = Gpu::new(ctx)?;
     let pipeline = ctx.pipeline("chamfer_brute.wgsl", "brute_nearest", &[])?;
@@ -566,20 +588,27 @@ fn brute_nearest(ctx: &Context, queries: &[[f32; 3]], targets: &[[f32; 3]]) -> R
     let tb = up(targets, "brute targets")?;
     let dist = g.storage(queries.len() as u64 * 4, "brute dist")?;
     let nq = queries.len() as u32;
-    let (gx, gy) = grid(nq.div_ceil(64), g.max_groups(), "Chamfer brute force")?;
-    let params = g.uniform(bytemuck::cast_slice(&[nq, targets.len() as u32, gx, 0]));
+    let (gx, gy) = grid(nq.div_ceil(256), g.max_groups(), "Chamfer brute force")?;
     let mut enc = ctx.device().create_command_encoder(&Default::default());
-    g.dispatch(
-        &mut enc,
-        &pipeline,
-        &[
-            entry(0, &params),
-            entry(1, &qb),
-            entry(2, &tb),
-            entry(3, &dist),
-        ],
-        (gx, gy),
-    );
+    for t0 in (0..targets.len()).step_by(BRUTE_CHUNK) {
+        let params = g.uniform(bytemuck::cast_slice(&[
+            nq,
+            targets.len() as u32,
+            gx,
+            t0 as u32,
+        ]));
+        g.dispatch(
+            &mut enc,
+            &pipeline,
+            &[
+                entry(0, &params),
+                entry(1, &qb),
+                entry(2, &tb),
+                entry(3, &dist),
+            ],
+            (gx, gy),
+        );
+    }
     ctx.queue().submit(Some(enc.finish()));
     let out = read_f32(ctx, &dist, 0, queries.len())?;
     ctx.take_error()?;

@@ -11,10 +11,8 @@ mod sample;
 mod stats;
 
 pub use bench::{bench_chamfer, simulated_scan_pair, ChamferTiming};
-pub use chamfer::{
-    chamfer, chamfer_brute, chamfer_sampled, nearest_sq_distances, ChamferResult, LEAF,
-};
-pub use sample::{derive_seed, sample_indices, SplitMix64};
+pub use chamfer::{chamfer, chamfer_brute, chamfer_sampled, nearest_sq_distances, ChamferResult};
+pub use sample::{derive_seed, sample_indices};
 pub use stats::{mean, quantile_linear, quartiles, std_population};
 
 use crate::config::SensorConfig;
@@ -241,6 +239,18 @@ pub struct Summary {
     pub target_points: Vec<f64>,
     /// Points per cloud of the sampled Chamfer variant (`null`: all points).
     pub cd_samples: Option<usize>,
+    /// Windows left out because a frame could not be used (`eval --skip-invalid`),
+    /// each with the reason; empty otherwise.
+    pub skipped: Vec<SkippedWindow>,
+}
+
+/// A window `eval --skip-invalid` left out.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct SkippedWindow {
+    /// Sample number of the window.
+    pub sample: usize,
+    /// Why (the frame's error, naming its file).
+    pub reason: String,
 }
 
 /// Aggregates per-sample metrics. Every sample has the same pixel count, so the mean of
@@ -285,5 +295,6 @@ pub fn summarize(samples: &[SampleMetrics], cd_samples: Option<usize>) -> Result
         predicted_points: map(&pred, mean),
         target_points: map(&tgt, mean),
         cd_samples,
+        skipped: Vec::new(),
     })
 }

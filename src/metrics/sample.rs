@@ -4,7 +4,7 @@
 //! stream for a given seed must never change across releases, or reported sampled
 //! Chamfer numbers would stop being reproducible.
 
-pub use crate::rng::SplitMix64;
+use crate::rng::SplitMix64;
 
 /// `k` distinct indices drawn uniformly from `0..n` (partial Fisher-Yates), in draw
 /// order. `k` is capped at `n`.

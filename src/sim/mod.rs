@@ -30,7 +30,7 @@ mod writer;
 use std::fmt;
 use std::str::FromStr;
 
-pub use rng::SplitMix64;
+use rng::SplitMix64;
 pub use scene::{Prim, Shape};
 pub use sensor::{cast_scan, LocalScene, SensorModel};
 pub use writer::{write_sequence, write_sequence_with, SequenceInfo, WriteOptions};
