@@ -1,7 +1,7 @@
 //! safetensors files: reading named f32 tensors (stored as F32, F16 or BF16) with errors
 //! that name the file and tensor, and writing outputs atomically.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use safetensors::{Dtype, SafeTensors};
@@ -53,12 +53,18 @@ pub struct TensorFile {
     path: PathBuf,
     tensors: HashMap<String, Stored>,
     metadata: HashMap<String, String>,
+    /// Stored dtype of every tensor that is not floating point, for messages.
+    dtypes: HashMap<String, String>,
 }
 
 impl TensorFile {
     /// Reads and parses `path`.
+    ///
+    /// The header is read and checked first and then exactly the bytes it describes,
+    /// so an endless or huge input (`/dev/zero`, a pipe, a crafted header) fails at
+    /// once with an error naming the file instead of filling memory.
     pub fn read(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let bytes = read_bounded(path)?;
         Self::from_bytes(&bytes, path)
     }
 
@@ -70,6 +76,7 @@ impl TensorFile {
             .map_err(|e| Error::format(origin, format!("not a valid safetensors file: {e}")))?;
         let metadata = meta.metadata().clone().unwrap_or_default();
         let mut tensors = HashMap::new();
+        let mut dtypes = HashMap::new();
         for (name, view) in st.iter() {
             let shape = view.shape().to_vec();
             let raw = view.data();
@@ -109,7 +116,10 @@ impl TensorFile {
                             .collect(),
                     ),
                 ),
-                _ => (StoredType::Other, None),
+                other => {
+                    dtypes.insert(name.to_string(), format!("{other:?}"));
+                    (StoredType::Other, None)
+                }
             };
             tensors.insert(name.to_string(), (ty, shape, data));
         }
@@ -117,6 +127,7 @@ impl TensorFile {
             path: origin.to_path_buf(),
             tensors,
             metadata,
+            dtypes,
         })
     }
 
@@ -163,12 +174,17 @@ impl TensorFile {
             .tensors
             .get(name)
             .ok_or_else(|| Error::tensor(name, format!("missing from {}", self.path.display())))?;
-        let data = data.as_ref().ok_or_else(|| {
-            Error::tensor(
-                name,
-                format!("in {} is not F32/F16/BF16", self.path.display()),
-            )
-        })?;
+        let data =
+            data.as_ref().ok_or_else(|| {
+                Error::tensor(
+                    name,
+                    format!(
+                    "in {} is stored as {}; expected a floating-point type (F32, F16, BF16 or F64)",
+                    self.path.display(),
+                    self.dtypes.get(name).map(String::as_str).unwrap_or("a non-float type")
+                ),
+                )
+            })?;
         Ok(Tensor {
             shape: shape.clone(),
             data: data.clone(),
@@ -219,50 +235,146 @@ impl TensorFile {
     }
 }
 
-/// Writes f32 tensors to `path` atomically: a temporary file in the same directory is
-/// renamed over the target, so a failure never leaves a half-written output.
+/// Largest header read: the safetensors parser's own limit.
+const MAX_HEADER: u64 = 100_000_000;
+
+/// Largest file read from something whose size cannot be checked first (a pipe, a
+/// device): 4 GiB, eight times a KITTI batch of 64 inputs.
+pub const MAX_STREAM_BYTES: u64 = 1 << 32;
+
+/// The bytes of safetensors file `path`, read as its header describes them.
+fn read_bounded(path: &Path) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut len8 = [0u8; 8];
+    f.read_exact(&mut len8).map_err(|_| {
+        Error::format(
+            path,
+            "not a safetensors file: shorter than its 8-byte header length",
+        )
+    })?;
+    let n = u64::from_le_bytes(len8);
+    if n == 0 || n > MAX_HEADER {
+        return Err(Error::format(
+            path,
+            format!("not a safetensors file: header length {n} is not within 1..={MAX_HEADER}"),
+        ));
+    }
+    let mut bytes = len8.to_vec();
+    bytes.resize(8 + n as usize, 0);
+    f.read_exact(&mut bytes[8..]).map_err(|_| {
+        Error::format(
+            path,
+            format!("not a safetensors file: ends inside its {n}-byte header"),
+        )
+    })?;
+    let end = data_end(&bytes[8..]).map_err(|m| Error::format(path, m))?;
+    let total = 8 + n + end;
+    let meta = f.metadata().map_err(|e| Error::io(path, e))?;
+    if meta.is_file() && meta.len() != total {
+        return Err(Error::format(
+            path,
+            format!(
+                "is {} bytes but its header describes {total} (truncated or trailing data)",
+                meta.len()
+            ),
+        ));
+    }
+    if !meta.is_file() && total > MAX_STREAM_BYTES {
+        return Err(Error::format(
+            path,
+            format!("header describes {total} bytes, over the {MAX_STREAM_BYTES}-byte limit for a stream"),
+        ));
+    }
+    bytes.reserve_exact(end as usize);
+    let got = f
+        .take(end)
+        .read_to_end(&mut bytes)
+        .map_err(|e| Error::io(path, e))?;
+    if (got as u64) < end {
+        return Err(Error::format(
+            path,
+            format!("truncated: {got} of the header's {end} data bytes"),
+        ));
+    }
+    Ok(bytes)
+}
+
+/// The end of the data section a safetensors header describes (largest data offset).
+fn data_end(header: &[u8]) -> std::result::Result<u64, String> {
+    let v: serde_json::Value = serde_json::from_slice(header)
+        .map_err(|e| format!("not a valid safetensors header: {e}"))?;
+    let obj = v
+        .as_object()
+        .ok_or("not a valid safetensors header: not a JSON object")?;
+    let mut end = 0u64;
+    for (name, info) in obj {
+        if name == "__metadata__" {
+            continue;
+        }
+        let e = info
+            .get("data_offsets")
+            .and_then(|o| o.get(1))
+            .and_then(serde_json::Value::as_u64)
+            .ok_or_else(|| {
+                format!("not a valid safetensors header: tensor `{name}` has no data_offsets")
+            })?;
+        end = end.max(e);
+    }
+    Ok(end)
+}
+
+/// Writes f32 tensors to `path` atomically (through [`crate::data::atomic_write`]).
+/// The bytes depend only on the arguments: metadata keys are written sorted, tensors
+/// in the order given, so identical runs give identical files.
 pub fn write_f32(
     path: &Path,
     tensors: &[(&str, &[usize], &[f32])],
     metadata: &HashMap<String, String>,
 ) -> Result<()> {
-    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
-        .iter()
-        .map(|(name, shape, data)| {
-            safetensors::tensor::TensorView::new(
-                Dtype::F32,
-                shape.to_vec(),
-                bytemuck::cast_slice(data),
-            )
-            .map(|v| (name.to_string(), v))
-            .map_err(|e| Error::tensor(*name, format!("cannot be serialised: {e}")))
-        })
-        .collect::<Result<_>>()?;
-    let bytes = safetensors::serialize(views, Some(metadata.clone()))
-        .map_err(|e| Error::format(path, format!("serialising: {e}")))?;
-    write_atomic(path, &bytes)
+    let bytes = serialize_f32(tensors, metadata)?;
+    crate::data::atomic_write(path, &bytes)
 }
 
-/// Writes bytes to `path` through a temporary sibling file and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .ok_or_else(|| Error::format(path, "output path has no file name"))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    if let Err(e) = std::fs::write(&tmp, bytes) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(path, e));
+/// The safetensors bytes of f32 `tensors` with `metadata`: header keys sorted
+/// (`__metadata__` and the tensor names), data in the order given, header padded with
+/// spaces to 8 bytes as the format asks.
+pub fn serialize_f32(
+    tensors: &[(&str, &[usize], &[f32])],
+    metadata: &HashMap<String, String>,
+) -> Result<Vec<u8>> {
+    use serde_json::{json, Value};
+    let mut header: BTreeMap<String, Value> = BTreeMap::new();
+    if !metadata.is_empty() {
+        let sorted: BTreeMap<&String, &String> = metadata.iter().collect();
+        header.insert("__metadata__".into(), json!(sorted));
     }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::io(path, e)
-    })
+    let mut offset = 0usize;
+    for (name, shape, data) in tensors {
+        let n: usize = shape.iter().product();
+        if n != data.len() {
+            return Err(Error::tensor(
+                *name,
+                format!("shape {shape:?} holds {n} values, data has {}", data.len()),
+            ));
+        }
+        let end = offset + 4 * n;
+        let info = json!({"dtype": "F32", "shape": shape, "data_offsets": [offset, end]});
+        if header.insert(name.to_string(), info).is_some() || *name == "__metadata__" {
+            return Err(Error::tensor(*name, "appears twice in one output"));
+        }
+        offset = end;
+    }
+    let mut head = serde_json::to_vec(&header)
+        .map_err(|e| Error::Input(format!("serialising a safetensors header: {e}")))?;
+    head.resize(head.len().next_multiple_of(8), b' ');
+    let mut out = Vec::with_capacity(8 + head.len() + offset);
+    out.extend_from_slice(&(head.len() as u64).to_le_bytes());
+    out.extend_from_slice(&head);
+    for (_, _, data) in tensors {
+        for v in data.iter() {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    Ok(out)
 }

@@ -63,8 +63,42 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
             format!("no {format:?} scans in this folder"),
         ));
     }
-    for sub in ["range", "xyz", "intensity"] {
-        let d = a.out.join(sub);
+    // Built in a temporary folder and moved into place at the end, so an interrupted
+    // run never leaves a half-filled range/ that looks complete.
+    let tmp = crate::data::temp_dir_beside(&a.out)?;
+    let result = write_all(&files, format, &cfg, &tmp)
+        .and_then(|stats| crate::data::install_dirs(&tmp, &a.out, &SUBDIRS).map(|()| stats));
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    let (dropped, pixels) = result?;
+    let (h, w) = (cfg.height, cfg.width);
+    eprintln!(
+        "preprocessed {} scans into {} ({h}x{w}, {:.1}% pixels filled on average{})",
+        files.len(),
+        a.out.display(),
+        100.0 * pixels as f64 / (files.len() * h * w) as f64,
+        if dropped > 0 {
+            format!(", {dropped} non-finite points dropped")
+        } else {
+            String::new()
+        }
+    );
+    Ok(())
+}
+
+const SUBDIRS: [&str; 3] = ["range", "xyz", "intensity"];
+
+/// Writes every scan's images under `out`; returns (non-finite points dropped, filled
+/// pixels).
+fn write_all(
+    files: &[PathBuf],
+    format: ScanFormat,
+    cfg: &crate::SensorConfig,
+    out: &std::path::Path,
+) -> Result<(usize, usize)> {
+    for sub in SUBDIRS {
+        let d = out.join(sub);
         std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
     }
     let (h, w) = (cfg.height, cfg.width);
@@ -80,27 +114,12 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
                 Precision::F64
             }
         };
-        let img = project_with(&scan.points, &cfg, precision);
+        let img = project_with(&scan.points, cfg, precision);
         pixels += img.valid_pixels();
         let name = format!("{i:06}.npy");
-        write_npy_f32(&a.out.join("range").join(&name), &[h, w], &img.range)?;
-        write_npy_f32(&a.out.join("xyz").join(&name), &[h, w, 4], &img.xyz)?;
-        write_npy_f32(
-            &a.out.join("intensity").join(&name),
-            &[h, w],
-            &img.intensity,
-        )?;
+        write_npy_f32(&out.join("range").join(&name), &[h, w], &img.range)?;
+        write_npy_f32(&out.join("xyz").join(&name), &[h, w, 4], &img.xyz)?;
+        write_npy_f32(&out.join("intensity").join(&name), &[h, w], &img.intensity)?;
     }
-    eprintln!(
-        "preprocessed {} scans into {} ({h}x{w}, {:.1}% pixels filled on average{})",
-        files.len(),
-        a.out.display(),
-        100.0 * pixels as f64 / (files.len() * h * w) as f64,
-        if dropped > 0 {
-            format!(", {dropped} non-finite points dropped")
-        } else {
-            String::new()
-        }
-    );
-    Ok(())
+    Ok((dropped, pixels))
 }

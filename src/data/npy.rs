@@ -5,7 +5,7 @@ use std::path::Path;
 
 use npyz::WriterBuilder;
 
-use super::atomic::atomic_write_with;
+use super::atomic::{atomic_write_with, read_capped};
 use crate::error::{Error, Result};
 
 /// A float32 array read from a `.npy` file, in C (row-major) order.
@@ -17,9 +17,12 @@ pub struct NpyArray {
     pub data: Vec<f32>,
 }
 
+/// Largest `.npy` read: 1 GiB, 16x a float64 `[64, 2048, 4]` vertex image.
+const MAX_NPY_BYTES: u64 = 1 << 30;
+
 /// Reads a `.npy` array of float32 or float64 (converted) into row-major f32.
 pub fn read_npy_f32(path: &Path) -> Result<NpyArray> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = read_capped(path, MAX_NPY_BYTES, "a .npy image")?;
     let npy = npyz::NpyFile::new(&bytes[..])
         .map_err(|e| Error::format(path, format!("not a .npy file: {e}")))?;
     let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();

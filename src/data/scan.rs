@@ -55,10 +55,14 @@ impl ScanFormat {
     }
 }
 
+/// Largest scan read: 256 MiB (~16M KITTI points; a real scan has ~120k), so a wrong
+/// path such as `/dev/zero` fails at once instead of filling memory.
+pub const MAX_SCAN_BYTES: u64 = 1 << 28;
+
 /// Reads a scan file of `format`. An empty file is an empty scan; a size that is not a
 /// whole number of points is an [`Error::Format`] naming the file.
 pub fn read_scan(path: &Path, format: ScanFormat) -> Result<Scan> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = super::atomic::read_capped(path, MAX_SCAN_BYTES, "a scan")?;
     let k = format.floats_per_point();
     let point_bytes = 4 * k;
     if bytes.len() % point_bytes != 0 {
