@@ -106,6 +106,7 @@ impl Session {
     ) -> Result<Self> {
         let channels = opts.channels.unwrap_or(model.arch().in_channels);
         model.check_shape(batch, model.n_past(), channels, height, width)?;
+        check_host_memory(model, batch, channels, height, width)?;
         if opts.max_chunk == Some(0) {
             return Err(Error::Input("max_chunk must be at least 1".into()));
         }
@@ -235,7 +236,12 @@ impl Session {
                 past[i]
             )));
         }
-        Ok(())
+        check_physical(
+            past,
+            self.channels,
+            self.height * self.width,
+            self.model.sensor().max_range,
+        )
     }
 
     fn wrap(&self, mut outs: Vec<Vec<f32>>) -> Prediction {
@@ -256,6 +262,7 @@ impl Session {
     pub fn predict(&mut self, past: &[f32]) -> Result<Prediction> {
         self.check_input(past)?;
         let (outs, _) = pollster::block_on(self.run_chunks(past))?;
+        check_outputs(&outs)?;
         Ok(self.wrap(outs))
     }
 
@@ -263,6 +270,7 @@ impl Session {
     pub fn predict_timed(&mut self, past: &[f32]) -> Result<(Prediction, StageTimes)> {
         self.check_input(past)?;
         let (outs, t) = pollster::block_on(self.run_chunks(past))?;
+        check_outputs(&outs)?;
         Ok((self.wrap(outs), t))
     }
 
@@ -294,6 +302,93 @@ impl Session {
     pub async fn predict_async(&mut self, past: &[f32]) -> Result<Prediction> {
         self.check_input(past)?;
         let (outs, _) = self.run_chunks(past).await?;
+        check_outputs(&outs)?;
         Ok(self.wrap(outs))
     }
+}
+
+/// How far past `MAX_RANGE` an input value may lie: ranges and coordinates of real
+/// scans stay within `max_range`; far beyond it the network's activations overflow f32
+/// (a `past` of 3e38 gave thousands of NaN outputs).
+const PHYSICAL_MARGIN: f32 = 4.0;
+
+/// Refuses `past` values outside the physical range, naming the flat index: a range
+/// (channel 0) below -1 (the empty-pixel mark) or any value beyond
+/// `PHYSICAL_MARGIN x max_range` in magnitude (the x, y, z channels may be negative).
+fn check_physical(past: &[f32], channels: usize, pixels: usize, max_range: f32) -> Result<()> {
+    let limit = PHYSICAL_MARGIN * max_range.max(1.0);
+    let range_channel = |i: usize| (i / pixels.max(1)) % channels.max(1) == 0;
+    let bad = |(i, &v): (usize, &f32)| v.abs() > limit || (v < -1.0 && range_channel(i));
+    match past.iter().enumerate().position(bad) {
+        None => Ok(()),
+        Some(i) => Err(Error::tensor(
+            "past",
+            format!(
+                "value {} at flat index {i} is outside the physical range (ranges in [-1, {limit}], \
+                 coordinates within ±{limit}: {PHYSICAL_MARGIN} x MAX_RANGE)",
+                past[i]
+            ),
+        )),
+    }
+}
+
+/// Host memory a session of this shape needs at least: its input and both outputs.
+pub fn host_bytes(
+    model: &Model,
+    batch: usize,
+    channels: usize,
+    height: usize,
+    width: usize,
+) -> u128 {
+    let per = (model.n_past() * channels + 2 * model.n_future()) as u128;
+    4 * batch as u128 * per * height as u128 * width as u128
+}
+
+/// Refuses a batch whose input and outputs alone exceed the host's available memory
+/// (`MemAvailable`, where the OS reports it), before anything is allocated: a batch of
+/// 10^6 used to end in the OOM killer instead of an error.
+fn check_host_memory(
+    model: &Model,
+    batch: usize,
+    channels: usize,
+    height: usize,
+    width: usize,
+) -> Result<()> {
+    let need = host_bytes(model, batch, channels, height, width);
+    let have = available_memory().unwrap_or(u64::MAX);
+    if need > have as u128 {
+        return Err(Error::Limit {
+            limit: "host memory available (MemAvailable)",
+            have,
+            need: need.min(u64::MAX as u128) as u64,
+            what: format!(
+                "batch {batch} of [{}, {channels}, {height}, {width}] inputs and [{}, {height}, {width}] outputs",
+                model.n_past(),
+                model.n_future()
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// `MemAvailable` from `/proc/meminfo` in bytes (Linux), else `None`.
+fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb.saturating_mul(1024))
+}
+
+/// No NaN or infinity leaves a session: finite, in-range inputs give finite outputs
+/// for a sane checkpoint, so one here is an error naming the output and index.
+fn check_outputs(outs: &[Vec<f32>]) -> Result<()> {
+    for (name, o) in ["rv", "mask_logits"].iter().zip(outs) {
+        if let Some(i) = o.iter().position(|v| !v.is_finite()) {
+            return Err(Error::tensor(
+                *name,
+                format!("the network produced {} at flat index {i} (overflow in the checkpoint's weights or input?)", o[i]),
+            ));
+        }
+    }
+    Ok(())
 }

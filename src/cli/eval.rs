@@ -43,6 +43,10 @@ pub struct EvalArgs {
     /// Evaluate at most this many windows of the sequence.
     #[arg(long)]
     pub limit: Option<usize>,
+    /// Skip the windows of a sequence whose scans are empty or unreadable (listed in the
+    /// output as `skipped`) instead of stopping at the first one.
+    #[arg(long)]
+    pub skip_invalid: bool,
     /// Sampled Chamfer variant: this many points drawn from each cloud (the paper uses 65536).
     #[arg(long)]
     pub cd_samples: Option<usize>,
@@ -188,6 +192,9 @@ pub fn run(cli: &super::Cli, a: &EvalArgs) -> Result<()> {
     if a.cd_samples == Some(0) {
         return Err(Error::Config("--cd-samples must be positive".into()));
     }
+    if a.limit == Some(0) {
+        return Err(Error::Config("--limit must be at least 1".into()));
+    }
     let ctx = super::context(&cli.adapter)?;
     let summary = if let Some(seq) = &a.sequence {
         eval_sequence(a, &ctx, seq, &cd)?
@@ -311,9 +318,24 @@ fn eval_sequence(a: &EvalArgs, ctx: &Context, root: &Path, cd: &ChamferOptions) 
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let hw = h * w;
+    // No larger batch than there are windows (a huge --batch would be padded up to).
+    let batch = batch.min(windows.len());
     // Frames are shared by up to M+N overlapping windows: keep the recent ones.
     let mut cache: std::collections::HashMap<usize, Vec<f32>> = std::collections::HashMap::new();
     let mut all: Vec<SampleMetrics> = Vec::with_capacity(windows.len());
+    let mut skipped = Vec::new();
+    if a.skip_invalid {
+        windows = valid_windows(&seq, &cfg, windows, &mut skipped);
+        if windows.is_empty() {
+            return Err(Error::Input(format!(
+                "{}: every window has an invalid scan (first: {})",
+                root.display(),
+                skipped
+                    .first()
+                    .map_or("", |s: &crate::metrics::SkippedWindow| &s.reason)
+            )));
+        }
+    }
     for chunk in windows.chunks(batch) {
         let mut past = Vec::with_capacity(chunk.len() * m * 4 * hw);
         let mut future = Vec::with_capacity(chunk.len() * n * 4 * hw);
@@ -325,7 +347,13 @@ fn eval_sequence(a: &EvalArgs, ctx: &Context, root: &Path, cd: &ChamferOptions) 
                 .chain(win.future.iter().map(|i| (i, 1)))
             {
                 if let std::collections::hash_map::Entry::Vacant(e) = cache.entry(i) {
-                    e.insert(seq.frame(i, &cfg)?.channels);
+                    let frame = seq.frame(i, &cfg).map_err(|e| {
+                        Error::Input(format!(
+                            "window {} (frame {i}): {e} (--skip-invalid skips such windows)",
+                            win.sample
+                        ))
+                    })?;
+                    e.insert(frame.channels);
                 }
                 let f = &cache[&i];
                 if dst == 0 {
@@ -371,7 +399,37 @@ fn eval_sequence(a: &EvalArgs, ctx: &Context, root: &Path, cd: &ChamferOptions) 
         }
     }
     bar.finish_and_clear();
-    summarize(&all, a.cd_samples)
+    let mut summary = summarize(&all, a.cd_samples)?;
+    summary.skipped = skipped;
+    Ok(summary)
+}
+
+/// The windows whose frames all load; the others go to `skipped` with the reason.
+/// Each frame is checked once (loading is repeated later, which costs a second read
+/// of the valid scans but keeps one frame cache for the evaluation loop).
+fn valid_windows(
+    seq: &Sequence,
+    cfg: &SensorConfig,
+    windows: Vec<crate::data::Window>,
+    skipped: &mut Vec<crate::metrics::SkippedWindow>,
+) -> Vec<crate::data::Window> {
+    let mut bad: std::collections::HashMap<usize, Option<String>> = Default::default();
+    let mut keep = Vec::with_capacity(windows.len());
+    for win in windows {
+        let reason = win.past.iter().chain(&win.future).find_map(|&i| {
+            bad.entry(i)
+                .or_insert_with(|| seq.frame(i, cfg).err().map(|e| format!("frame {i}: {e}")))
+                .clone()
+        });
+        match reason {
+            Some(reason) => skipped.push(crate::metrics::SkippedWindow {
+                sample: win.sample,
+                reason,
+            }),
+            None => keep.push(win),
+        }
+    }
+    keep
 }
 
 /// Writes, per sample, `pred_<step>.ply`, `true_<step>.ply` and `range.png`

@@ -53,6 +53,7 @@ pub fn run(cli: &Cli, a: &PredictArgs) -> Result<()> {
         ));
     }
     let s = &past.shape;
+    check_size_flags(a, s)?;
     model
         .check_shape(s[0], s[1], s[2], s[3], s[4])
         .map_err(|e| Error::tensor("past", format!("in {}: {e}", a.input.display())))?;
@@ -102,5 +103,22 @@ pub fn run(cli: &Cli, a: &PredictArgs) -> Result<()> {
         shape,
         ctx.info().name
     );
+    Ok(())
+}
+
+/// `--height` / `--width` cannot change the image size here (it is `past`'s shape), so
+/// they must agree with it instead of being silently ignored.
+fn check_size_flags(a: &PredictArgs, shape: &[usize]) -> Result<()> {
+    for (flag, v, have) in [
+        ("--height", a.sensor.height, shape[3]),
+        ("--width", a.sensor.width, shape[4]),
+    ] {
+        if let Some(v) = v.filter(|&v| v != have) {
+            return Err(Error::Config(format!(
+                "{flag} {v} disagrees with `past` in {} ({shape:?}): predict takes the image size from the input",
+                a.input.display()
+            )));
+        }
+    }
     Ok(())
 }

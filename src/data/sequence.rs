@@ -171,6 +171,10 @@ impl Sequence {
         match &self.layout {
             SequenceLayout::Raw(format) => {
                 let mut scan = read_scan(path, *format)?;
+                if scan.is_empty() {
+                    // An empty scan would make every Chamfer term of its windows inf.
+                    return Err(Error::format(path, "is an empty scan (0 points)"));
+                }
                 let precision = match format {
                     ScanFormat::Kitti => Precision::F32,
                     ScanFormat::NuScenes => {
