@@ -8,12 +8,12 @@ use super::SensorArgs;
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
 use crate::eval::{
-    data_root, evaluate_files, evaluate_samples, select_samples, summarize_results, write_stats,
-    ArtifactWriter, EvalOptions, EvalSet, FilePredictions, Predictor, RunConfig, SampleResult,
-    Shard, ShardResults,
+    data_root, drop_invalid, evaluate_files, evaluate_samples, select_samples, summarize_results,
+    write_stats, ArtifactWriter, EvalOptions, EvalSet, FilePredictions, Predictor, RunConfig,
+    SampleResult, Shard, ShardResults,
 };
 use crate::gpu::Context;
-use crate::metrics::{ChamferOptions, Summary};
+use crate::metrics::{ChamferOptions, SkippedWindow, Summary};
 
 /// Arguments of `atppnet eval`.
 #[derive(Debug, Clone, clap::Args)]
@@ -62,6 +62,10 @@ pub struct EvalArgs {
     /// --stats-dir its per-sample results are written for `atppnet merge-stats`.
     #[arg(long, requires = "stats_dir", conflicts_with = "data")]
     pub shard: Option<Shard>,
+    /// Skip the windows whose scans are empty or unreadable (listed in the output as
+    /// `skipped`) instead of stopping at the first one.
+    #[arg(long)]
+    pub skip_invalid: bool,
     /// Sampled Chamfer variant: this many points drawn from each cloud (the paper uses
     /// 65536); default: TEST.N_DOWNSAMPLED_POINTS_CD of --config, else all points.
     #[arg(long)]
@@ -103,6 +107,9 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     if a.cd_samples == Some(0) {
         return Err(Error::Config("--cd-samples must be positive".into()));
     }
+    if a.limit == Some(0) {
+        return Err(Error::Config("--limit must be at least 1".into()));
+    }
     let run_cfg = a.config.as_deref().map(RunConfig::read).transpose()?;
     let cd_samples = a
         .cd_samples
@@ -119,7 +126,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     }
     let ctx = a.gpu.context()?;
     let save = a.save.as_deref().map(ArtifactWriter::new);
-    let (results, total) = if let Some(data) = &a.data {
+    let (results, total, skipped) = if let Some(data) = &a.data {
         let base = run_cfg.as_ref().map(|c| c.sensor.clone());
         let resolve = |meta: Option<SensorConfig>| a.sensor.resolve(base.clone().or(meta));
         let mut pred;
@@ -132,20 +139,22 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         };
         let r = evaluate_files(&ctx, data, preds, &resolve, &chamfer, save.as_ref())?;
         let n = r.len();
-        (r, n)
+        (r, n, Vec::new())
     } else {
         eval_sequences(a, &ctx, run_cfg.as_ref(), chamfer, save)?
     };
-    finish(a, results, total, cd_samples)
+    finish(a, results, total, skipped, cd_samples)
 }
 
 fn finish(
     a: &EvalArgs,
     results: Vec<SampleResult>,
     total: usize,
+    skipped: Vec<SkippedWindow>,
     cd_samples: Option<usize>,
 ) -> Result<()> {
-    let summary = summarize_results(&results, cd_samples)?;
+    let mut summary = summarize_results(&results, cd_samples)?;
+    summary.skipped = skipped;
     if let Some(dir) = &a.stats_dir {
         let shard = a.shard.map(|shard| ShardResults {
             shard,
@@ -205,7 +214,7 @@ fn eval_sequences(
     run_cfg: Option<&RunConfig>,
     chamfer: ChamferOptions,
     save: Option<ArtifactWriter>,
-) -> Result<(Vec<SampleResult>, usize)> {
+) -> Result<(Vec<SampleResult>, usize, Vec<SkippedWindow>)> {
     let set = match &a.sequence {
         Some(dir) => EvalSet::single(dir)?,
         None => {
@@ -230,7 +239,19 @@ fn eval_sequences(
         shard: a.shard,
         save,
     };
-    let (samples, total) = select_samples(&set, pred.n_past(), pred.n_future(), &opts)?;
+    let (mut samples, total) = select_samples(&set, pred.n_past(), pred.n_future(), &opts)?;
+    let mut skipped = Vec::new();
+    if a.skip_invalid {
+        (samples, skipped) = drop_invalid(&set, samples, &cfg);
+        if samples.is_empty() {
+            let first = skipped.first().map_or("", |s| s.reason.as_str());
+            return Err(Error::Input(format!(
+                "every window has an invalid scan (first: {first})"
+            )));
+        }
+    }
+    // No larger batch than there are samples: `--batch 1000000 --limit 2` plans for 2.
+    pred.limit_batch(samples.len());
     let bar = indicatif::ProgressBar::new(samples.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -250,7 +271,7 @@ fn eval_sequences(
     };
     let results = evaluate_samples(ctx, &set, &samples, &mut pred, &cfg, &opts, &mut progress)?;
     bar.finish_and_clear();
-    Ok((results, total))
+    Ok((results, total, skipped))
 }
 
 fn table(s: &Summary) -> String {

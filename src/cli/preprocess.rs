@@ -86,40 +86,19 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
             format!("no {} scans in this folder", format_name(format)),
         ));
     }
-    for sub in ["range", "xyz", "intensity"] {
-        let d = a.out.join(sub);
-        std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+    // Built in a temporary folder and moved into place at the end, so an interrupted
+    // run never leaves a half-filled range/ that looks complete.
+    let tmp = crate::data::temp_dir_beside(&a.out)?;
+    let result = write_all(&files, format, &cfg, &tmp, a.quiet)
+        .and_then(|stats| crate::data::install_dirs(&tmp, &a.out, &SUBDIRS).map(|()| stats));
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
     }
-    let (h, w) = (cfg.height, cfg.width);
-    let mut dropped = 0usize;
-    let mut pixels = 0usize;
-    let bar = progress(files.len(), a.quiet);
-    for (i, f) in files.iter().enumerate() {
-        bar.inc(1);
-        let mut scan = read_scan(f, format)?;
-        dropped += scan.non_finite();
-        let precision = match format {
-            ScanFormat::Kitti => Precision::F32,
-            ScanFormat::NuScenes => {
-                nuscenes_to_reference_axes(&mut scan);
-                Precision::F64
-            }
-        };
-        let img = project_with(&scan.points, &cfg, precision);
-        pixels += img.valid_pixels();
-        let name = format!("{i:06}.npy");
-        write_npy_f32(&a.out.join("range").join(&name), &[h, w], &img.range)?;
-        write_npy_f32(&a.out.join("xyz").join(&name), &[h, w, 4], &img.xyz)?;
-        write_npy_f32(
-            &a.out.join("intensity").join(&name),
-            &[h, w],
-            &img.intensity,
-        )?;
-    }
-    bar.finish_and_clear();
+    let (dropped, pixels) = result?;
     if a.quiet {
         return Ok(());
     }
+    let (h, w) = (cfg.height, cfg.width);
     eprintln!(
         "preprocessed {} scans into {} ({h}x{w}, {:.1}% pixels filled on average{})",
         files.len(),
@@ -132,4 +111,45 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
         }
     );
     Ok(())
+}
+
+const SUBDIRS: [&str; 3] = ["range", "xyz", "intensity"];
+
+/// Writes every scan's images under `out`; returns (non-finite points dropped, filled
+/// pixels).
+fn write_all(
+    files: &[PathBuf],
+    format: ScanFormat,
+    cfg: &crate::SensorConfig,
+    out: &std::path::Path,
+    quiet: bool,
+) -> Result<(usize, usize)> {
+    for sub in SUBDIRS {
+        let d = out.join(sub);
+        std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+    }
+    let (h, w) = (cfg.height, cfg.width);
+    let mut dropped = 0usize;
+    let mut pixels = 0usize;
+    let bar = progress(files.len(), quiet);
+    for (i, f) in files.iter().enumerate() {
+        bar.inc(1);
+        let mut scan = read_scan(f, format)?;
+        dropped += scan.non_finite();
+        let precision = match format {
+            ScanFormat::Kitti => Precision::F32,
+            ScanFormat::NuScenes => {
+                nuscenes_to_reference_axes(&mut scan);
+                Precision::F64
+            }
+        };
+        let img = project_with(&scan.points, cfg, precision);
+        pixels += img.valid_pixels();
+        let name = format!("{i:06}.npy");
+        write_npy_f32(&out.join("range").join(&name), &[h, w], &img.range)?;
+        write_npy_f32(&out.join("xyz").join(&name), &[h, w, 4], &img.xyz)?;
+        write_npy_f32(&out.join("intensity").join(&name), &[h, w], &img.intensity)?;
+    }
+    bar.finish_and_clear();
+    Ok((dropped, pixels))
 }

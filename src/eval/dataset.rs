@@ -184,7 +184,15 @@ impl FrameCache {
         {
             let f = match self.frames.entry((sample.sequence, i)) {
                 Entry::Occupied(e) => e.into_mut(),
-                Entry::Vacant(e) => e.insert(seq.frame(i, cfg)?.channels),
+                Entry::Vacant(e) => {
+                    let frame = seq.frame(i, cfg).map_err(|err| {
+                        Error::Input(format!(
+                            "sample {} (sequence {}, frame {i}): {err} (--skip-invalid skips such windows)",
+                            sample.index, set.sequences[sample.sequence].name
+                        ))
+                    })?;
+                    e.insert(frame.channels)
+                }
             };
             if is_past {
                 past.extend_from_slice(f)

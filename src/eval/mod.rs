@@ -35,7 +35,7 @@ pub use config::RunConfig;
 pub use dataset::{data_root, EvalSample, EvalSequence, EvalSet, Shard, DATA_ROOT_ENV};
 pub use files::{evaluate_files, FilePredictions};
 pub use predictor::{copy_last, Predictor, COPY_LAST_LOGIT};
-pub use run::{evaluate_samples, select_samples, EvalOptions, SampleResult};
+pub use run::{drop_invalid, evaluate_samples, select_samples, EvalOptions, SampleResult};
 pub use stats_file::{
     merge_shards, read_shard, stats_file_name, write_stats, RunStats, ShardResults,
 };

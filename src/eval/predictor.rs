@@ -71,6 +71,15 @@ impl Predictor {
         }
     }
 
+    /// Plans for at most `n` samples per forward (an evaluation of 2 samples with
+    /// `--batch 1000000` must not plan, or pad to, a million). Before the first predict.
+    pub fn limit_batch(&mut self, n: usize) {
+        if let Predictor::Model { batch, session, .. } = self {
+            *batch = (*batch).min(n.max(1));
+            *session = None;
+        }
+    }
+
     /// Samples per forward.
     pub fn batch(&self) -> usize {
         match self {

@@ -4,7 +4,7 @@
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
 use crate::gpu::Context;
-use crate::metrics::{evaluate_batch, ChamferOptions, Dims, SampleMetrics};
+use crate::metrics::{evaluate_batch, ChamferOptions, Dims, SampleMetrics, SkippedWindow};
 
 use super::artifacts::{ArtifactWriter, SampleImages};
 use super::dataset::{EvalSample, EvalSet, FrameCache, Shard};
@@ -60,6 +60,40 @@ pub fn select_samples(
     let shard = opts.shard.unwrap_or(Shard::ALL);
     all.retain(|s| shard.contains(s.index));
     Ok((all, total))
+}
+
+/// `samples` without those with a frame that does not load (an empty or unreadable
+/// scan), and the skipped ones with the reason naming the file. Each frame is read once
+/// here; the evaluation reads the valid ones again, which keeps one frame cache.
+pub fn drop_invalid(
+    set: &EvalSet,
+    samples: Vec<EvalSample>,
+    cfg: &SensorConfig,
+) -> (Vec<EvalSample>, Vec<SkippedWindow>) {
+    let mut bad: std::collections::HashMap<(usize, usize), Option<String>> = Default::default();
+    let mut keep = Vec::with_capacity(samples.len());
+    let mut skipped = Vec::new();
+    for s in samples {
+        let seq = &set.sequences[s.sequence];
+        let reason = s.window.past.iter().chain(&s.window.future).find_map(|&i| {
+            bad.entry((s.sequence, i))
+                .or_insert_with(|| {
+                    seq.sequence
+                        .frame(i, cfg)
+                        .err()
+                        .map(|e| format!("sequence {} frame {i}: {e}", seq.name))
+                })
+                .clone()
+        });
+        match reason {
+            Some(reason) => skipped.push(SkippedWindow {
+                sample: s.index,
+                reason,
+            }),
+            None => keep.push(s),
+        }
+    }
+    (keep, skipped)
 }
 
 /// Evaluates `samples` (from [`select_samples`]) of `set` with `predictor`, frames

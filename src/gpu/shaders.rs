@@ -33,9 +33,6 @@ pub const ALL: &[(&str, &str)] = registry![
     "conv_params.wgsl",
     "lstm_common.wgsl",
     "row_common.wgsl",
-    "morton.wgsl",
-    "chamfer_sort.wgsl",
-    "chamfer_query.wgsl",
     "chamfer_grid.wgsl",
     "chamfer_brute.wgsl",
 ];
