@@ -75,7 +75,20 @@ pub(crate) async fn map_and_copy_async(ctx: &Context, staging: &wgpu::Buffer) ->
             w.wake();
         }
     });
-    MapWait { ctx, state }.await?;
+    let waited = MapWait {
+        ctx,
+        state: state.clone(),
+    }
+    .await;
+    // The waiter thread must be gone before the caller can return (and perhaps exit the
+    // process): a thread still inside the driver's poll while `exit` runs the driver's
+    // teardown crashed one `predict` in ~150 with SIGSEGV after its output was written.
+    // Its poll returns as soon as the queue is idle, which it is once the map is done.
+    let waiter = lock(&state).thread.take();
+    if let Some(t) = waiter {
+        let _ = t.join();
+    }
+    waited?;
     let out = {
         let view = staging
             .get_mapped_range(..)
@@ -94,6 +107,8 @@ struct MapState {
     waker: Option<Waker>,
     /// A waiter thread is blocked in `Device::poll`.
     waiting: bool,
+    /// The last waiter thread, joined before the readback returns.
+    thread: Option<std::thread::JoinHandle<()>>,
 }
 
 type MapSlot = Arc<Mutex<MapState>>;
@@ -130,7 +145,11 @@ impl std::future::Future for MapWait<'_> {
                     st.waiting = true;
                     let device = self.ctx.device().clone();
                     let state = self.state.clone();
-                    std::thread::spawn(move || {
+                    // A finished earlier waiter (it woke us without a result) is reaped.
+                    if let Some(t) = st.thread.take() {
+                        let _ = t.join();
+                    }
+                    st.thread = Some(std::thread::spawn(move || {
                         // Errors surface through the map callback (device loss) or the
                         // next non-blocking poll above.
                         let _ = device.poll(wgpu::PollType::wait_indefinitely());
@@ -144,7 +163,7 @@ impl std::future::Future for MapWait<'_> {
                         if let Some(w) = waker {
                             w.wake();
                         }
-                    });
+                    }));
                 }
                 std::task::Poll::Pending
             }
