@@ -107,7 +107,7 @@ fn preprocess_writes_the_reference_layout() {
         .iter()
         .all(|&v| v == -1.0));
 
-    // A truncated scan stops the run with its name and leaves no partial file.
+    // A truncated scan stops the run with its name and leaves no partial output.
     std::fs::write(scans.join("c.bin"), [0u8; 10]).unwrap();
     let out2 = dir.join("out2");
     let args2 = [
@@ -126,12 +126,8 @@ fn preprocess_writes_the_reference_layout() {
     ];
     let e = atppnet::cli::run(args2).unwrap_err();
     assert!(e.to_string().contains("c.bin"), "{e}");
-    assert!(!out2.join("range/000002.npy").exists());
-    let leftovers: Vec<_> = std::fs::read_dir(out2.join("range"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name())
-        .collect();
-    assert_eq!(leftovers.len(), 2, "{leftovers:?}");
+    // Nothing appears under --out: the images are built aside and moved in at the end.
+    assert!(!out2.exists(), "a failed run left a partial output");
     // --sensor is required (it picks the format).
     let args3 = [
         "atppnet",
