@@ -7,13 +7,15 @@
 
 mod attention;
 mod branch3d;
+mod level;
 
 pub use attention::{attention, AttScratch};
 pub use branch3d::branch3d;
+use level::level;
 
 use super::graph::{Graph, Slice, TensorId, Tuning};
-use super::ops::{self, Act, ConvGeom, LstmIo, Src};
-use crate::model::params::ConvW;
+use super::ops::{self, Act, ConvGeom, Src};
+use crate::model::params::{ConvW, UpW};
 use crate::model::Model;
 
 /// Ids of the pinned tensors of a built graph.
@@ -255,8 +257,9 @@ fn encoder(
     levels
 }
 
-/// The recurrent part on `b` samples of encoder features: 3D branch, levels, decoder,
-/// heads into `rv` / `mask` (`hw0` pixels per output frame).
+/// The recurrent part on `b` samples of encoder features (spec "Forward pass", steps
+/// 2-4): the 3D branch, each level, then the 2D decoder and heads into `rv` / `mask`
+/// (`hw0` pixels per output frame).
 fn recurrent(
     g: &mut Graph,
     model: &Model,
@@ -268,9 +271,7 @@ fn recurrent(
 ) {
     let arch = model.arch();
     let prm = model.params();
-    let sensor = model.sensor();
-    let (m, n) = (arch.n_past, arch.n_future);
-    let ch = &arch.channels;
+    let m = arch.n_past;
     let levels: Vec<Level> = feats
         .iter()
         .map(|f| Level {
@@ -296,8 +297,28 @@ fn recurrent(
 
     // 4. Deepest level joins the 3D branch; up blocks with skips; heads.
     g.stage = "decoder2d".into();
-    let bn = b * n;
     let deep = levels.last().expect("at least one level");
+    decoder2d(g, model, deep, t3, &dec_out, b, (rv, mask), hw0);
+}
+
+/// Spec "Forward pass" step 4, the 2D decoder on `b` samples: the deepest level's
+/// decoder output joined with the 3D branch's `t3` (conv_skip), the up blocks with
+/// their skips from `dec_out`, then the heads into `heads` = (`rv`, `mask`).
+#[allow(clippy::too_many_arguments)]
+fn decoder2d(
+    g: &mut Graph,
+    model: &Model,
+    deep: &Level,
+    t3: TensorId,
+    dec_out: &[TensorId],
+    b: usize,
+    heads: (TensorId, TensorId),
+    hw0: usize,
+) {
+    let arch = model.arch();
+    let prm = model.params();
+    let sensor = model.sensor();
+    let bn = b * arch.n_future;
     let (c, mut h, mut w) = (deep.c, deep.h, deep.w);
     let mut x = g.tensor(bn * c * h * w, "conv_skip");
     conv2d(
@@ -314,57 +335,77 @@ fn recurrent(
         Act::None,
     );
     for (j, up) in prm.up.iter().enumerate() {
-        let i = arch.n_down() - 1 - j;
-        let c = ch[i + 1];
-        if let Some(sw) = &up.skip {
-            let s = arch
-                .levels
-                .iter()
-                .position(|&l| l == i)
-                .expect("skip level");
-            let y = g.tensor(bn * c * h * w, format!("up{j}.skip"));
-            conv2d(
-                g,
-                x,
-                Some((dec_out[s], c)),
-                y,
-                sw,
-                bn,
-                h,
-                w,
-                1,
-                true,
-                Act::Leaky,
-            );
-            x = y;
-        }
-        let y = g.tensor(bn * c * h * 2 * w * 4, format!("up{j}.convt"));
-        ops::convt(
-            g,
-            whole(x, c * h * w),
-            whole(y, c * h * w * 8),
-            &up.convt,
-            bn,
-            (1, h, w),
-            Act::Leaky,
-        );
+        x = up_block(g, model, j, up, x, dec_out, bn, (h, w));
         h *= 2;
         w *= 4;
-        let z = g.tensor(bn * ch[i] * h * w, format!("up{j}.conv1"));
-        conv2d(g, y, None, z, &up.conv1, bn, h, w, 1, true, Act::Leaky);
-        x = z;
     }
     ops::heads(
         g,
-        whole(x, ch[0] * hw0),
-        whole(rv, hw0),
-        whole(mask, hw0),
+        whole(x, arch.channels[0] * hw0),
+        whole(heads.0, hw0),
+        whole(heads.1, hw0),
         &prm.output,
         bn,
         hw0,
         sensor.min_range,
         sensor.max_range,
     );
+}
+
+/// Up block `j` of the 2D decoder (spec "Building blocks") on `bn` frames of `x`
+/// `[bn, C, h, w]`: the skip conv with its level's decoder output where the block has
+/// one, the transposed conv (rows x2, columns x4), conv1. Returns `[bn, C', 2h, 4w]`.
+#[allow(clippy::too_many_arguments)]
+fn up_block(
+    g: &mut Graph,
+    model: &Model,
+    j: usize,
+    up: &UpW,
+    mut x: TensorId,
+    dec_out: &[TensorId],
+    bn: usize,
+    (h, w): (usize, usize),
+) -> TensorId {
+    let arch = model.arch();
+    let ch = &arch.channels;
+    let i = arch.n_down() - 1 - j;
+    let c = ch[i + 1];
+    if let Some(sw) = &up.skip {
+        let s = arch
+            .levels
+            .iter()
+            .position(|&l| l == i)
+            .expect("skip level");
+        let y = g.tensor(bn * c * h * w, format!("up{j}.skip"));
+        conv2d(
+            g,
+            x,
+            Some((dec_out[s], c)),
+            y,
+            sw,
+            bn,
+            h,
+            w,
+            1,
+            true,
+            Act::Leaky,
+        );
+        x = y;
+    }
+    let y = g.tensor(bn * c * h * 2 * w * 4, format!("up{j}.convt"));
+    ops::convt(
+        g,
+        whole(x, c * h * w),
+        whole(y, c * h * w * 8),
+        &up.convt,
+        bn,
+        (1, h, w),
+        Act::Leaky,
+    );
+    let (h, w) = (h * 2, w * 4);
+    let z = g.tensor(bn * ch[i] * h * w, format!("up{j}.conv1"));
+    conv2d(g, y, None, z, &up.conv1, bn, h, w, 1, true, Act::Leaky);
+    z
 }
 
 struct Level {
@@ -413,112 +454,4 @@ fn conv2d(
         ConvGeom::same2d(frames, h, ww, pad, circular),
         act,
     );
-}
-
-/// One level: encoder stack over M frames, the normalised window, N decoder steps with
-/// attention. Returns the decoder outputs `[B, N, C, h, w]`.
-fn level(g: &mut Graph, model: &Model, s: usize, lv: &Level, b: usize) -> TensorId {
-    let arch = model.arch();
-    let prm = model.params();
-    let (m, n) = (arch.n_past, arch.n_future);
-    let (c, h, w) = (lv.c, lv.h, lv.w);
-    let hw = h * w;
-    let chw = c * hw;
-    let enc = &prm.encoder[s];
-    let dec = &prm.decoder[s];
-    let att = &prm.attention[s];
-
-    // Encoder: layer-major; layer k's outputs for all t feed layer k+1.
-    let mut seqs = Vec::new();
-    let mut cells = Vec::new();
-    let mut input = lv.feat;
-    for (k, cw) in enc.iter().enumerate() {
-        let seq = g.tensor(b * m * chw, format!("enc{s}.{k}.h"));
-        let cell = g.tensor(b * chw, format!("enc{s}.{k}.c"));
-        for t in 0..m {
-            let io = LstmIo {
-                a: at(input, t * chw, m * chw),
-                a_ch: c,
-                b: None,
-                h: (t > 0).then(|| at(seq, (t - 1) * chw, m * chw)),
-                c: whole(cell, chw),
-                has_c: t > 0,
-                out: at(seq, t * chw, m * chw),
-                out2: None,
-            };
-            ops::lstm(g, io, cw, b, c, h, w);
-        }
-        seqs.push(seq);
-        cells.push(cell);
-        input = seq;
-    }
-
-    // Window: the shared time-axis BatchNorm of the last layer's outputs.
-    let window = g.tensor(m * b * chw, format!("att{s}.window"));
-    ops::window_init(
-        g,
-        whole(seqs[seqs.len() - 1], chw),
-        whole(window, chw),
-        prm.norm,
-        b,
-        m,
-        chw,
-    );
-
-    let scr = AttScratch::new(g, m, b, c, hw, &format!("att{s}"));
-    let (scratch, ctx_off) = (scr.scratch, scr.ctx_off);
-
-    let out = g.tensor(b * n * chw, format!("dec{s}.out"));
-    // Ping-pong hidden states of every decoder layer but the last (which writes `out`).
-    let ping: Vec<[TensorId; 2]> = (0..dec.len() - 1)
-        .map(|l| {
-            [
-                g.tensor(b * chw, format!("dec{s}.{l}.h.a")),
-                g.tensor(b * chw, format!("dec{s}.{l}.h.b")),
-            ]
-        })
-        .collect();
-    // Hidden states start from the encoder's final step of each layer.
-    let mut hcur: Vec<Slice> = seqs
-        .iter()
-        .map(|&q| at(q, (m - 1) * chw, m * chw))
-        .collect();
-    for k in 0..n {
-        let g_off = ((k + m - 1) % m) * b * chw;
-        attention(g, att, &scr, whole(window, chw), g_off, h, w);
-
-        // Decoder stack, one time step: concat(ctx, g) -> layer 0 -> ... -> last layer.
-        for (layer, cw) in dec.iter().enumerate() {
-            let (a, a_ch, bsrc) = if layer == 0 {
-                (
-                    at(scratch, ctx_off, chw),
-                    c,
-                    Some((at(window, g_off, chw), c)),
-                )
-            } else {
-                (hcur[layer - 1], c, None)
-            };
-            let (dst, dst2) = if layer + 1 == dec.len() {
-                (
-                    at(out, k * chw, n * chw),
-                    Some(at(window, (k % m) * b * chw, chw)),
-                )
-            } else {
-                (whole(ping[layer][k % 2], chw), None)
-            };
-            let io = LstmIo {
-                a,
-                a_ch,
-                b: bsrc,
-                h: Some(hcur[layer]),
-                c: whole(cells[layer], chw),
-                has_c: true,
-                out: dst,
-                out2: dst2,
-            };
-            ops::lstm(g, io, cw, b, c, h, w);
-            hcur[layer] = dst;
-        }
-    }
-    out
 }

@@ -57,10 +57,36 @@ impl AttScratch {
     }
 }
 
-/// The attention block: `context = sum over slots of l * sigmoid(Mc * Ms)` for the
-/// window `[M*B, C, h, w]` and the query at `g_off` (B frames) in the same tensor;
-/// the context lands in `scr.scratch` at `scr.ctx_off`.
+/// The attention block (spec "The attention block"): `context = sum over slots of
+/// l * sigmoid(Mc * Ms)` for the window `[M*B, C, h, w]` and the query at `g_off`
+/// (B frames) in the same tensor; the context lands in `scr.scratch` at `scr.ctx_off`.
 pub fn attention(
+    g: &mut Graph,
+    att: &AttentionW,
+    scr: &AttScratch,
+    window: Slice,
+    g_off: usize,
+    h: usize,
+    w: usize,
+) {
+    project(g, att, scr, window, g_off, h, w);
+    channel_gate(g, att, scr);
+    spatial_gate(g, att, scr, h, w);
+    let d = scr.dims;
+    ops::att_combine(
+        g,
+        d,
+        window,
+        scr.scratch,
+        scr.ms_off as u32,
+        scr.mc_off as u32,
+        scr.ctx_off as u32,
+    );
+}
+
+/// The attention's `j = relu(concat(W_l l, W_g g))` into `scr.j`, for every window slot
+/// `l` and the query `g` at `g_off`.
+fn project(
     g: &mut Graph,
     att: &AttentionW,
     scr: &AttScratch,
@@ -71,7 +97,6 @@ pub fn attention(
 ) {
     let d = scr.dims;
     let (c, hw, mb) = (d.c, d.hw, d.frames);
-    let r = 2 * c / 8;
     // j = relu(concat(W_l l, W_g g)) as 1x1 convs into the two channel halves, so they
     // run on the tiled conv kernels (the dedicated att_proj kernel read its weights
     // from storage: 1.9 GFLOP/s on lavapipe, 1.5 s of a KITTI forward). W_g g is the
@@ -112,6 +137,13 @@ pub fn attention(
             Act::Relu,
         );
     }
+}
+
+/// The attention's channel gate `Mc` `[M*B, C]`: the plane means of `j`, then the
+/// Conv1d, channel-axis normalisation and ReLU (one kernel), into `scr.mc_off`.
+fn channel_gate(g: &mut Graph, att: &AttentionW, scr: &AttScratch) {
+    let d = scr.dims;
+    let (c, hw, mb) = (d.c, d.hw, d.frames);
     ops::plane_mean(
         g,
         whole(scr.j, 2 * c * hw),
@@ -127,6 +159,14 @@ pub fn attention(
         scr.mc_off as u32,
         &att.gate_c,
     );
+}
+
+/// The attention's spatial gate `Ms` `[M*B, hw]`: 1x1 reduce, InstanceNorm + ReLU,
+/// the dilation-4 3x3 conv, InstanceNorm + ReLU, 1x1 to one plane at `scr.ms_off`.
+fn spatial_gate(g: &mut Graph, att: &AttentionW, scr: &AttScratch, h: usize, w: usize) {
+    let d = scr.dims;
+    let (c, hw, mb) = (d.c, d.hw, d.frames);
+    let r = 2 * c / 8;
     let one = |t: TensorId, ch: usize| src(whole(t, ch * hw), ch);
     ops::conv(
         g,
@@ -164,14 +204,5 @@ pub fn attention(
         &att.s_final,
         ConvGeom::same2d(mb, h, w, 0, false),
         Act::None,
-    );
-    ops::att_combine(
-        g,
-        d,
-        window,
-        scr.scratch,
-        scr.ms_off as u32,
-        scr.mc_off as u32,
-        scr.ctx_off as u32,
     );
 }
