@@ -30,7 +30,7 @@ fn full_scale(c: &mut Criterion) {
         "chamfer {} x {} points: first call {:.3} s, median {:.4} s, min {:.4} s over {} runs, CD = {:.6} m^2",
         t.points_a, t.points_b, t.first_call_s, t.median_s, t.min_s, t.runs, t.result.total
     );
-    let (a, b) = simulated_scan_pair(n, 1);
+    let (a, b) = simulated_scan_pair(n, 1).unwrap();
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/chamfer_bench");
     if std::fs::create_dir_all(&dir).is_ok() {
         let _ = atppnet::cloud::write_kitti_bin(&dir.join("a.bin"), &a, None);

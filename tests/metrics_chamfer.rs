@@ -112,7 +112,7 @@ fn per_point_distances_equal_the_all_pairs_oracle() {
 
 #[test]
 fn lidar_like_pair_matches_kiddo() {
-    let (a, b) = atppnet::metrics::simulated_scan_pair(20_000, 5);
+    let (a, b) = atppnet::metrics::simulated_scan_pair(20_000, 5).unwrap();
     assert!(a.len() > 15_000 && b.len() > 15_000);
     let r = chamfer(ctx(), &a, &b).unwrap();
     assert_close(r.a_to_b_mean, kiddo_mean(&a, &b), "lidar a->b");
@@ -241,7 +241,7 @@ fn outliers_on_both_sides_and_in_clusters() {
 #[test]
 fn full_size_lidar_pair_matches_kiddo() {
     // The benchmark's size (the grid's parameters were tuned on it): exact both ways.
-    let (a, b) = atppnet::metrics::simulated_scan_pair(120_000, 1);
+    let (a, b) = atppnet::metrics::simulated_scan_pair(120_000, 1).unwrap();
     let r = chamfer(ctx(), &a, &b).unwrap();
     assert_close(r.a_to_b_mean, kiddo_mean(&a, &b), "120k lidar a->b");
     assert_close(r.b_to_a_mean, kiddo_mean(&b, &a), "120k lidar b->a");

@@ -143,7 +143,7 @@ proptest! {
 /// points sit on two locations, and on one. Before: a->b came back ~1e35 m^2.
 #[test]
 fn lidar_against_two_and_one_location_targets() {
-    let (a, _) = simulated_scan_pair(20_000, 1);
+    let (a, _) = simulated_scan_pair(20_000, 1).unwrap();
     let n = 20_000;
     let two: Vec<[f32; 3]> = (0..n)
         .map(|i| {
