@@ -1,5 +1,5 @@
 //! Projection, re-projection and readers against the numpy reference
-//! (tools/reference/metrics_np.py, fixtures written by make_metric_fixtures.py).
+//! (tools/reference/metrics_ref.py, fixtures written by make_metric_fixtures.py).
 //!
 //! Agreement criterion: at least 99.9% of pixels bit-identical (range, xyz, intensity).
 //! Why not 100%: numpy's float32 arctan2/arcsin may come from a different libm (or

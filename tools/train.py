@@ -20,7 +20,7 @@ Three sub-commands (run with the torch venv, e.g. /work/venv/bin/python):
 
   eval     held-out evaluation of a checkpoint or safetensors file against the
            copy-the-last-scan baseline (per-step Chamfer distance in m^2 with
-           tools/reference/loss_ref.py, range L1, mask BCE); writes JSON:
+           tools/reference/metrics_ref.py, range L1, mask BCE); writes JSON:
 
       python -m tools.train eval --weights weights/atppnet_sim_16x512.safetensors \
           --cache CACHE/test --stride 1 --json weights/eval_heldout.json
@@ -66,7 +66,7 @@ import torch
 import torch.nn.functional as F
 
 from .reference import atppnet_ref as ar
-from .reference import loss_ref
+from .reference import metrics_ref
 from .reference.presets import KITTI_DATA, NUSC_DATA, make_cfg
 
 
@@ -130,7 +130,7 @@ def prepare(a):
             print(f"{name}: cached, skipped")
             continue
         t0 = time.time()
-        imgs = np.stack([loss_ref.project_scan(load_bin(f)[:, :3], dcfg) for f in files])
+        imgs = np.stack([metrics_ref.project_scan(load_bin(f)[:, :3], dcfg) for f in files])
         np.save(path + ".tmp.npy", imgs)
         os.replace(path + ".tmp.npy", path)
         print(f"{name}: {len(files)} scans -> {path} {imgs.shape} "
@@ -198,9 +198,9 @@ def lr_at(step, a):
 
 
 def ray_dirs(data_cfg, height, width):
-    """Unit vectors [3, H, W] of the pixel rays exactly as loss_ref.range_image_to_points
+    """Unit vectors [3, H, W] of the pixel rays exactly as metrics_ref.range_image_to_points
     re-projects them (integer h, w: pixel corners), so r * dir is the evaluated point."""
-    _, down, fov = loss_ref._fov(data_cfg)
+    _, down, fov = metrics_ref.fov_from_cfg(data_cfg)
     hh, ww = torch.meshgrid(torch.arange(height, dtype=torch.float64),
                             torch.arange(width, dtype=torch.float64), indexing="ij")
     yaw = math.pi * (1.0 - 2.0 * ww / width)
@@ -482,7 +482,7 @@ def evaluate(a):
             seq = ds.index[idx[j]][0]
             for who, (r_, l_) in (("model", (rv[j:j + 1], ml[j:j + 1])),
                                   ("copy_last", (base_rv[j:j + 1], base_ml[j:j + 1]))):
-                met = loss_ref.metrics(r_, l_, fut[j:j + 1], cfg)
+                met = metrics_ref.metrics(r_, l_, fut[j:j + 1], cfg)
                 for k in keys:
                     sums[who][k] = sums[who][k] + met[k]
                 ps = per_seq.setdefault(seq, {}).setdefault(who, {"n": 0, "cd": 0.0})

@@ -5,7 +5,7 @@
 Loads kitti_full.weights.safetensors (+ metadata config) strictly into
 atppnet_ref.ATPPNet, runs kitti_full_16x128_b1.io.safetensors' `past` in
 float32 and float64, and prints max/mean abs errors of rv and mask_logits and
-the relative errors of the metrics (from loss_ref) against the stored ones.
+the relative errors of the metrics (from metrics_ref) against the stored ones.
 Exit status 1 when rv differs by more than --tol-rv metres (fp32).
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from safetensors.torch import load_file
 
-from . import loss_ref
+from . import metrics_ref
 from .atppnet_ref import load_safetensors_model
 
 DEFAULT_DIR = os.environ.get("ATPPNET_SHARED_GOLDEN", "/work/shared/reference/golden")
@@ -48,7 +48,7 @@ def main():
               f"   (rv range {io['rv'].min().item():.3f}..{io['rv'].max().item():.3f}, std {io['rv'].std().item():.3f})")
         print(f"[{name}] mask_logits max abs {eml.max().item():.6g}     mean abs {eml.mean().item():.6g}"
               f"   (logit std {io['mask_logits'].std().item():.3f})")
-        met = loss_ref.metrics(rv, ml, io["future"], cfg)
+        met = metrics_ref.metrics(rv, ml, io["future"], cfg)
         for k, v in met.items():
             ref = io[k].double().numpy()
             rel = np.abs(v - ref) / np.maximum(np.abs(ref), 1e-12)

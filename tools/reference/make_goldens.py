@@ -31,7 +31,7 @@ import yaml
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 from . import atppnet_ref as ar
-from . import loss_ref
+from . import metrics_ref
 from . import scene
 from .gen_weights import gen_tensor, f32_repr
 from .presets import KITTI_DATA, NUSC_DATA, make_cfg
@@ -237,7 +237,7 @@ def build_case(name, spec, stats=False):
         rv, ml = net(past)
         net64 = copy.deepcopy(net).double()
         rv64, ml64 = net64(past.double())
-    met = loss_ref.metrics(rv, ml, fut, cfg)
+    met = metrics_ref.metrics(rv, ml, fut, cfg)
     fp64_rv = (rv.double() - rv64).abs().max().item()
     fp64_ml = (ml.double() - ml64).abs().max().item()
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Writes the small fixtures under tests/fixtures/ with the numpy/scipy reference in
-metrics_np.py (never with atppnet itself), so the Rust tests compare against numbers
+metrics_ref.py (never with atppnet itself), so the Rust tests compare against numbers
 this engine did not produce.
 
     /work/venv-np/bin/python -m tools.reference.make_metric_fixtures
@@ -21,7 +21,7 @@ import os
 import numpy as np
 from safetensors.numpy import save_file
 
-from . import metrics_np as ref
+from . import metrics_ref as ref
 
 OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests", "fixtures")
 

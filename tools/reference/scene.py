@@ -3,7 +3,7 @@
 A ground plane, two walls along the road, a few parked boxes and one moving box.
 The sensor drives forward along +x; each frame is ray-cast on a jittered grid
 denser than the image, perturbed, thinned (dropout), and projected with the
-spec's projection (loss_ref.project_scan), which leaves natural -1 holes
+spec's projection (metrics_ref.project_scan), which leaves natural -1 holes
 (sky, beyond MAX_RANGE, dropout, pixel collisions lost to nearer points).
 """
 
@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from .loss_ref import project_scan
+from .metrics_ref import project_scan
 
 SENSOR_HEIGHT = 1.73
 

@@ -21,7 +21,7 @@ from safetensors.torch import load_file
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 from . import atppnet_ref as ar
-from . import loss_ref
+from . import metrics_ref
 
 ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
 G = os.path.join(ROOT, "tests", "golden")
@@ -92,7 +92,7 @@ def check_net():
             rv, ml = net(io["past"])
         erv = (rv - io["rv"]).abs().max().item()
         eml = (ml - io["mask_logits"]).abs().max().item()
-        met = loss_ref.metrics(rv, ml, io["future"], cfg)
+        met = metrics_ref.metrics(rv, ml, io["future"], cfg)
         rel = max(float(np.max(np.abs(v - io[k].double().numpy()) /
                                np.maximum(np.abs(io[k].double().numpy()), 1e-12)))
                   for k, v in met.items())
