@@ -15,11 +15,13 @@ mod projection;
 mod scan;
 mod sequence;
 
+pub(crate) use atomic::read_capped;
 pub use atomic::{atomic_write, atomic_write_with, install_dirs, temp_dir_beside};
 pub use npy::{read_npy_f32, write_npy_f32, NpyArray};
 pub use projection::{
     masked_range, project, project_with, reproject, target_points, Precision, RangeImage,
 };
+pub(crate) use scan::MAX_SCAN_BYTES;
 pub use scan::{
     nuscenes_to_reference_axes, read_kitti_bin, read_nuscenes_bin, read_scan, Scan, ScanFormat,
 };

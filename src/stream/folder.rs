@@ -114,7 +114,9 @@ impl ScanFolder {
         let path = self.files.get(i).ok_or_else(|| {
             Error::Input(format!("scan {i} is past the end ({} scans)", self.len()))
         })?;
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        // The same size cap as every scan reader (`data::read_scan`): a huge or endless
+        // file is refused before it is read into memory.
+        let bytes = crate::data::read_capped(path, crate::data::MAX_SCAN_BYTES, "a scan")?;
         let k = 4 * self.format.floats_per_point();
         if bytes.len() % k != 0 {
             return Err(Error::format(
