@@ -16,18 +16,6 @@ fn tmpdir(name: &str) -> PathBuf {
     d
 }
 
-/// A valid small checkpoint (the m3 golden, generated tensors filled in) and its input.
-fn fixtures(d: &Path) -> (PathBuf, PathBuf) {
-    let wsrc = common::root().join("tests/golden/net/m3.weights.safetensors");
-    let w = d.join("w.safetensors");
-    std::fs::write(&w, common::expand_weights(&wsrc)).unwrap();
-    let io = TensorFile::read(&common::root().join("tests/golden/net/m3.io.safetensors")).unwrap();
-    let past = io.f32("past").unwrap();
-    let inp = d.join("in.safetensors");
-    write_f32(&inp, &[("past", &past.shape, &past.data)], &HashMap::new()).unwrap();
-    (w, inp)
-}
-
 fn predict(w: &Path, inp: &Path, out: &Path) -> (bool, String) {
     let o = Command::new(env!("CARGO_BIN_EXE_atppnet"))
         .args(["predict", "--weights"])
@@ -77,7 +65,7 @@ fn rewrite(src: &Path, dst: &Path, f: impl Fn(&mut Vec<(String, Vec<usize>, Vec<
 #[test]
 fn valid_predict_writes_outputs() {
     let d = tmpdir("ok");
-    let (w, inp) = fixtures(&d);
+    let (w, inp) = common::m3_cli_fixtures(&d);
     let out = d.join("out.safetensors");
     let (ok, err) = predict(&w, &inp, &out);
     assert!(ok, "{err}");
@@ -89,7 +77,7 @@ fn valid_predict_writes_outputs() {
 #[test]
 fn bad_weights_files() {
     let d = tmpdir("weights");
-    let (w, inp) = fixtures(&d);
+    let (w, inp) = common::m3_cli_fixtures(&d);
     let bytes = std::fs::read(&w).unwrap();
     let trunc = d.join("trunc.safetensors");
     std::fs::write(&trunc, &bytes[..bytes.len() / 2]).unwrap();
@@ -132,7 +120,7 @@ fn bad_weights_files() {
 #[test]
 fn bad_inputs() {
     let d = tmpdir("inputs");
-    let (w, inp) = fixtures(&d);
+    let (w, inp) = common::m3_cli_fixtures(&d);
     let past = TensorFile::read(&inp).unwrap().f32("past").unwrap();
     let s = past.shape.clone();
     let write = |name: &str, shape: &[usize], data: &[f32]| {
@@ -180,7 +168,7 @@ fn bad_inputs() {
 #[test]
 fn unmatched_adapter_name_is_an_error_not_a_panic() {
     let d = tmpdir("adapter");
-    let (w, inp) = fixtures(&d);
+    let (w, inp) = common::m3_cli_fixtures(&d);
     let out = d.join("out.safetensors");
     let o = Command::new(env!("CARGO_BIN_EXE_atppnet"))
         .env("WGPU_ADAPTER_NAME", "no-such-adapter-xyz")

@@ -4,8 +4,7 @@
 mod common;
 
 use atppnet::gpu::{Context, ContextOptions};
-use atppnet::tensors::TensorFile;
-use atppnet::{Model, ModelOptions, Session};
+use atppnet::Session;
 
 #[test]
 fn kitti_16x128_on_gl() {
@@ -15,15 +14,7 @@ fn kitti_16x128_on_gl() {
     })
     .expect("a GL adapter (llvmpipe via EGL)");
     assert_eq!(ctx.info().backend, wgpu::Backend::Gl);
-    let dir = common::root().join("tests/golden/net");
-    let wpath = dir.join("kitti_16x128.weights.safetensors");
-    let bytes = common::expand_weights(&wpath);
-    let model = Model::from_file(
-        &TensorFile::from_bytes(&bytes, &wpath).unwrap(),
-        &ModelOptions::default(),
-    )
-    .unwrap();
-    let io = TensorFile::read(&dir.join("kitti_16x128.io.safetensors")).unwrap();
+    let (model, io) = common::golden_case("kitti_16x128");
     let past = io.f32("past").unwrap();
     let s = &past.shape;
     let mut sess = Session::with_channels(&ctx, &model, s[0], s[2], s[3], s[4]).unwrap();

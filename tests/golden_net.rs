@@ -10,16 +10,10 @@ mod common;
 
 use std::path::Path;
 
-use atppnet::tensors::TensorFile;
-use atppnet::{Model, ModelOptions, Session, SessionOptions, Tuning};
+use atppnet::{Session, SessionOptions, Tuning};
 
 fn run_case(name: &str) {
-    let dir = common::root().join("tests/golden/net");
-    let wpath = dir.join(format!("{name}.weights.safetensors"));
-    let bytes = common::expand_weights(&wpath);
-    let wf = TensorFile::from_bytes(&bytes, &wpath).unwrap();
-    let model = Model::from_file(&wf, &ModelOptions::default()).unwrap();
-    let io = TensorFile::read(&dir.join(format!("{name}.io.safetensors"))).unwrap();
+    let (model, io) = common::golden_case(name);
     let past = io.f32("past").unwrap();
     let s = &past.shape;
     let mut sess = Session::with_channels(common::ctx(), &model, s[0], s[2], s[3], s[4]).unwrap();
@@ -45,12 +39,7 @@ fn run_case(name: &str) {
 /// cases run with the adapter's own choice, four pixels on lavapipe / llvmpipe.
 #[test]
 fn kitti_16x128_gpu_tuning() {
-    let dir = common::root().join("tests/golden/net");
-    let wpath = dir.join("kitti_16x128.weights.safetensors");
-    let bytes = common::expand_weights(&wpath);
-    let wf = TensorFile::from_bytes(&bytes, &wpath).unwrap();
-    let model = Model::from_file(&wf, &ModelOptions::default()).unwrap();
-    let io = TensorFile::read(&dir.join("kitti_16x128.io.safetensors")).unwrap();
+    let (model, io) = common::golden_case("kitti_16x128");
     let past = io.f32("past").unwrap();
     let s = &past.shape;
     let opts = SessionOptions {

@@ -9,17 +9,10 @@
 //! ~2^-23 ~ 1.2e-7 of |d|^2, plus cancellation for points nearly on top of each other,
 //! bounded by an absolute 1e-9 m^2).
 
-use std::sync::OnceLock;
+mod common;
 
 use atppnet::metrics::{chamfer, chamfer_brute, chamfer_sampled, nearest_sq_distances};
 use atppnet::rng::SplitMix64;
-use atppnet::Context;
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
-
-fn ctx() -> &'static Context {
-    static CTX: OnceLock<Context> = OnceLock::new();
-    CTX.get_or_init(|| Context::new().expect("a GPU adapter (install mesa-vulkan-drivers)"))
-}
 
 fn uniform(rng: &mut SplitMix64) -> f32 {
     ((rng.next_u64() >> 40) as f32) / (1u64 << 24) as f32
@@ -52,18 +45,6 @@ fn cpu_nearest(q: &[[f32; 3]], t: &[[f32; 3]]) -> Vec<f64> {
         .collect()
 }
 
-fn kiddo_mean(q: &[[f32; 3]], t: &[[f32; 3]]) -> f64 {
-    let pts: Vec<[f64; 3]> = t.iter().map(|p| p.map(|c| c as f64)).collect();
-    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&pts);
-    q.iter()
-        .map(|p| {
-            tree.nearest_one::<SquaredEuclidean>(&p.map(|c| c as f64))
-                .distance
-        })
-        .sum::<f64>()
-        / q.len() as f64
-}
-
 fn assert_close(got: f64, want: f64, what: &str) {
     let tol = 1e-6 * want.abs() + 1e-9;
     assert!(
@@ -74,7 +55,7 @@ fn assert_close(got: f64, want: f64, what: &str) {
 }
 
 fn check_against_cpu(a: &[[f32; 3]], b: &[[f32; 3]], what: &str) {
-    let r = chamfer(ctx(), a, b).unwrap();
+    let r = chamfer(common::ctx(), a, b).unwrap();
     let ab = cpu_nearest(a, b).iter().sum::<f64>() / a.len() as f64;
     let ba = cpu_nearest(b, a).iter().sum::<f64>() / b.len() as f64;
     assert_close(r.a_to_b_mean, ab, &format!("{what} a->b"));
@@ -88,10 +69,10 @@ fn random_clouds_match_kiddo_and_all_pairs() {
     for (na, nb, seed) in [(3000, 2500, 1), (257, 5000, 2), (4096, 31, 3)] {
         let a = random_cloud(na, seed, 40.0);
         let b = random_cloud(nb, seed + 100, 40.0);
-        let r = chamfer(ctx(), &a, &b).unwrap();
-        assert_close(r.a_to_b_mean, kiddo_mean(&a, &b), "a->b vs kiddo");
-        assert_close(r.b_to_a_mean, kiddo_mean(&b, &a), "b->a vs kiddo");
-        let brute = chamfer_brute(ctx(), &a, &b).unwrap();
+        let r = chamfer(common::ctx(), &a, &b).unwrap();
+        assert_close(r.a_to_b_mean, common::kiddo_mean(&a, &b), "a->b vs kiddo");
+        assert_close(r.b_to_a_mean, common::kiddo_mean(&b, &a), "b->a vs kiddo");
+        let brute = chamfer_brute(common::ctx(), &a, &b).unwrap();
         assert_close(r.total, brute.total, "tree vs all-pairs GPU");
     }
 }
@@ -100,7 +81,7 @@ fn random_clouds_match_kiddo_and_all_pairs() {
 fn per_point_distances_equal_the_all_pairs_oracle() {
     let a = random_cloud(2000, 11, 10.0);
     let b = random_cloud(1500, 12, 10.0);
-    let d = nearest_sq_distances(ctx(), &a, &b).unwrap();
+    let d = nearest_sq_distances(common::ctx(), &a, &b).unwrap();
     let want = cpu_nearest(&a, &b);
     for (i, (&g, &w)) in d.iter().zip(&want).enumerate() {
         assert!(
@@ -114,9 +95,9 @@ fn per_point_distances_equal_the_all_pairs_oracle() {
 fn lidar_like_pair_matches_kiddo() {
     let (a, b) = atppnet::metrics::simulated_scan_pair(20_000, 5).unwrap();
     assert!(a.len() > 15_000 && b.len() > 15_000);
-    let r = chamfer(ctx(), &a, &b).unwrap();
-    assert_close(r.a_to_b_mean, kiddo_mean(&a, &b), "lidar a->b");
-    assert_close(r.b_to_a_mean, kiddo_mean(&b, &a), "lidar b->a");
+    let r = chamfer(common::ctx(), &a, &b).unwrap();
+    assert_close(r.a_to_b_mean, common::kiddo_mean(&a, &b), "lidar a->b");
+    assert_close(r.b_to_a_mean, common::kiddo_mean(&b, &a), "lidar b->a");
 }
 
 #[test]
@@ -135,7 +116,7 @@ fn degenerate_clouds() {
     dup.extend(std::iter::repeat_n([0.5f32, 0.5, 0.5], 300));
     check_against_cpu(&dup, &cloud, "duplicates");
     check_against_cpu(&vec![[0.25f32, -1.0, 2.0]; 999], &cloud, "all identical");
-    let same = chamfer(ctx(), &dup, &dup).unwrap();
+    let same = chamfer(common::ctx(), &dup, &dup).unwrap();
     assert_eq!(same.total, 0.0, "a cloud against itself");
     // Far outliers: a few points 1e4..1e6 m away must neither break exactness nor the
     // sort of the other points.
@@ -151,12 +132,12 @@ fn degenerate_clouds() {
 #[test]
 fn empty_clouds_have_the_documented_result() {
     let c = random_cloud(10, 1, 1.0);
-    let r = chamfer(ctx(), &[], &[]).unwrap();
+    let r = chamfer(common::ctx(), &[], &[]).unwrap();
     assert_eq!((r.a_to_b_mean, r.b_to_a_mean, r.total), (0.0, 0.0, 0.0));
-    let r = chamfer(ctx(), &[], &c).unwrap();
+    let r = chamfer(common::ctx(), &[], &c).unwrap();
     assert_eq!(r.a_to_b_mean, 0.0);
     assert!(r.b_to_a_mean.is_infinite() && r.total.is_infinite());
-    let r = chamfer(ctx(), &c, &[]).unwrap();
+    let r = chamfer(common::ctx(), &c, &[]).unwrap();
     assert!(r.a_to_b_mean.is_infinite() && r.total.is_infinite());
     assert_eq!(r.b_to_a_mean, 0.0);
 }
@@ -166,20 +147,20 @@ fn non_finite_points_are_an_input_error() {
     let c = random_cloud(10, 1, 1.0);
     let mut bad = c.clone();
     bad[3][1] = f32::NAN;
-    let e = chamfer(ctx(), &bad, &c).unwrap_err();
+    let e = chamfer(common::ctx(), &bad, &c).unwrap_err();
     assert!(matches!(e, atppnet::Error::Input(_)), "{e}");
     assert!(e.to_string().contains("point 3"), "{e}");
     bad[3][1] = f32::INFINITY;
-    assert!(chamfer(ctx(), &c, &bad).is_err());
+    assert!(chamfer(common::ctx(), &c, &bad).is_err());
 }
 
 #[test]
 fn sampled_variant_is_seeded_and_exact_on_its_samples() {
     let a = random_cloud(3000, 31, 20.0);
     let b = random_cloud(2000, 32, 20.0);
-    let r1 = chamfer_sampled(ctx(), &a, &b, 500, 42).unwrap();
-    let r2 = chamfer_sampled(ctx(), &a, &b, 500, 42).unwrap();
-    let r3 = chamfer_sampled(ctx(), &a, &b, 500, 43).unwrap();
+    let r1 = chamfer_sampled(common::ctx(), &a, &b, 500, 42).unwrap();
+    let r2 = chamfer_sampled(common::ctx(), &a, &b, 500, 42).unwrap();
+    let r3 = chamfer_sampled(common::ctx(), &a, &b, 500, 43).unwrap();
     assert_eq!(r1, r2);
     assert_ne!(r1.total, r3.total);
     assert_eq!((r1.a_points, r1.b_points), (500, 500));
@@ -190,9 +171,13 @@ fn sampled_variant_is_seeded_and_exact_on_its_samples() {
     let sa: Vec<_> = ia.iter().map(|&i| a[i]).collect();
     let sb: Vec<_> = ib.iter().map(|&i| b[i]).collect();
     check_against_cpu(&sa, &sb, "sampled subsets");
-    assert_close(r1.total, chamfer(ctx(), &sa, &sb).unwrap().total, "sampled");
+    assert_close(
+        r1.total,
+        chamfer(common::ctx(), &sa, &sb).unwrap().total,
+        "sampled",
+    );
     // More samples than points: min(samples, |a|, |b|) like the reference.
-    let r = chamfer_sampled(ctx(), &a, &b, 1_000_000, 1).unwrap();
+    let r = chamfer_sampled(common::ctx(), &a, &b, 1_000_000, 1).unwrap();
     assert_eq!((r.a_points, r.b_points), (2000, 2000));
 }
 
@@ -228,7 +213,7 @@ fn outliers_on_both_sides_and_in_clusters() {
     a.extend([[2e5f32, 2e5, 0.0], [2e5, 2e5, 1.0], [-7e4, 0.0, 3e3]]);
     b.extend([[2e5f32, 2e5, 0.5], [0.0, -9e5, 0.0], [1e3, 1e3, 1e3]]);
     check_against_cpu(&a, &b, "outliers both sides");
-    let d = nearest_sq_distances(ctx(), &a, &b).unwrap();
+    let d = nearest_sq_distances(common::ctx(), &a, &b).unwrap();
     let want = cpu_nearest(&a, &b);
     for (i, (&g, &w)) in d.iter().zip(&want).enumerate() {
         assert!(
@@ -242,9 +227,9 @@ fn outliers_on_both_sides_and_in_clusters() {
 fn full_size_lidar_pair_matches_kiddo() {
     // The benchmark's size (the grid's parameters were tuned on it): exact both ways.
     let (a, b) = atppnet::metrics::simulated_scan_pair(120_000, 1).unwrap();
-    let r = chamfer(ctx(), &a, &b).unwrap();
-    assert_close(r.a_to_b_mean, kiddo_mean(&a, &b), "120k lidar a->b");
-    assert_close(r.b_to_a_mean, kiddo_mean(&b, &a), "120k lidar b->a");
+    let r = chamfer(common::ctx(), &a, &b).unwrap();
+    assert_close(r.a_to_b_mean, common::kiddo_mean(&a, &b), "120k lidar a->b");
+    assert_close(r.b_to_a_mean, common::kiddo_mean(&b, &a), "120k lidar b->a");
 }
 
 #[test]
@@ -255,16 +240,16 @@ fn massive_duplicates_and_crowded_cells_stay_exact() {
     let mut a = vec![[0.0f32, 0.0, 0.0]; 30_000];
     a.extend(random_cloud(3000, 61, 30.0));
     let b = random_cloud(2500, 62, 30.0);
-    let r = chamfer(ctx(), &a, &b).unwrap();
-    assert_close(r.a_to_b_mean, kiddo_mean(&a, &b), "crowded a->b");
-    assert_close(r.b_to_a_mean, kiddo_mean(&b, &a), "crowded b->a");
+    let r = chamfer(common::ctx(), &a, &b).unwrap();
+    assert_close(r.a_to_b_mean, common::kiddo_mean(&a, &b), "crowded a->b");
+    assert_close(r.b_to_a_mean, common::kiddo_mean(&b, &a), "crowded b->a");
     // Two tight clusters far apart: every query's nearest neighbour is in the other one.
     let c1 = random_cloud(20_000, 63, 0.01);
     let c2: Vec<[f32; 3]> = random_cloud(20_000, 64, 0.01)
         .iter()
         .map(|p| [p[0] + 1e4, p[1], p[2]])
         .collect();
-    let r = chamfer(ctx(), &c1, &c2).unwrap();
-    assert_close(r.a_to_b_mean, kiddo_mean(&c1, &c2), "clusters a->b");
-    assert_close(r.b_to_a_mean, kiddo_mean(&c2, &c1), "clusters b->a");
+    let r = chamfer(common::ctx(), &c1, &c2).unwrap();
+    assert_close(r.a_to_b_mean, common::kiddo_mean(&c1, &c2), "clusters a->b");
+    assert_close(r.b_to_a_mean, common::kiddo_mean(&c2, &c1), "clusters b->a");
 }

@@ -11,30 +11,11 @@
 //! ends all loops of a SIMD group after 65535 iterations, so queries next to crowded
 //! cells came back unanswered (3e38) or with a farther point.
 
-use std::sync::OnceLock;
+mod common;
 
 use atppnet::metrics::{chamfer, simulated_scan_pair};
 use atppnet::rng::SplitMix64;
-use atppnet::Context;
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use proptest::prelude::*;
-
-fn ctx() -> &'static Context {
-    static CTX: OnceLock<Context> = OnceLock::new();
-    CTX.get_or_init(|| Context::new().expect("a GPU adapter (install mesa-vulkan-drivers)"))
-}
-
-fn mean_nearest(q: &[[f32; 3]], t: &[[f32; 3]]) -> f64 {
-    let pts: Vec<[f64; 3]> = t.iter().map(|p| p.map(|c| c as f64)).collect();
-    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&pts);
-    q.iter()
-        .map(|p| {
-            tree.nearest_one::<SquaredEuclidean>(&p.map(|c| c as f64))
-                .distance
-        })
-        .sum::<f64>()
-        / q.len() as f64
-}
 
 fn brute_mean(q: &[[f32; 3]], t: &[[f32; 3]]) -> f64 {
     q.iter()
@@ -51,7 +32,7 @@ fn oracle(q: &[[f32; 3]], t: &[[f32; 3]]) -> f64 {
     if q.len() * t.len() <= 4096 {
         brute_mean(q, t)
     } else {
-        mean_nearest(q, t)
+        common::kiddo_mean(q, t)
     }
 }
 
@@ -60,7 +41,7 @@ fn close(got: f64, want: f64) -> bool {
 }
 
 fn check(a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<(), TestCaseError> {
-    let r = chamfer(ctx(), a, b).map_err(|e| TestCaseError::fail(e.to_string()))?;
+    let r = chamfer(common::ctx(), a, b).map_err(|e| TestCaseError::fail(e.to_string()))?;
     let (ab, ba) = (oracle(a, b), oracle(b, a));
     prop_assert!(close(r.a_to_b_mean, ab), "a->b {} vs {ab}", r.a_to_b_mean);
     prop_assert!(close(r.b_to_a_mean, ba), "b->a {} vs {ba}", r.b_to_a_mean);
@@ -156,8 +137,8 @@ fn lidar_against_two_and_one_location_targets() {
         .collect();
     let one = vec![[3.0f32, 1.0, 0.0]; n];
     for (name, t) in [("two locations", &two), ("one location", &one)] {
-        let r = chamfer(ctx(), &a, t).unwrap();
-        let (ab, ba) = (mean_nearest(&a, t), mean_nearest(t, &a));
+        let r = chamfer(common::ctx(), &a, t).unwrap();
+        let (ab, ba) = (common::kiddo_mean(&a, t), common::kiddo_mean(t, &a));
         assert!(
             close(r.a_to_b_mean, ab),
             "{name}: a->b {} vs {ab}",

@@ -9,7 +9,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use atppnet::data::{atomic_write, read_scan, ScanFormat, Sequence};
-use atppnet::tensors::{serialize_f32, write_f32, TensorFile};
+use atppnet::tensors::{serialize_f32, TensorFile};
 use atppnet::{Error, Model, Session};
 
 fn tmpdir(name: &str) -> PathBuf {
@@ -38,18 +38,6 @@ fn cli(args: &[&str]) -> (bool, String, String) {
         String::from_utf8_lossy(&o.stdout).into_owned(),
         String::from_utf8_lossy(&o.stderr).into_owned(),
     )
-}
-
-/// The m3 golden checkpoint and its `past` input, written into `d`.
-fn fixtures(d: &Path) -> (PathBuf, PathBuf) {
-    let wsrc = common::root().join("tests/golden/net/m3.weights.safetensors");
-    let w = d.join("w.safetensors");
-    std::fs::write(&w, common::expand_weights(&wsrc)).unwrap();
-    let io = TensorFile::read(&common::root().join("tests/golden/net/m3.io.safetensors")).unwrap();
-    let past = io.f32("past").unwrap();
-    let inp = d.join("in.safetensors");
-    write_f32(&inp, &[("past", &past.shape, &past.data)], &HashMap::new()).unwrap();
-    (w, inp)
 }
 
 // Findings 3 and 4: writes through special files, predictable temp files.
@@ -213,7 +201,7 @@ fn headers_that_claim_more_than_the_file_are_refused() {
 #[test]
 fn a_batch_beyond_host_memory_is_a_limit_error_before_allocation() {
     let d = tmpdir("batch");
-    let (w, inp) = fixtures(&d);
+    let (w, inp) = common::m3_cli_fixtures(&d);
     let model = Model::load(&w).unwrap();
     let s = TensorFile::read(&inp).unwrap().f32("past").unwrap().shape;
     let t = Instant::now();
@@ -230,7 +218,7 @@ fn a_batch_beyond_host_memory_is_a_limit_error_before_allocation() {
 #[test]
 fn past_values_outside_the_physical_range_are_refused() {
     let d = tmpdir("range");
-    let (w, inp) = fixtures(&d);
+    let (w, inp) = common::m3_cli_fixtures(&d);
     let model = Model::load(&w).unwrap();
     let past = TensorFile::read(&inp).unwrap().f32("past").unwrap();
     let s = &past.shape;
@@ -376,7 +364,7 @@ fn eval_limit_zero_says_so() {
 #[test]
 fn predict_refuses_height_and_width_that_disagree_with_the_input() {
     let d = tmpdir("hw");
-    let (w, inp) = fixtures(&d);
+    let (w, inp) = common::m3_cli_fixtures(&d);
     let out = d.join("out.safetensors");
     let s = |p: &Path| p.to_str().unwrap().to_string();
     let (ok, _, err) = cli(&[

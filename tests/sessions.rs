@@ -3,25 +3,10 @@
 
 mod common;
 
-use atppnet::tensors::TensorFile;
-use atppnet::{Model, ModelOptions, Session, SessionOptions};
-
-/// A committed golden case: its model and its io file.
-fn case(name: &str) -> (Model, TensorFile) {
-    let dir = common::root().join("tests/golden/net");
-    let wpath = dir.join(format!("{name}.weights.safetensors"));
-    let bytes = common::expand_weights(&wpath);
-    let model = Model::from_file(
-        &TensorFile::from_bytes(&bytes, &wpath).unwrap(),
-        &ModelOptions::default(),
-    )
-    .unwrap();
-    let io = TensorFile::read(&dir.join(format!("{name}.io.safetensors"))).unwrap();
-    (model, io)
-}
+use atppnet::{Model, Session, SessionOptions};
 
 fn m3() -> (Model, Vec<f32>, Vec<usize>, Vec<f32>) {
-    let (model, io) = case("m3");
+    let (model, io) = common::golden_case("m3");
     let past = io.f32("past").unwrap();
     (model, past.data, past.shape, io.f32("rv").unwrap().data)
 }
@@ -83,7 +68,7 @@ fn wrong_input_length_is_an_error() {
 /// tests/golden_net.rs's tolerances.
 #[test]
 fn chunked_batches_match_the_reference() {
-    let (model, io) = case("b2");
+    let (model, io) = common::golden_case("b2");
     let past = io.f32("past").unwrap();
     let rv = io.f32("rv").unwrap().data;
     let s = &past.shape;

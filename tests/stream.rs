@@ -7,18 +7,10 @@ mod common;
 
 use atppnet::data::{masked_range, project, reproject};
 use atppnet::sim::{Scenario, SensorModel, SimConfig, Simulator};
-use atppnet::tensors::TensorFile;
-use atppnet::{
-    Model, ModelOptions, ScanInput, Session, SessionOptions, StreamOptions, StreamPredictor, Tuning,
-};
+use atppnet::{Model, ScanInput, Session, SessionOptions, StreamOptions, StreamPredictor, Tuning};
 
 fn golden_model(name: &str) -> (Model, Vec<f32>, Vec<usize>) {
-    let dir = common::root().join("tests/golden/net");
-    let wpath = dir.join(format!("{name}.weights.safetensors"));
-    let bytes = common::expand_weights(&wpath);
-    let wf = TensorFile::from_bytes(&bytes, &wpath).unwrap();
-    let model = Model::from_file(&wf, &ModelOptions::default()).unwrap();
-    let io = TensorFile::read(&dir.join(format!("{name}.io.safetensors"))).unwrap();
+    let (model, io) = common::golden_case(name);
     let past = io.f32("past").unwrap();
     (model, past.data, past.shape)
 }

@@ -124,3 +124,53 @@ pub fn expand_weights(path: &Path) -> Vec<u8> {
     }
     safetensors::serialize(views, Some(meta)).unwrap()
 }
+
+/// A committed golden network case: its model (generated tensors filled in) and its io
+/// file (`past`, `rv`, `mask_logits`).
+pub fn golden_case(name: &str) -> (atppnet::Model, atppnet::tensors::TensorFile) {
+    use atppnet::tensors::TensorFile;
+    let dir = root().join("tests/golden/net");
+    let wpath = dir.join(format!("{name}.weights.safetensors"));
+    let bytes = expand_weights(&wpath);
+    let model = atppnet::Model::from_file(
+        &TensorFile::from_bytes(&bytes, &wpath).unwrap(),
+        &atppnet::ModelOptions::default(),
+    )
+    .unwrap();
+    let io = TensorFile::read(&dir.join(format!("{name}.io.safetensors"))).unwrap();
+    (model, io)
+}
+
+/// The m3 golden checkpoint (generated tensors filled in) and its `past` input, written
+/// into `d` as files for the command line: `(weights, input)`.
+pub fn m3_cli_fixtures(d: &Path) -> (PathBuf, PathBuf) {
+    use atppnet::tensors::{write_f32, TensorFile};
+    let wsrc = root().join("tests/golden/net/m3.weights.safetensors");
+    let w = d.join("w.safetensors");
+    std::fs::write(&w, expand_weights(&wsrc)).unwrap();
+    let io = TensorFile::read(&root().join("tests/golden/net/m3.io.safetensors")).unwrap();
+    let past = io.f32("past").unwrap();
+    let inp = d.join("in.safetensors");
+    write_f32(
+        &inp,
+        &[("past", &past.shape, &past.data)],
+        &std::collections::HashMap::new(),
+    )
+    .unwrap();
+    (w, inp)
+}
+
+/// Mean squared nearest distance from each point of `q` to `t`, by kiddo's k-d tree in
+/// f64: the independent oracle of the Chamfer tests.
+pub fn kiddo_mean(q: &[[f32; 3]], t: &[[f32; 3]]) -> f64 {
+    use kiddo::{ImmutableKdTree, SquaredEuclidean};
+    let pts: Vec<[f64; 3]> = t.iter().map(|p| p.map(|c| c as f64)).collect();
+    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&pts);
+    q.iter()
+        .map(|p| {
+            tree.nearest_one::<SquaredEuclidean>(&p.map(|c| c as f64))
+                .distance
+        })
+        .sum::<f64>()
+        / q.len() as f64
+}
