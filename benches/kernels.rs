@@ -92,6 +92,7 @@ impl Kind {
             lstm_pixels: px,
             conv_pixels: px,
             subgroups: matches!(self, Kind::Sg),
+            gemm: false,
         }
     }
 }

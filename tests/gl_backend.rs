@@ -11,6 +11,7 @@ fn kitti_16x128_on_gl() {
     let ctx = Context::with_options(&ContextOptions {
         adapter_name: None,
         backends: Some(wgpu::Backends::GL),
+        ..ContextOptions::default()
     })
     .expect("a GL adapter (llvmpipe via EGL)");
     assert_eq!(ctx.info().backend, wgpu::Backend::Gl);

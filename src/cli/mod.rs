@@ -38,6 +38,31 @@ pub struct GpuArgs {
     /// Adapter name substring (overrides WGPU_ADAPTER_NAME).
     #[arg(long)]
     pub adapter: Option<String>,
+    /// Device limits to request: `adapter` (all it offers) or `default`
+    /// (wgpu::Limits::default(), which every GPU has: what runs so runs anywhere).
+    #[arg(long, value_enum, default_value_t = LimitsArg::Adapter)]
+    pub limits: LimitsArg,
+}
+
+/// `--limits` values.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum LimitsArg {
+    /// Everything the adapter offers.
+    #[default]
+    Adapter,
+    /// wgpu::Limits::default() (16 KiB workgroup memory, 8 storage buffers per stage,
+    /// 256 invocations per workgroup, 128 MiB per binding).
+    Default,
+}
+
+impl LimitsArg {
+    /// The library's choice.
+    pub fn choice(self) -> crate::gpu::LimitsChoice {
+        match self {
+            LimitsArg::Adapter => crate::gpu::LimitsChoice::Adapter,
+            LimitsArg::Default => crate::gpu::LimitsChoice::Default,
+        }
+    }
 }
 
 impl GpuArgs {
@@ -46,6 +71,7 @@ impl GpuArgs {
         let ctx = Context::with_options(&ContextOptions {
             adapter_name: self.adapter.clone(),
             backends: None,
+            limits: self.limits.choice(),
         })?;
         log::info!("running on {} ({:?})", ctx.info().name, ctx.info().backend);
         Ok(ctx)

@@ -3,7 +3,7 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
-use super::shaders;
+use super::shaders::{self, Precision};
 use crate::error::{Error, Result};
 
 /// How [`Context::with_options`] picks an adapter.
@@ -14,24 +14,59 @@ pub struct ContextOptions {
     pub adapter_name: Option<String>,
     /// Backends to consider. `None` reads `WGPU_BACKEND` (e.g. `vulkan`, `gl`), else all.
     pub backends: Option<wgpu::Backends>,
+    /// Which limits the device is requested with (default: everything the adapter offers).
+    pub limits: LimitsChoice,
+}
+
+/// The limits [`Context::with_options`] requests.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LimitsChoice {
+    /// Everything the adapter offers (bigger storage bindings and workgroup memory
+    /// decide which tilings and chunks fit).
+    #[default]
+    Adapter,
+    /// Exactly `wgpu::Limits::default()` (16 KiB workgroup memory, 8 storage buffers per
+    /// stage, 256 invocations per workgroup, 128 MiB per binding), lowered only where the
+    /// adapter has less: what runs under it runs on any GPU wgpu supports.
+    Default,
+}
+
+impl LimitsChoice {
+    /// `"adapter"` or `"default"` (for reports).
+    pub fn name(self) -> &'static str {
+        match self {
+            LimitsChoice::Adapter => "adapter",
+            LimitsChoice::Default => "default",
+        }
+    }
+
+    /// The limits to request from an adapter offering `adapter`.
+    pub fn resolve(self, adapter: &wgpu::Limits) -> wgpu::Limits {
+        match self {
+            LimitsChoice::Adapter => adapter.clone(),
+            LimitsChoice::Default => wgpu::Limits::default().or_worse_values_from(adapter),
+        }
+    }
 }
 
 struct Inner {
     device: wgpu::Device,
     queue: wgpu::Queue,
     info: wgpu::AdapterInfo,
-    modules: Mutex<HashMap<&'static str, Arc<wgpu::ShaderModule>>>,
+    modules: Mutex<HashMap<(&'static str, Precision), Arc<wgpu::ShaderModule>>>,
     pipelines: Mutex<HashMap<PipelineKey, Arc<wgpu::ComputePipeline>>>,
     /// First uncaptured wgpu error on a device this context created (see `take_error`).
     uncaptured: Arc<Mutex<Option<String>>>,
 }
 
-/// Identifies a compiled pipeline: shader file, entry point, override constants.
+/// Identifies a compiled pipeline: shader file, entry point, override constants,
+/// activation precision.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 struct PipelineKey {
     file: &'static str,
     entry: &'static str,
     constants: Vec<(&'static str, u64)>,
+    precision: Precision,
 }
 
 /// A GPU device and queue with the engine's caches. Cheap to clone (an `Arc`); share
@@ -163,16 +198,17 @@ impl Context {
             seen.join("; ")
         );
         // Timestamps for per-stage times; subgroups for the CPU adapters' LSTM kernel
-        // (the planner's `Tuning::subgroups`), both only where offered.
-        let features =
-            adapter.features() & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP);
+        // (the planner's `Tuning::subgroups`); f16 for `Precision::F16`; all only where
+        // offered.
+        let features = adapter.features()
+            & (wgpu::Features::TIMESTAMP_QUERY
+                | wgpu::Features::SUBGROUP
+                | wgpu::Features::SHADER_F16);
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("atppnet"),
                 required_features: features,
-                // Ask for everything the adapter offers: big storage bindings and
-                // workgroup memory decide which tilings fit.
-                required_limits: adapter.limits(),
+                required_limits: opts.limits.resolve(&adapter.limits()),
                 experimental_features: wgpu::ExperimentalFeatures::disabled(),
                 memory_hints: wgpu::MemoryHints::Performance,
                 trace: wgpu::Trace::Off,
@@ -268,13 +304,33 @@ impl Context {
         }
     }
 
-    /// The shader module for `shaders/<file>`, validated with naga and cached.
+    /// Whether the device can run [`Precision::F16`] kernels (`SHADER_F16` enabled).
+    pub fn has_f16(&self) -> bool {
+        self.features().contains(wgpu::Features::SHADER_F16)
+    }
+
+    /// The shader module for `shaders/<file>` at f32, validated with naga and cached.
     pub fn module(&self, file: &'static str) -> Result<Arc<wgpu::ShaderModule>> {
+        self.module_with(file, Precision::F32)
+    }
+
+    /// [`Context::module`] at `precision` (see [`shaders::source_with`]).
+    pub fn module_with(
+        &self,
+        file: &'static str,
+        precision: Precision,
+    ) -> Result<Arc<wgpu::ShaderModule>> {
         let mut modules = self.inner.modules.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some(m) = modules.get(file) {
+        if let Some(m) = modules.get(&(file, precision)) {
             return Ok(m.clone());
         }
-        let src = shaders::source(file)?;
+        if precision == Precision::F16 && !self.has_f16() {
+            return Err(Error::Gpu(format!(
+                "shaders/{file} at f16: the device `{}` lacks SHADER_F16",
+                self.info().name
+            )));
+        }
+        let src = shaders::source_with(file, precision)?;
         shaders::validate(file, &src)?;
         let module = self
             .inner
@@ -284,7 +340,7 @@ impl Context {
                 source: wgpu::ShaderSource::Wgsl(src),
             });
         let m = Arc::new(module);
-        modules.insert(file, m.clone());
+        modules.insert((file, precision), m.clone());
         Ok(m)
     }
 
@@ -296,10 +352,22 @@ impl Context {
         entry: &'static str,
         constants: &[(&'static str, u64)],
     ) -> Result<Arc<wgpu::ComputePipeline>> {
+        self.pipeline_with(file, entry, constants, Precision::F32)
+    }
+
+    /// [`Context::pipeline`] with activations at `precision`.
+    pub fn pipeline_with(
+        &self,
+        file: &'static str,
+        entry: &'static str,
+        constants: &[(&'static str, u64)],
+        precision: Precision,
+    ) -> Result<Arc<wgpu::ComputePipeline>> {
         let key = PipelineKey {
             file,
             entry,
             constants: constants.to_vec(),
+            precision,
         };
         if let Some(p) = self
             .inner
@@ -310,7 +378,7 @@ impl Context {
         {
             return Ok(p.clone());
         }
-        let module = self.module(file)?;
+        let module = self.module_with(file, precision)?;
         let consts: Vec<(&str, f64)> = constants.iter().map(|(k, v)| (*k, *v as f64)).collect();
         let scope = self
             .inner

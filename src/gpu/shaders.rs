@@ -7,6 +7,43 @@
 
 use crate::error::{Error, Result};
 
+/// Element type of the activation tensors a kernel reads and writes (WGSL `st`, see
+/// `shaders/precision.wgsl`). Weights stay f32 in storage; kernels that support f16
+/// convert them where they stage them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Precision {
+    /// 32-bit floats everywhere (every kernel form).
+    #[default]
+    F32,
+    /// 16-bit float activations (`enable f16`; needs `wgpu::Features::SHADER_F16`),
+    /// f32 accumulation: only the GPU forms and the plain reductions support it.
+    F16,
+}
+
+impl Precision {
+    /// Bytes of one activation element.
+    pub fn bytes(self) -> usize {
+        match self {
+            Precision::F32 => 4,
+            Precision::F16 => 2,
+        }
+    }
+
+    /// `"f32"` or `"f16"` (for reports).
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::F16 => "f16",
+        }
+    }
+}
+
+/// The include that declares the activation type `st`: its f32 text is the file itself,
+/// its f16 text `PRECISION_F16` (which must come first in a kernel file: `enable`
+/// precedes every declaration in WGSL).
+pub const PRECISION: &str = "precision.wgsl";
+const PRECISION_F16: &str = "precision_f16.wgsl";
+
 /// `(file, include_str!(shaders/file))` for each file name.
 macro_rules! registry {
     ($($f:literal),* $(,)?) => {
@@ -33,6 +70,8 @@ pub const ALL: &[(&str, &str)] = registry![
     "conv_params.wgsl",
     "lstm_common.wgsl",
     "row_common.wgsl",
+    "precision.wgsl",
+    "precision_f16.wgsl",
     "chamfer_grid.wgsl",
     "chamfer_brute.wgsl",
 ];
@@ -45,8 +84,31 @@ const INCLUDE: &str = "//! include ";
 const OPEN: &str = "// <<< include ";
 const CLOSE: &str = "// >>> include ";
 
-/// The source of `shaders/<file>` with its includes expanded (see [`INCLUDE`]).
+/// The source of `shaders/<file>` with its includes expanded (see [`INCLUDE`]), at f32.
 pub fn source(file: &str) -> Result<std::borrow::Cow<'static, str>> {
+    source_with(file, Precision::F32)
+}
+
+/// Whether `shaders/<file>` declares its activations as `st` (includes [`PRECISION`]),
+/// so it can be compiled at [`Precision::F16`].
+pub fn supports_f16(file: &str) -> bool {
+    raw_source(file).is_ok_and(|t| {
+        t.lines()
+            .any(|l| l.strip_prefix(INCLUDE).map(str::trim) == Some(PRECISION))
+    })
+}
+
+/// [`source`] at `precision`: the include of [`PRECISION`] becomes its f16 text at
+/// [`Precision::F16`]; a file without that include cannot be compiled at f16.
+pub fn source_with(file: &str, precision: Precision) -> Result<std::borrow::Cow<'static, str>> {
+    if precision == Precision::F16 && !supports_f16(file) {
+        return Err(Error::Shader {
+            file: format!("shaders/{file}"),
+            line: 0,
+            column: 0,
+            message: format!("has no f16 form (it does not include {PRECISION})"),
+        });
+    }
     let text = raw_source(file)?;
     if !text.lines().any(|l| l.starts_with(INCLUDE)) {
         return Ok(text);
@@ -59,7 +121,10 @@ pub fn source(file: &str) -> Result<std::borrow::Cow<'static, str>> {
             continue;
         };
         let name = name.trim();
-        let body = raw_source(name)?;
+        let body = match (name, precision) {
+            (PRECISION, Precision::F16) => raw_source(PRECISION_F16)?,
+            _ => raw_source(name)?,
+        };
         if body.lines().any(|l| l.starts_with(INCLUDE)) {
             return Err(Error::Shader {
                 file: format!("shaders/{name}"),
@@ -182,12 +247,27 @@ mod tests {
             .filter_map(|l| l.strip_prefix(INCLUDE))
             .map(str::trim)
             .collect();
-        for (file, _) in ALL.iter().filter(|(f, _)| !included.contains(f)) {
+        for (file, _) in ALL
+            .iter()
+            .filter(|(f, _)| !included.contains(f) && *f != PRECISION_F16)
+        {
             let src = source(file).unwrap();
             if let Err(e) = validate(file, &src) {
                 panic!("{e}");
             }
+            if supports_f16(file) {
+                let src = source_with(file, Precision::F16).unwrap();
+                if let Err(e) = validate(file, &src) {
+                    panic!("f16: {e}");
+                }
+            }
         }
+    }
+
+    #[test]
+    fn f16_needs_the_precision_include() {
+        assert!(source_with("chamfer_brute.wgsl", Precision::F16).is_err());
+        assert!(source_with("chamfer_brute.wgsl", Precision::F32).is_ok());
     }
 
     #[test]

@@ -22,7 +22,7 @@ pub(super) fn check_sizes(
 ) -> Result<u64> {
     let max_binding = limits.max_storage_buffer_binding_size;
     for (t, info) in graph.tensors.iter().enumerate() {
-        let bytes = info.len as u64 * 4;
+        let bytes = info.bytes() as u64;
         if assign[t] != usize::MAX && bytes > max_binding {
             return Err(Error::Limit {
                 limit: "max_storage_buffer_binding_size",
@@ -51,7 +51,7 @@ fn padded_weight_floats(n: usize) -> usize {
     n.div_ceil(4) * 4 + UNIFORM_WINDOW_FLOATS
 }
 
-/// One storage buffer per arena slot (`sizes` in f32 elements).
+/// One storage buffer per arena slot (`sizes` in bytes).
 pub(super) fn arena_buffers(
     device: &wgpu::Device,
     sizes: &[usize],
@@ -63,7 +63,11 @@ pub(super) fn arena_buffers(
         .map(|(i, &n)| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(&format!("arena{i}")),
-                size: (n as u64 * 4).clamp(16, max_buffer),
+                // Whole 4-byte words: f16 kernels may address a tensor as u32 pairs.
+                size: (n as u64)
+                    .div_ceil(4)
+                    .saturating_mul(4)
+                    .clamp(16, max_buffer),
                 usage: wgpu::BufferUsages::STORAGE
                     | wgpu::BufferUsages::COPY_SRC
                     | wgpu::BufferUsages::COPY_DST,
@@ -135,8 +139,10 @@ pub(super) fn dispatch(
     b: &Bound<'_>,
     uoff: u64,
     limits: &wgpu::Limits,
+    precision: crate::gpu::Precision,
 ) -> Result<Dispatch> {
-    let pipeline: Arc<wgpu::ComputePipeline> = ctx.pipeline(op.file, op.entry, &op.constants)?;
+    let pipeline: Arc<wgpu::ComputePipeline> =
+        ctx.pipeline_with(op.file, op.entry, &op.constants, precision)?;
     let layout = pipeline.get_bind_group_layout(0);
     let mut entries: Vec<wgpu::BindGroupEntry<'_>> = op
         .bindings

@@ -4,8 +4,9 @@
 //! (`atppnet info`) without a device.
 
 pub use super::tuning::Tuning;
+pub use crate::gpu::Precision;
 
-/// A symbolic tensor (f32 elements).
+/// A symbolic tensor (elements of its [`TensorInfo::elem_bytes`]).
 pub type TensorId = usize;
 
 /// What a binding of a dispatch refers to.
@@ -22,8 +23,11 @@ pub enum Res {
 /// A tensor's size and the span of dispatches that use it.
 #[derive(Clone, Debug)]
 pub struct TensorInfo {
-    /// Number of f32 elements.
+    /// Number of elements.
     pub len: usize,
+    /// Bytes per element: the graph's [`Precision`] for activations, 4 for tensors made
+    /// with [`Graph::pinned_f32`] (the heads' outputs are f32 at every precision).
+    pub elem_bytes: usize,
     /// Index of the first dispatch using it.
     pub first: usize,
     /// Index of the last dispatch using it.
@@ -69,6 +73,8 @@ pub struct Graph {
     pub stage: String,
     /// Kernel choices for the adapter the graph is planned for.
     pub tuning: Tuning,
+    /// Element type of the activation tensors (and the WGSL `st` of every kernel).
+    pub precision: Precision,
 }
 
 /// A strided window into a tensor: frame `f` starts at `off + f * fs` (elements).
@@ -83,10 +89,11 @@ pub struct Slice {
 }
 
 impl Graph {
-    /// Adds a tensor of `len` f32 values.
+    /// Adds an activation tensor of `len` values (at the graph's precision).
     pub fn tensor(&mut self, len: usize, name: impl Into<String>) -> TensorId {
         self.tensors.push(TensorInfo {
             len: len.max(1),
+            elem_bytes: self.precision.bytes(),
             first: usize::MAX,
             last: 0,
             pinned: false,
@@ -99,6 +106,13 @@ impl Graph {
     pub fn pinned(&mut self, len: usize, name: impl Into<String>) -> TensorId {
         let id = self.tensor(len, name);
         self.tensors[id].pinned = true;
+        id
+    }
+
+    /// Adds a pinned tensor of f32 values whatever the precision (the heads' outputs).
+    pub fn pinned_f32(&mut self, len: usize, name: impl Into<String>) -> TensorId {
+        let id = self.pinned(len, name);
+        self.tensors[id].elem_bytes = 4;
         id
     }
 
@@ -122,6 +136,13 @@ impl Graph {
     }
 }
 
+impl TensorInfo {
+    /// Size in bytes.
+    pub fn bytes(&self) -> usize {
+        self.len * self.elem_bytes
+    }
+}
+
 /// Bytes of the largest tensor a dispatch binds: what must fit the adapter's
 /// `max_storage_buffer_binding_size` (each tensor's arena buffer is bound whole, and an
 /// arena is as large as its largest tensor).
@@ -131,7 +152,7 @@ pub fn largest_tensor_bytes(g: &Graph) -> u64 {
         .iter()
         .zip(&assign)
         .filter(|(_, &a)| a != usize::MAX)
-        .map(|(t, _)| t.len as u64 * 4)
+        .map(|(t, _)| t.bytes() as u64)
         .max()
         .unwrap_or(0)
 }
@@ -139,7 +160,7 @@ pub fn largest_tensor_bytes(g: &Graph) -> u64 {
 /// Assigns every unpinned tensor to a physical buffer so that tensors whose lifetimes
 /// do not overlap share memory (greedy in order of first use: the smallest free buffer
 /// that fits, else the largest free one grown to fit, else a new one). Returns each
-/// tensor's buffer index and each buffer's size in elements.
+/// tensor's buffer index and each buffer's size in bytes.
 pub fn assign_buffers(g: &Graph) -> (Vec<usize>, Vec<usize>) {
     let mut order: Vec<TensorId> = (0..g.tensors.len()).collect();
     order.sort_by_key(|&t| (g.tensors[t].first, t));
@@ -152,8 +173,9 @@ pub fn assign_buffers(g: &Graph) -> (Vec<usize>, Vec<usize>) {
         if info.first == usize::MAX && !info.pinned {
             continue; // never used
         }
+        let bytes = info.bytes();
         if info.pinned {
-            sizes.push(info.len);
+            sizes.push(bytes);
             busy_until.push(usize::MAX);
             shared.push(false);
             assign[t] = sizes.len() - 1;
@@ -165,16 +187,16 @@ pub fn assign_buffers(g: &Graph) -> (Vec<usize>, Vec<usize>) {
         let fit = free
             .iter()
             .copied()
-            .filter(|&b| sizes[b] >= info.len)
+            .filter(|&b| sizes[b] >= bytes)
             .min_by_key(|&b| sizes[b]);
         let chosen = fit.or_else(|| free.iter().copied().max_by_key(|&b| sizes[b]));
         let b = match chosen {
             Some(b) => {
-                sizes[b] = sizes[b].max(info.len);
+                sizes[b] = sizes[b].max(bytes);
                 b
             }
             None => {
-                sizes.push(info.len);
+                sizes.push(bytes);
                 busy_until.push(0);
                 shared.push(true);
                 sizes.len() - 1

@@ -97,8 +97,10 @@ pub struct Plan {
     _weights: wgpu::Buffer,
     _uniforms: wgpu::Buffer,
     staging: wgpu::Buffer,
-    outputs: Vec<(usize, u64)>,
-    inputs: Vec<(usize, usize)>,
+    /// `(buffer, bytes, element bytes)` of each output, in plan order.
+    outputs: Vec<(usize, u64, usize)>,
+    /// `(buffer, elements, element bytes)` of each input, in plan order.
+    inputs: Vec<(usize, usize, usize)>,
     gpu_bytes: u64,
     flops: u64,
     timestamps: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
@@ -139,14 +141,17 @@ impl Plan {
             .ops
             .iter()
             .enumerate()
-            .map(|(i, op)| build::dispatch(ctx, i, op, &bufs, uoffs[i], &limits))
+            .map(|(i, op)| build::dispatch(ctx, i, op, &bufs, uoffs[i], &limits, graph.precision))
             .collect::<Result<Vec<_>>>()?;
         let stages = build::stages(graph);
-        let outputs: Vec<(usize, u64)> = outputs
+        let outputs: Vec<(usize, u64, usize)> = outputs
             .iter()
-            .map(|&t| (assign[t], graph.tensors[t].len as u64 * 4))
+            .map(|&t| {
+                let info = &graph.tensors[t];
+                (assign[t], info.bytes() as u64, info.elem_bytes)
+            })
             .collect();
-        let out_total: u64 = outputs.iter().map(|o| o.1).sum();
+        let out_total: u64 = outputs.iter().map(|o| o.1.div_ceil(4) * 4).sum();
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("staging"),
             size: out_total.max(4),
@@ -158,10 +163,8 @@ impl Plan {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("allocating the plan's buffers: {e}")));
         }
-        let gpu_bytes = sizes.iter().map(|&n| n as u64 * 4).sum::<u64>()
-            + wbytes
-            + ubytes.len() as u64
-            + out_total;
+        let gpu_bytes =
+            sizes.iter().map(|&n| n as u64).sum::<u64>() + wbytes + ubytes.len() as u64 + out_total;
         Ok(Self {
             ctx: ctx.clone(),
             dispatches,
@@ -173,7 +176,7 @@ impl Plan {
             outputs,
             inputs: inputs
                 .iter()
-                .map(|&t| (assign[t], graph.tensors[t].len))
+                .map(|&t| (assign[t], graph.tensors[t].len, graph.tensors[t].elem_bytes))
                 .collect(),
             gpu_bytes,
             flops: graph.flops(),
@@ -286,7 +289,7 @@ impl Plan {
 
     fn upload_for_profile(&self, inputs: &[&[f32]]) -> Result<()> {
         let ctx = &self.ctx;
-        for (&(b, len), data) in self.inputs.iter().zip(inputs) {
+        for (&(b, len, eb), data) in self.inputs.iter().zip(inputs) {
             if data.len() != len {
                 return Err(Error::Shape(format!(
                     "input has {} values, the plan expects {len}",
@@ -294,7 +297,7 @@ impl Plan {
                 )));
             }
             ctx.queue()
-                .write_buffer(&self.buffers[b], 0, bytemuck::cast_slice(data));
+                .write_buffer(&self.buffers[b], 0, &element_bytes(data, eb));
         }
         ctx.wait()
     }
@@ -321,7 +324,7 @@ impl Plan {
             )));
         }
         let ctx = &self.ctx;
-        for (i, (&(b, len), data)) in self.inputs.iter().zip(inputs).enumerate() {
+        for (i, (&(b, len, eb), data)) in self.inputs.iter().zip(inputs).enumerate() {
             if data.len() != len {
                 return Err(Error::Shape(format!(
                     "input {i} has {} values, the plan expects {len}",
@@ -329,7 +332,7 @@ impl Plan {
                 )));
             }
             ctx.queue()
-                .write_buffer(&self.buffers[b], 0, bytemuck::cast_slice(data));
+                .write_buffer(&self.buffers[b], 0, &element_bytes(data, eb));
         }
         let mut enc = ctx
             .device()
@@ -356,7 +359,9 @@ impl Plan {
             }
         }
         let mut off = 0;
-        for &(b, len) in &self.outputs {
+        for &(b, len, _) in &self.outputs {
+            // Copies are whole 4-byte words (an odd f16 count reads one pad element).
+            let len = len.div_ceil(4) * 4;
             enc.copy_buffer_to_buffer(&self.buffers[b], 0, &self.staging, off, len);
             off += len;
         }
@@ -367,13 +372,13 @@ impl Plan {
         }
         ctx.queue().submit(Some(enc.finish()));
         let bytes = crate::gpu::map_and_copy_async(ctx, &self.staging).await?;
-        let floats: &[f32] = bytemuck::cast_slice(&bytes);
         let mut outs = Vec::new();
         let mut start = 0usize;
-        for &(_, len) in &self.outputs {
-            let n = (len / 4) as usize;
-            outs.push(floats[start..start + n].to_vec());
-            start += n;
+        for &(_, len, eb) in &self.outputs {
+            let n = len as usize / eb;
+            outs.push(element_values(&bytes[start..start + len as usize], eb));
+            start += (len as usize).div_ceil(4) * 4;
+            debug_assert_eq!(outs.last().map(Vec::len), Some(n));
         }
         let mut times = StageTimes::default();
         if let Some((_, _, read)) = &self.timestamps {
@@ -387,5 +392,31 @@ impl Plan {
             }
         }
         Ok((outs, times))
+    }
+}
+
+/// `data` as the bytes of a tensor with `eb`-byte elements (f32, or f16 rounded to
+/// nearest).
+fn element_bytes(data: &[f32], eb: usize) -> std::borrow::Cow<'_, [u8]> {
+    if eb == 2 {
+        let h: Vec<half::f16> = data.iter().map(|&v| half::f16::from_f32(v)).collect();
+        std::borrow::Cow::Owned(bytemuck::cast_slice(&h).to_vec())
+    } else {
+        std::borrow::Cow::Borrowed(bytemuck::cast_slice(data))
+    }
+}
+
+/// The values of a tensor's bytes with `eb`-byte elements, as f32.
+fn element_values(bytes: &[u8], eb: usize) -> Vec<f32> {
+    if eb == 2 {
+        bytes
+            .chunks_exact(2)
+            .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
+            .collect()
+    } else {
+        bytes
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
     }
 }

@@ -122,8 +122,8 @@ pub fn build_tuned(
     };
     let hw0 = height * width;
     let past = g.pinned(b * m * channels * hw0, "past");
-    let rv = g.pinned(b * n * hw0, "rv");
-    let mask = g.pinned(b * n * hw0, "mask_logits");
+    let rv = g.pinned_f32(b * n * hw0, "rv");
+    let mask = g.pinned_f32(b * n * hw0, "mask_logits");
     let feats = encoder(&mut g, model, past, b * m, channels, height, width);
     recurrent(&mut g, model, &feats, b, rv, mask, hw0);
     (g, Io { past, rv, mask })
@@ -169,8 +169,8 @@ pub fn build_recurrent(
         ..Graph::default()
     };
     let hw0 = height * width;
-    let rv = g.pinned(b * n * hw0, "rv");
-    let mask = g.pinned(b * n * hw0, "mask_logits");
+    let rv = g.pinned_f32(b * n * hw0, "rv");
+    let mask = g.pinned_f32(b * n * hw0, "mask_logits");
     let mut features = Vec::new();
     for (s, (c, h, w)) in feature_shapes(model, height, width).into_iter().enumerate() {
         let t = g.pinned(b * m * c * h * w, format!("level{s}.features"));

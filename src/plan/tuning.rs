@@ -17,20 +17,40 @@ pub struct Tuning {
     /// rows whose width is a multiple of 4 use `lstm_sg_w*`, which spread the weight
     /// loads over the subgroup (shaders/lstm_sg.wgsl, shaders/conv_sg.wgsl).
     pub subgroups: bool,
+    /// The GPU forms: implicit-GEMM tiles staged in workgroup memory, weights from
+    /// storage, one dispatch per op and time step (`shaders/*_gemm.wgsl`). When set, the
+    /// pixel and subgroup fields are not used for the ops that have a GEMM form.
+    pub gemm: bool,
 }
 
 impl Default for Tuning {
-    /// One pixel per invocation: the most parallel form, for hardware GPUs.
+    /// The GPU forms (implicit GEMM, one dispatch per op), for hardware GPUs.
     fn default() -> Self {
-        Self {
-            lstm_pixels: 1,
-            conv_pixels: 1,
-            subgroups: false,
-        }
+        Self::gpu()
     }
 }
 
 impl Tuning {
+    /// The GPU forms ([`Tuning::gemm`]).
+    pub fn gpu() -> Self {
+        Self {
+            lstm_pixels: 1,
+            conv_pixels: 1,
+            subgroups: false,
+            gemm: true,
+        }
+    }
+
+    /// The one-pixel uniform-window forms (`conv_tiled`, `lstm_tiled`: one dispatch per
+    /// weight window of at most 16 output / 4 hidden channels), the GPU path before the
+    /// GEMM forms; kept as the small-workgroup fallback and for A/B benchmarks.
+    pub fn one_pixel() -> Self {
+        Self {
+            gemm: false,
+            ..Self::gpu()
+        }
+    }
+
     /// Pixels per Conv-LSTM invocation the planner uses: 4 or 1.
     pub fn lstm_px(&self) -> usize {
         if self.lstm_pixels == 4 {
@@ -60,6 +80,7 @@ impl Tuning {
                 lstm_pixels: 4,
                 conv_pixels: 4,
                 subgroups: false,
+                gemm: false,
             },
             _ => Self::default(),
         }

@@ -18,6 +18,25 @@ pub fn ctx() -> &'static Context {
     })
 }
 
+/// A second context on the same adapter holding exactly `wgpu::Limits::default()`
+/// (16 KiB workgroup memory, 8 storage buffers per stage, 256 invocations): the GPU
+/// forms' tests run under it, so what passes here fits every GPU.
+pub fn ctx_default_limits() -> &'static Context {
+    static CTX: OnceLock<Context> = OnceLock::new();
+    CTX.get_or_init(|| {
+        let c = Context::with_options(&atppnet::gpu::ContextOptions {
+            limits: atppnet::gpu::LimitsChoice::Default,
+            ..Default::default()
+        })
+        .expect("a GPU adapter is required (CI installs mesa-vulkan-drivers)");
+        let l = c.limits();
+        assert_eq!(l.max_compute_workgroup_storage_size, 16384);
+        assert_eq!(l.max_storage_buffers_per_shader_stage, 8);
+        assert_eq!(l.max_compute_invocations_per_workgroup, 256);
+        c
+    })
+}
+
 /// The repository root.
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
