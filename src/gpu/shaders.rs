@@ -89,12 +89,18 @@ pub fn source(file: &str) -> Result<std::borrow::Cow<'static, str>> {
     source_with(file, Precision::F32)
 }
 
-/// Whether `shaders/<file>` declares its activations as `st` (includes [`PRECISION`]),
-/// so it can be compiled at [`Precision::F16`].
+/// A line that marks a file including [`PRECISION`] as f32-only: its kernels use `st`
+/// through shared bindings (e.g. `conv_params.wgsl`) but do their math in f32 types,
+/// so they have no f16 form (the CPU adapters' row and window kernels).
+pub const F32_ONLY: &str = "//! f32 only";
+
+/// Whether `shaders/<file>` declares its activations as `st` (includes [`PRECISION`])
+/// and is not marked [`F32_ONLY`], so it can be compiled at [`Precision::F16`].
 pub fn supports_f16(file: &str) -> bool {
     raw_source(file).is_ok_and(|t| {
         t.lines()
             .any(|l| l.strip_prefix(INCLUDE).map(str::trim) == Some(PRECISION))
+            && !t.lines().any(|l| l.trim() == F32_ONLY)
     })
 }
 
