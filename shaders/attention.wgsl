@@ -4,7 +4,9 @@
 // Frames are window slots x batch: frame f = slot * B + b, slot-major, so the window
 // [M * B, C, h, w] is one contiguous tensor and the context sum is order-free over
 // slots (the window is a ring; which slot is oldest does not matter for a sum).
+// Activations and the scratch are `st` (precision.wgsl), sums f32.
 
+//! include precision.wgsl
 //! include math.wgsl
 
 struct Att {
@@ -13,8 +15,8 @@ struct Att {
     s_off: u32, mc_off: u32, _p0: u32, _p1: u32,
 }
 
-@group(0) @binding(0) var<storage, read_write> win: array<f32>;
-@group(0) @binding(1) var<storage, read_write> dst: array<f32>;
+@group(0) @binding(0) var<storage, read_write> win: array<st>;
+@group(0) @binding(1) var<storage, read_write> dst: array<st>;
 @group(0) @binding(2) var<storage, read> wts: array<f32>;
 @group(0) @binding(3) var<uniform> p: Att;
 
@@ -33,7 +35,7 @@ fn att_chan_gate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     for (var o = lid; o < c; o += 256u) {
         var acc = wts[p.bc_off + o];
         for (var i = 0u; i < 2u * c; i++) {
-            acc += wts[p.wc_off + o * 2u * c + i] * dst[mean_base + i];
+            acc += wts[p.wc_off + o * 2u * c + i] * f32(dst[mean_base + i]);
         }
         gate[o] = acc;
     }
@@ -67,7 +69,7 @@ fn att_chan_gate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     }
     let inv = inverseSqrt(red[0] / f32(c) + 1e-5);
     for (var o = lid; o < c; o += 256u) {
-        dst[p.mc_off + f * c + o] = max((gate[o] - mu) * inv, 0.0);
+        dst[p.mc_off + f * c + o] = st(max((gate[o] - mu) * inv, 0.0));
     }
 }
 
@@ -86,10 +88,10 @@ fn att_combine(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     var acc = 0.0;
     for (var s = 0u; s < slots; s++) {
         let f = s * p.batch + b;
-        let l = win[p.l_off + (f * p.c + ch) * p.hw + pix];
-        let mc = dst[p.mc_off + f * p.c + ch];
-        let ms = dst[p.s_off + f * p.hw + pix];
+        let l = f32(win[p.l_off + (f * p.c + ch) * p.hw + pix]);
+        let mc = f32(dst[p.mc_off + f * p.c + ch]);
+        let ms = f32(dst[p.s_off + f * p.hw + pix]);
         acc += l * sigmoid(mc * ms);
     }
-    dst[p.o_off + (b * p.c + ch) * p.hw + pix] = acc;
+    dst[p.o_off + (b * p.c + ch) * p.hw + pix] = st(acc);
 }

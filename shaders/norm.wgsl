@@ -1,12 +1,15 @@
-// Normalisations: per-(frame, channel) statistics over the pixels.
+// Normalisations: per-(frame, channel) statistics over the pixels. Activations are
+// `st` (f32 or f16, precision.wgsl); sums are f32 at both precisions.
+
+//! include precision.wgsl
 
 struct Stat {
     planes: u32, hw: u32, src_off: u32, dst_off: u32,
     relu: u32, _p0: u32, _p1: u32, _p2: u32,
 }
 
-@group(0) @binding(0) var<storage, read_write> buf: array<f32>;
-@group(0) @binding(1) var<storage, read_write> dst: array<f32>;
+@group(0) @binding(0) var<storage, read_write> buf: array<st>;
+@group(0) @binding(1) var<storage, read_write> dst: array<st>;
 @group(0) @binding(2) var<uniform> p: Stat;
 
 var<workgroup> red: array<f32, 256>;
@@ -27,11 +30,11 @@ fn reduce_sum(lid: u32, v: f32) -> f32 {
 
 // buf[i] = (buf[i] - mu) * inv, then ReLU where asked (both instance-norm entries).
 fn normalize_at(i: u32, mu: f32, inv: f32) {
-    var v = (buf[i] - mu) * inv;
+    var v = (f32(buf[i]) - mu) * inv;
     if (p.relu != 0u) {
         v = max(v, 0.0);
     }
-    buf[i] = v;
+    buf[i] = st(v);
 }
 
 // InstanceNorm (no affine, biased variance, eps 1e-5, batch statistics even in eval)
@@ -47,12 +50,12 @@ fn instance_norm(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     let base = p.src_off + plane * p.hw;
     var s = 0.0;
     for (var i = lid; i < p.hw; i += 256u) {
-        s += buf[base + i];
+        s += f32(buf[base + i]);
     }
     let mu = reduce_sum(lid, s) / f32(p.hw);
     var q = 0.0;
     for (var i = lid; i < p.hw; i += 256u) {
-        let d = buf[base + i] - mu;
+        let d = f32(buf[base + i]) - mu;
         q += d * d;
     }
     let inv = inverseSqrt(reduce_sum(lid, q) / f32(p.hw) + 1e-5);
@@ -71,11 +74,11 @@ fn plane_mean(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     let base = p.src_off + plane * p.hw;
     var s = 0.0;
     for (var i = lid; i < p.hw; i += 256u) {
-        s += buf[base + i];
+        s += f32(buf[base + i]);
     }
     let total = reduce_sum(lid, s);
     if (lid == 0u) {
-        dst[p.dst_off + plane] = total / f32(p.hw);
+        dst[p.dst_off + plane] = st(total / f32(p.hw));
     }
 }
 
@@ -88,14 +91,14 @@ fn plane_sum(base: u32, n: u32, mu: f32, squares: bool) -> f32 {
     var s = vec4<f32>(0.0);
     var i = 0u;
     for (; i + 4u <= n; i += 4u) {
-        var v = vec4<f32>(buf[base + i], buf[base + i + 1u], buf[base + i + 2u], buf[base + i + 3u]) - vec4<f32>(mu);
+        var v = vec4<f32>(f32(buf[base + i]), f32(buf[base + i + 1u]), f32(buf[base + i + 2u]), f32(buf[base + i + 3u])) - vec4<f32>(mu);
         if (squares) {
             v *= v;
         }
         s += v;
     }
     for (; i < n; i++) {
-        var v = buf[base + i] - mu;
+        var v = f32(buf[base + i]) - mu;
         if (squares) {
             v *= v;
         }
@@ -128,5 +131,5 @@ fn plane_mean_seq(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     if (plane >= p.planes) {
         return;
     }
-    dst[p.dst_off + plane] = plane_sum(p.src_off + plane * p.hw, p.hw, 0.0, false) / f32(p.hw);
+    dst[p.dst_off + plane] = st(plane_sum(p.src_off + plane * p.hw, p.hw, 0.0, false) / f32(p.hw));
 }

@@ -1,12 +1,15 @@
-// Filling the attention window from the encoder's last-layer outputs.
+// Filling the attention window from the encoder's last-layer outputs (activations `st`,
+// precision.wgsl).
+
+//! include precision.wgsl
 
 struct Win {
     batch: u32, m: u32, chw: u32, src_off: u32,
     dst_off: u32, norm_off: u32, _p0: u32, _p1: u32,
 }
 
-@group(0) @binding(0) var<storage, read_write> seq: array<f32>;
-@group(0) @binding(1) var<storage, read_write> window: array<f32>;
+@group(0) @binding(0) var<storage, read_write> seq: array<st>;
+@group(0) @binding(1) var<storage, read_write> window: array<st>;
 @group(0) @binding(2) var<storage, read> wts: array<f32>;
 @group(0) @binding(3) var<uniform> q: Win;
 
@@ -21,6 +24,6 @@ fn window_init(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     }
     let slot = wid.z / q.batch;
     let b = wid.z % q.batch;
-    let v = seq[q.src_off + (b * q.m + slot) * q.chw + i];
-    window[q.dst_off + (slot * q.batch + b) * q.chw + i] = v * wts[q.norm_off + slot] + wts[q.norm_off + q.m + slot];
+    let v = f32(seq[q.src_off + (b * q.m + slot) * q.chw + i]);
+    window[q.dst_off + (slot * q.batch + b) * q.chw + i] = st(v * wts[q.norm_off + slot] + wts[q.norm_off + q.m + slot]);
 }

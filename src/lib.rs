@@ -24,7 +24,7 @@ pub mod viz;
 
 pub use config::SensorConfig;
 pub use error::{Error, Result};
-pub use gpu::Context;
+pub use gpu::{Context, LimitsChoice, Precision};
 pub use model::{Model, ModelOptions};
 pub use plan::tuning::Tuning;
 pub use session::{Prediction, Session, SessionOptions};

@@ -9,7 +9,7 @@
 use crate::error::{Error, Result};
 use crate::gpu::Context;
 use crate::model::Model;
-use crate::plan::graph::{self, Tuning};
+use crate::plan::graph::{self, Precision, Tuning};
 use crate::plan::network::{self, Io};
 use crate::plan::{add_stage_times, Plan, StageTimes};
 
@@ -49,6 +49,10 @@ pub struct SessionOptions {
     pub max_chunk: Option<usize>,
     /// Kernel choices (default: [`Tuning::for_context`]).
     pub tuning: Option<Tuning>,
+    /// Activation precision (default f32). [`Precision::F16`] needs a device with
+    /// `SHADER_F16` and runs the GPU forms whatever `tuning` says (the CPU forms are f32
+    /// only); see README "Precision" for its measured tolerance.
+    pub precision: Precision,
 }
 
 /// A model planned for a fixed input shape: buffers, bind groups and pipelines are made
@@ -61,6 +65,7 @@ pub struct Session {
     batch: usize,
     /// Samples per pass of `plan` (`batch` unless the adapter's limits force chunks).
     chunk: usize,
+    precision: Precision,
     channels: usize,
     height: usize,
     width: usize,
@@ -112,13 +117,23 @@ impl Session {
         }
         let cap = opts.max_chunk.unwrap_or(batch).min(batch);
         let max_binding = ctx.limits().max_storage_buffer_binding_size;
-        let tuning = opts.tuning.unwrap_or_else(|| Tuning::for_context(ctx));
+        let mut tuning = opts.tuning.unwrap_or_else(|| Tuning::for_context(ctx));
+        if opts.precision == Precision::F16 {
+            if !ctx.has_f16() {
+                return Err(Error::Input(format!(
+                    "precision f16 needs SHADER_F16, which the device `{}` lacks",
+                    ctx.info().name
+                )));
+            }
+            tuning.gemm = true;
+        }
         // Fewest chunks whose (equal, rounded-up) size fits; a chunk of 1 that still
         // does not fit is left to Plan::new, which names the tensor in its error.
         let mut n = batch.div_ceil(cap);
         let (chunk, graph, io) = loop {
             let c = batch.div_ceil(n);
-            let (g, io) = network::build_tuned(model, c, channels, height, width, tuning);
+            let (g, io) =
+                network::build_with(model, c, channels, height, width, tuning, opts.precision);
             if c == 1 || graph::largest_tensor_bytes(&g) <= max_binding {
                 break (c, g, io);
             }
@@ -137,10 +152,22 @@ impl Session {
             io,
             batch,
             chunk,
+            precision: opts.precision,
             channels,
             height,
             width,
         })
+    }
+
+    /// The activation precision it was planned with.
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// Dispatches per forward pass, by stage in execution order (`encoder2d`,
+    /// `branch3d`, `level<s>`, `decoder2d`): per chunk, so a chunked batch replays them.
+    pub fn stage_dispatches(&self) -> Vec<(String, usize)> {
+        self.plan.stage_dispatches()
     }
 
     /// Input shape `[B, M, C, H, W]` this session takes.

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::{GpuArgs, TuningArg};
+use super::{GpuArgs, KernelArgs};
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
 use crate::model::synth::{random_checkpoint, ArchSpec};
@@ -51,11 +51,8 @@ pub struct BenchArgs {
     /// (host-timed, each with one submission's overhead; JSON field `kernels`).
     #[arg(long)]
     pub kernels: bool,
-    /// Kernel choices: `auto` (by adapter), `gpu` (one pixel per invocation), `cpu`
-    /// (four, with the subgroup row kernels where the device has subgroups) or
-    /// `cpu-nosg` (four, without them), to compare them on one adapter.
-    #[arg(long, value_enum, default_value_t = TuningArg::Auto)]
-    pub tuning: TuningArg,
+    #[command(flatten)]
+    pub kernel: KernelArgs,
     #[command(flatten)]
     pub gpu: GpuArgs,
     /// Also time the streaming predictor (one scan in, the clouds out; batch 1),
@@ -111,11 +108,13 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     }
     let (model, sensor) = bench_model(a)?;
     let ctx = a.gpu.context()?;
-    let tuning = a.tuning.resolve(&ctx);
-    let opts = crate::SessionOptions {
-        tuning: Some(tuning),
-        ..Default::default()
-    };
+    let opts = a.kernel.session_options(&ctx);
+    if a.stream && opts.precision != crate::Precision::F32 {
+        return Err(Error::Config(
+            "--stream runs the streaming predictor, which is f32 only: drop --precision".into(),
+        ));
+    }
+    let tuning = sess_tuning(&opts);
     let mut sess =
         Session::with_options(&ctx, &model, a.batch, sensor.height, sensor.width, &opts)?;
     if a.stream {
@@ -134,6 +133,13 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         print_forward_table(a, &ctx, &sess, &fwd, &kernels);
     }
     Ok(())
+}
+
+/// The tuning a session made with `opts` plans with (f16 forces the GPU forms).
+fn sess_tuning(opts: &crate::SessionOptions) -> crate::Tuning {
+    let mut t = opts.tuning.unwrap_or_default();
+    t.gemm |= opts.precision == crate::Precision::F16;
+    t
 }
 
 /// The preset's sensor (with overrides) and the checkpoint, or random KITTI weights.
@@ -282,7 +288,14 @@ fn print_forward_json(
         "width": w,
         "batch": a.batch,
         "chunk": sess.chunk(),
-        "tuning": {"lstm_pixels": tuning.lstm_pixels, "conv_pixels": tuning.conv_pixels, "subgroups": tuning.subgroups},
+        "tuning": {"name": a.kernel.tuning.name(), "gemm": tuning.gemm, "lstm_pixels": tuning.lstm_pixels, "conv_pixels": tuning.conv_pixels, "subgroups": tuning.subgroups},
+        "precision": sess.precision().name(),
+        "limits": limits_json(a, ctx),
+        "dispatches_per_stage": sess
+            .stage_dispatches()
+            .into_iter()
+            .map(|(s, n)| (s, serde_json::json!(n)))
+            .collect::<serde_json::Map<_, _>>(),
         "iters": a.iters,
         "latency_ms": {"median": q.median, "p95": q.p95, "all": f.lat},
         "gflop_per_sample": flops / 1e9 / a.batch as f64,
@@ -299,6 +312,18 @@ fn print_forward_json(
     });
     merge(&mut js, extra);
     println!("{js}");
+}
+
+/// The device limits the run had (`--limits` and the numbers the GPU forms depend on).
+fn limits_json(a: &BenchArgs, ctx: &crate::Context) -> serde_json::Value {
+    let l = ctx.limits();
+    serde_json::json!({
+        "requested": a.gpu.limits.choice().name(),
+        "max_compute_workgroup_storage_size": l.max_compute_workgroup_storage_size,
+        "max_storage_buffers_per_shader_stage": l.max_storage_buffers_per_shader_stage,
+        "max_compute_invocations_per_workgroup": l.max_compute_invocations_per_workgroup,
+        "max_storage_buffer_binding_size": l.max_storage_buffer_binding_size,
+    })
 }
 
 fn weights_name(a: &BenchArgs) -> String {

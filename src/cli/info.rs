@@ -51,8 +51,8 @@ fn print_plan(model: &Model, a: &InfoArgs) {
     }
     let (t, from) = tuning(a);
     let (g, _) = network::build_tuned(model, 1, arch.in_channels, s.height, s.width, t);
-    let (_, sizes) = crate::plan::graph::assign_buffers(&g);
-    let act: u64 = sizes.iter().map(|&n| n as u64).sum();
+    let layout = crate::plan::graph::assign_buffers(&g);
+    let act: u64 = layout.sizes.iter().map(|&n| n as u64).sum();
     println!(
         "FLOPs/sample    {:.2} GFLOP at {}x{}",
         g.flops() as f64 / 1e9,

@@ -97,13 +97,58 @@ impl SensorPreset {
     }
 }
 
+/// `--precision` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ValueEnum)]
+pub enum PrecisionArg {
+    /// 32-bit activations (every kernel form).
+    #[default]
+    F32,
+    /// 16-bit activations, f32 accumulation (needs SHADER_F16; runs the GPU forms).
+    F16,
+}
+
+impl PrecisionArg {
+    /// The library's precision.
+    pub fn precision(self) -> crate::Precision {
+        match self {
+            PrecisionArg::F32 => crate::Precision::F32,
+            PrecisionArg::F16 => crate::Precision::F16,
+        }
+    }
+}
+
+/// Kernel choices and precision of the commands that plan a forward (`predict`, `bench`).
+#[derive(Args, Debug, Clone, Default)]
+pub struct KernelArgs {
+    /// Kernel choices: `auto` (by adapter), `gpu` (the GPU forms: implicit GEMM, one
+    /// dispatch per op), `cpu` (four pixels per invocation, with the subgroup row kernels
+    /// where the device has subgroups) or `cpu-nosg` (four, without them).
+    #[arg(long, value_enum, default_value_t = TuningArg::Auto)]
+    pub tuning: TuningArg,
+    /// Activation precision: f32, or f16 (needs SHADER_F16; runs the GPU forms, whose
+    /// tolerance against the f64 reference README "Precision" states).
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
+    pub precision: PrecisionArg,
+}
+
+impl KernelArgs {
+    /// The session options these flags mean on `ctx`.
+    pub fn session_options(&self, ctx: &Context) -> crate::SessionOptions {
+        crate::SessionOptions {
+            tuning: Some(self.tuning.resolve(ctx)),
+            precision: self.precision.precision(),
+            ..Default::default()
+        }
+    }
+}
+
 /// Kernel choices, to compare them on one adapter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ValueEnum)]
 pub enum TuningArg {
     /// What the adapter gets by default (by its type and features).
     #[default]
     Auto,
-    /// One pixel per invocation (hardware GPUs).
+    /// The GPU forms: implicit-GEMM tiles, one dispatch per op (hardware GPUs).
     Gpu,
     /// Four pixels per invocation, with the subgroup row kernels where the device has subgroups.
     Cpu,

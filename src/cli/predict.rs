@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 
-use super::{GpuArgs, SensorArgs};
+use super::{GpuArgs, KernelArgs, PrecisionArg, SensorArgs};
 use crate::error::{Error, Result};
 use crate::model::{Model, ModelOptions};
 use crate::session::Session;
@@ -52,6 +52,8 @@ pub struct PredictArgs {
     pub json: bool,
     #[command(flatten)]
     pub sensor: SensorArgs,
+    #[command(flatten)]
+    pub kernel: KernelArgs,
     #[command(flatten)]
     pub gpu: GpuArgs,
 }
@@ -106,8 +108,17 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
             folder.scene_count()
         )));
     }
+    if a.kernel.precision != PrecisionArg::F32 {
+        return Err(Error::Input(
+            "--scans runs the streaming predictor, which is f32 only: drop --precision (--input takes f16)".into(),
+        ));
+    }
     let ctx = a.gpu.context()?;
-    let mut stream = StreamPredictor::new(&ctx, model, model.sensor())?;
+    let opts = crate::StreamOptions {
+        tuning: Some(a.kernel.tuning.resolve(&ctx)),
+        ..Default::default()
+    };
+    let mut stream = StreamPredictor::with_options(&ctx, model, model.sensor(), &opts)?;
     let bar = indicatif::ProgressBar::new(windows as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -180,7 +191,11 @@ fn run_tensor(a: &PredictArgs, model: &Model, input_path: &Path, output: &Path) 
         ));
     }
     let ctx = a.gpu.context()?;
-    let mut sess = Session::with_channels(&ctx, model, s[0], s[2], s[3], s[4])?;
+    let opts = crate::SessionOptions {
+        channels: Some(s[2]),
+        ..a.kernel.session_options(&ctx)
+    };
+    let mut sess = Session::with_options(&ctx, model, s[0], s[3], s[4], &opts)?;
     let pred = sess.predict(&past.data)?;
     let shape = pred.shape();
     let mut meta = HashMap::new();

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use wgpu::util::DeviceExt;
 
-use super::graph::{Graph, OpDesc, Res};
+use super::graph::{Graph, Layout, OpDesc, Res};
 use super::{Dispatch, Stage};
 use crate::error::{Error, Result};
 use crate::gpu::Context;
@@ -16,14 +16,14 @@ use crate::model::pack::UNIFORM_WINDOW_FLOATS;
 /// buffer's size in bytes.
 pub(super) fn check_sizes(
     graph: &Graph,
-    assign: &[usize],
+    layout: &Layout,
     weight_floats: usize,
     limits: &wgpu::Limits,
 ) -> Result<u64> {
     let max_binding = limits.max_storage_buffer_binding_size;
     for (t, info) in graph.tensors.iter().enumerate() {
         let bytes = info.bytes() as u64;
-        if assign[t] != usize::MAX && bytes > max_binding {
+        if layout.buffer[t] != usize::MAX && bytes > max_binding {
             return Err(Error::Limit {
                 limit: "max_storage_buffer_binding_size",
                 have: max_binding,
@@ -110,8 +110,10 @@ pub(super) fn uniform_bytes(graph: &Graph, limits: &wgpu::Limits) -> (Vec<u8>, V
 pub(super) struct Bound<'a> {
     /// Arena buffers.
     pub arena: &'a [wgpu::Buffer],
-    /// Each tensor's arena buffer.
-    pub assign: &'a [usize],
+    /// Where each tensor lives.
+    pub layout: &'a Layout,
+    /// Each tensor's size in bytes (its binding's size).
+    pub bytes: &'a [u64],
     /// The packed weights.
     pub weights: &'a wgpu::Buffer,
     /// All uniform blocks.
@@ -120,7 +122,13 @@ pub(super) struct Bound<'a> {
 
 fn resource<'a>(b: &Bound<'a>, r: &Res) -> wgpu::BindingResource<'a> {
     match r {
-        Res::T(t) => b.arena[b.assign[*t]].as_entire_binding(),
+        // A tensor binds as its own range (whole 4-byte words: f16 kernels may touch
+        // a tensor's last element as half of a word).
+        Res::T(t) => wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+            buffer: &b.arena[b.layout.buffer[*t]],
+            offset: b.layout.offset[*t],
+            size: wgpu::BufferSize::new(b.bytes[*t].div_ceil(4) * 4),
+        }),
         Res::Weights => b.weights.as_entire_binding(),
         Res::WeightsUniform(off) => wgpu::BindingResource::Buffer(wgpu::BufferBinding {
             buffer: b.weights,

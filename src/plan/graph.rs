@@ -144,66 +144,108 @@ impl TensorInfo {
 }
 
 /// Bytes of the largest tensor a dispatch binds: what must fit the adapter's
-/// `max_storage_buffer_binding_size` (each tensor's arena buffer is bound whole, and an
-/// arena is as large as its largest tensor).
+/// `max_storage_buffer_binding_size` (each tensor is bound as its own range).
 pub fn largest_tensor_bytes(g: &Graph) -> u64 {
-    let (assign, _) = assign_buffers(g);
+    let layout = assign_buffers(g);
     g.tensors
         .iter()
-        .zip(&assign)
+        .zip(&layout.buffer)
         .filter(|(_, &a)| a != usize::MAX)
         .map(|(t, _)| t.bytes() as u64)
         .max()
         .unwrap_or(0)
 }
 
-/// Assigns every unpinned tensor to a physical buffer so that tensors whose lifetimes
-/// do not overlap share memory (greedy in order of first use: the smallest free buffer
-/// that fits, else the largest free one grown to fit, else a new one). Returns each
-/// tensor's buffer index and each buffer's size in bytes.
-pub fn assign_buffers(g: &Graph) -> (Vec<usize>, Vec<usize>) {
-    let mut order: Vec<TensorId> = (0..g.tensors.len()).collect();
-    order.sort_by_key(|&t| (g.tensors[t].first, t));
-    let mut sizes: Vec<usize> = Vec::new();
-    let mut busy_until: Vec<usize> = Vec::new();
-    let mut shared: Vec<bool> = Vec::new();
-    let mut assign = vec![usize::MAX; g.tensors.len()];
+/// Where every tensor lives: a buffer and a byte offset in it.
+#[derive(Clone, Debug, Default)]
+pub struct Layout {
+    /// Each tensor's buffer index (`usize::MAX`: never used).
+    pub buffer: Vec<usize>,
+    /// Each tensor's byte offset in its buffer (a multiple of [`TENSOR_ALIGN`]).
+    pub offset: Vec<u64>,
+    /// Each buffer's size in bytes.
+    pub sizes: Vec<usize>,
+}
+
+/// Offset alignment of a tensor in a shared arena: wgpu's default (and every
+/// adapter's at most) `min_storage_buffer_offset_alignment`.
+pub const TENSOR_ALIGN: usize = 256;
+
+/// Bytes an arena buffer may hold: wgpu's default `max_buffer_size`, which every
+/// adapter offers; a plan needing more gets more arenas.
+pub const ARENA_BYTES: usize = 256 << 20;
+
+/// Places every tensor: pinned tensors (inputs and outputs) in buffers of their own;
+/// the others packed into shared arenas by lifetime, greedy by size (largest first,
+/// each at the lowest offset where no tensor alive at the same time lies). Tensors
+/// bind as their own ranges, so the kernels never see the packing. Packing by offset
+/// rather than pooling whole buffers lets a small tensor use the gap beside a big one
+/// (KITTI b1: 86.6 MiB peak live, pools 123.4 MiB, packed close to the peak).
+pub fn assign_buffers(g: &Graph) -> Layout {
+    let n = g.tensors.len();
+    let mut l = Layout {
+        buffer: vec![usize::MAX; n],
+        offset: vec![0; n],
+        sizes: Vec::new(),
+    };
+    for (t, info) in g.tensors.iter().enumerate().filter(|(_, i)| i.pinned) {
+        l.sizes.push(info.bytes());
+        l.buffer[t] = l.sizes.len() - 1;
+    }
+    let mut order: Vec<TensorId> = (0..n)
+        .filter(|&t| !g.tensors[t].pinned && g.tensors[t].first != usize::MAX)
+        .collect();
+    order.sort_by_key(|&t| {
+        (
+            std::cmp::Reverse(g.tensors[t].bytes()),
+            g.tensors[t].first,
+            t,
+        )
+    });
+    let first_arena = l.sizes.len();
+    // Per arena: (offset, end, first, last) of the tensors placed in it.
+    let mut placed: Vec<Vec<(usize, usize, usize, usize)>> = Vec::new();
     for t in order {
         let info = &g.tensors[t];
-        if info.first == usize::MAX && !info.pinned {
-            continue; // never used
-        }
-        let bytes = info.bytes();
-        if info.pinned {
-            sizes.push(bytes);
-            busy_until.push(usize::MAX);
-            shared.push(false);
-            assign[t] = sizes.len() - 1;
-            continue;
-        }
-        let free: Vec<usize> = (0..sizes.len())
-            .filter(|&b| shared[b] && busy_until[b] < info.first)
-            .collect();
-        let fit = free
+        let bytes = info.bytes().div_ceil(TENSOR_ALIGN) * TENSOR_ALIGN;
+        let fits = |p: &Vec<(usize, usize, usize, usize)>| lowest_gap(p, bytes, info);
+        let spot = placed
             .iter()
-            .copied()
-            .filter(|&b| sizes[b] >= bytes)
-            .min_by_key(|&b| sizes[b]);
-        let chosen = fit.or_else(|| free.iter().copied().max_by_key(|&b| sizes[b]));
-        let b = match chosen {
-            Some(b) => {
-                sizes[b] = sizes[b].max(bytes);
-                b
-            }
-            None => {
-                sizes.push(bytes);
-                busy_until.push(0);
-                shared.push(true);
-                sizes.len() - 1
-            }
-        };
-        busy_until[b] = info.last;
-        assign[t] = b;
+            .enumerate()
+            .find_map(|(a, p)| fits(p).filter(|o| o + bytes <= ARENA_BYTES).map(|o| (a, o)));
+        let (a, off) = spot.unwrap_or_else(|| {
+            placed.push(Vec::new());
+            (placed.len() - 1, 0)
+        });
+        placed[a].push((off, off + bytes, info.first, info.last));
+        l.buffer[t] = first_arena + a;
+        l.offset[t] = off as u64;
     }
-    (assign, sizes)
+    for p in &placed {
+        l.sizes.push(p.iter().map(|x| x.1).max().unwrap_or(0));
+    }
+    l
+}
+
+/// The lowest offset in an arena holding `placed` where `bytes` fit beside every
+/// tensor whose lifetime overlaps `info`'s.
+fn lowest_gap(
+    placed: &[(usize, usize, usize, usize)],
+    bytes: usize,
+    info: &TensorInfo,
+) -> Option<usize> {
+    let mut busy: Vec<(usize, usize)> = placed
+        .iter()
+        .filter(|p| p.2 <= info.last && info.first <= p.3)
+        .map(|p| (p.0, p.1))
+        .collect();
+    busy.sort_unstable();
+    let mut at = 0;
+    for (s, e) in busy {
+        if s >= at + bytes {
+            return Some(at);
+        }
+        at = at.max(e);
+    }
+    Some(at)
 }

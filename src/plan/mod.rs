@@ -120,10 +120,12 @@ impl Plan {
     ) -> Result<Self> {
         let device = ctx.device();
         let limits = ctx.limits();
-        let (assign, sizes) = graph::assign_buffers(graph);
-        let wbytes = build::check_sizes(graph, &assign, weights.len(), &limits)?;
+        let layout = graph::assign_buffers(graph);
+        let (assign, sizes) = (&layout.buffer, &layout.sizes);
+        let tensor_bytes: Vec<u64> = graph.tensors.iter().map(|t| t.bytes() as u64).collect();
+        let wbytes = build::check_sizes(graph, &layout, weights.len(), &limits)?;
         let scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let buffers = build::arena_buffers(device, &sizes, limits.max_buffer_size);
+        let buffers = build::arena_buffers(device, sizes, limits.max_buffer_size);
         let weights_buf = build::weights_buffer(device, weights);
         let (ubytes, uoffs) = build::uniform_bytes(graph, &limits);
         let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -133,7 +135,8 @@ impl Plan {
         });
         let bufs = build::Bound {
             arena: &buffers,
-            assign: &assign,
+            layout: &layout,
+            bytes: &tensor_bytes,
             weights: &weights_buf,
             uniforms: &uniforms,
         };
@@ -201,6 +204,14 @@ impl Plan {
     /// Number of dispatches per run.
     pub fn dispatch_count(&self) -> usize {
         self.dispatches.len()
+    }
+
+    /// `(stage, dispatches)` in execution order.
+    pub fn stage_dispatches(&self) -> Vec<(String, usize)> {
+        self.stages
+            .iter()
+            .map(|s| (s.name.clone(), s.range.len()))
+            .collect()
     }
 
     /// The buffer holding pinned tensor `t` (from offset 0; `None` if `t` is not pinned),

@@ -13,7 +13,7 @@ pub use attention::{attention, AttScratch};
 pub use branch3d::branch3d;
 use level::level;
 
-use super::graph::{Graph, Slice, TensorId, Tuning};
+use super::graph::{Graph, Precision, Slice, TensorId, Tuning};
 use super::ops::{self, Act, ConvGeom, Src};
 use crate::model::params::{ConvW, UpW};
 use crate::model::Model;
@@ -115,9 +115,32 @@ pub fn build_tuned(
     width: usize,
     tuning: Tuning,
 ) -> (Graph, Io) {
+    build_with(
+        model,
+        batch,
+        channels,
+        height,
+        width,
+        tuning,
+        Precision::F32,
+    )
+}
+
+/// [`build_tuned`] with activations at `precision` ([`Precision::F16`] needs the GPU
+/// forms, `tuning.gemm`: the CPU forms are f32 only).
+pub fn build_with(
+    model: &Model,
+    batch: usize,
+    channels: usize,
+    height: usize,
+    width: usize,
+    tuning: Tuning,
+    precision: Precision,
+) -> (Graph, Io) {
     let (b, m, n) = (batch, model.n_past(), model.n_future());
     let mut g = Graph {
         tuning,
+        precision,
         ..Graph::default()
     };
     let hw0 = height * width;
@@ -196,6 +219,8 @@ pub fn feature_shapes(model: &Model, height: usize, width: usize) -> Vec<(usize,
 }
 
 /// Input layer and down blocks on `frames` frames of `past`; returns the features.
+/// The full-resolution level runs in frame groups (see [`FRAME_GROUP_BYTES`]); every op
+/// is per frame, so grouping changes no value.
 fn encoder(
     g: &mut Graph,
     model: &Model,
@@ -207,41 +232,47 @@ fn encoder(
 ) -> Features {
     let arch = model.arch();
     let prm = model.params();
-    let hw0 = height * width;
     g.stage = "encoder2d".into();
-    let bm = frames;
-    let ch = &arch.channels;
-    let mut cur = g.tensor(bm * ch[0] * hw0, "input_layer");
-    ops::conv(
-        g,
-        Src {
-            s: whole(past, channels * hw0),
-            ch: arch.in_channels,
-            relu6: false,
-        },
-        None,
-        whole(cur, ch[0] * hw0),
-        &prm.input,
-        ConvGeom::same2d(bm, height, width, 0, false),
-        Act::None,
-    );
+    let (bm, ch) = (frames, &arch.channels);
     let (mut h, mut w) = (height, width);
     let mut levels = Vec::new();
+    let mut cur: Option<TensorId> = None;
     for (i, d) in prm.down.iter().enumerate() {
-        let a = g.tensor(bm * ch[i] * h * w, format!("down{i}.conv0"));
-        conv2d(g, cur, None, a, &d.conv0, bm, h, w, 1, true, Act::Leaky);
         let (h2, w2) = (h / 2, w / 4);
-        let o = g.tensor(bm * ch[i + 1] * h2 * w2, format!("down{i}.conv1"));
-        let geom = ConvGeom::down(bm, (1, h, w));
-        ops::conv(
-            g,
-            src(cur_slice(a, ch[i] * h * w), ch[i]),
-            None,
-            whole(o, ch[i + 1] * h2 * w2),
-            &d.conv1,
-            geom,
-            Act::Leaky,
-        );
+        let (fin, fout) = (ch[i] * h * w, ch[i + 1] * h2 * w2);
+        let o = g.tensor(bm * fout, format!("down{i}.conv1"));
+        let group = match cur {
+            None => frame_group(fin * g.precision.bytes()),
+            Some(_) => bm,
+        };
+        for (f0, nf) in frame_groups(bm, group) {
+            let x = match cur {
+                Some(t) => at(t, f0 * fin, fin),
+                None => input_layer(g, model, past, (f0, nf), channels, (height, width)),
+            };
+            let a = g.tensor(nf * fin, format!("down{i}.conv0"));
+            let geom = ConvGeom::same2d(nf, h, w, 1, true);
+            ops::conv(
+                g,
+                src(x, ch[i]),
+                None,
+                whole(a, fin),
+                &d.conv0,
+                geom,
+                Act::Leaky,
+            );
+            let geom = ConvGeom::down(nf, (1, h, w));
+            let out = at(o, f0 * fout, fout);
+            ops::conv(
+                g,
+                src(whole(a, fin), ch[i]),
+                None,
+                out,
+                &d.conv1,
+                geom,
+                Act::Leaky,
+            );
+        }
         if arch.levels.contains(&i) {
             levels.push(Feature {
                 t: o,
@@ -250,11 +281,52 @@ fn encoder(
                 w: w2,
             });
         }
-        cur = o;
-        h = h2;
-        w = w2;
+        cur = Some(o);
+        (h, w) = (h2, w2);
     }
     levels
+}
+
+/// Bytes a full-resolution intermediate of one frame group may take: the input layer
+/// and the first conv of all frames at once would be the plan's largest tensors
+/// (KITTI 64 x 2048 x 16 channels x 5 frames: 40 MiB each; in groups of 2 frames 16).
+pub const FRAME_GROUP_BYTES: usize = 16 << 20;
+
+/// Frames per group for tensors of `frame_bytes` per frame (at least 1).
+fn frame_group(frame_bytes: usize) -> usize {
+    (FRAME_GROUP_BYTES / frame_bytes.max(1)).max(1)
+}
+
+/// `(first frame, frames)` of consecutive groups of at most `group` frames.
+fn frame_groups(frames: usize, group: usize) -> Vec<(usize, usize)> {
+    let group = group.max(1);
+    (0..frames)
+        .step_by(group)
+        .map(|f0| (f0, group.min(frames - f0)))
+        .collect()
+}
+
+/// The 1x1 input layer on frames `f0 .. f0 + nf` of `past` into a new tensor.
+fn input_layer(
+    g: &mut Graph,
+    model: &Model,
+    past: TensorId,
+    (f0, nf): (usize, usize),
+    channels: usize,
+    (height, width): (usize, usize),
+) -> Slice {
+    let arch = model.arch();
+    let (hw0, c0) = (height * width, arch.channels[0]);
+    let t = g.tensor(nf * c0 * hw0, "input_layer");
+    let x = Src {
+        s: at(past, f0 * channels * hw0, channels * hw0),
+        ch: arch.in_channels,
+        relu6: false,
+    };
+    let geom = ConvGeom::same2d(nf, height, width, 0, false);
+    let out = whole(t, c0 * hw0);
+    ops::conv(g, x, None, out, &model.params().input, geom, Act::None);
+    out
 }
 
 /// The recurrent part on `b` samples of encoder features (spec "Forward pass", steps
@@ -334,77 +406,90 @@ fn decoder2d(
         true,
         Act::None,
     );
+    let last = prm.up.len().saturating_sub(1);
     for (j, up) in prm.up.iter().enumerate() {
-        x = up_block(g, model, j, up, x, dec_out, bn, (h, w));
-        h *= 2;
-        w *= 4;
+        let (h2, w2) = (h * 2, w * 4);
+        // The last block is at full resolution: its transposed conv's output of all
+        // frames is the plan's largest tensor (KITTI: 80 MiB), so it and the heads run
+        // in frame groups (every op is per frame: no value changes).
+        let convt_frame = arch.channels[arch.n_down() - j] * h2 * w2 * g.precision.bytes();
+        let group = if j == last {
+            frame_group(convt_frame)
+        } else {
+            bn
+        };
+        let mut next = None;
+        for (f0, nf) in frame_groups(bn, group) {
+            let z = up_block(g, model, j, up, at(x, 0, 0), dec_out, (f0, nf), (h, w));
+            if j == last {
+                let c0 = arch.channels[0];
+                let o = at(heads.0, f0 * hw0, hw0);
+                let m = at(heads.1, f0 * hw0, hw0);
+                let (lo, hi) = (sensor.min_range, sensor.max_range);
+                ops::heads(g, whole(z, c0 * hw0), o, m, &prm.output, nf, hw0, lo, hi);
+            } else {
+                next = Some(z);
+            }
+        }
+        if let Some(z) = next {
+            x = z;
+        }
+        (h, w) = (h2, w2);
     }
-    ops::heads(
-        g,
-        whole(x, arch.channels[0] * hw0),
-        whole(heads.0, hw0),
-        whole(heads.1, hw0),
-        &prm.output,
-        bn,
-        hw0,
-        sensor.min_range,
-        sensor.max_range,
+    debug_assert!(
+        !prm.up.is_empty(),
+        "the architecture has up blocks (model::arch)"
     );
 }
 
-/// Up block `j` of the 2D decoder (spec "Building blocks") on `bn` frames of `x`
-/// `[bn, C, h, w]`: the skip conv with its level's decoder output where the block has
-/// one, the transposed conv (rows x2, columns x4), conv1. Returns `[bn, C', 2h, 4w]`.
+/// Up block `j` of the 2D decoder (spec "Building blocks") on frames `f0 .. f0 + nf`
+/// of `x` `[bn, C, h, w]`: the skip conv with its level's decoder output where the
+/// block has one, the transposed conv (rows x2, columns x4), conv1. Returns a new
+/// `[nf, C', 2h, 4w]` tensor.
 #[allow(clippy::too_many_arguments)]
 fn up_block(
     g: &mut Graph,
     model: &Model,
     j: usize,
     up: &UpW,
-    mut x: TensorId,
+    x: Slice,
     dec_out: &[TensorId],
-    bn: usize,
+    (f0, nf): (usize, usize),
     (h, w): (usize, usize),
 ) -> TensorId {
     let arch = model.arch();
     let ch = &arch.channels;
     let i = arch.n_down() - 1 - j;
-    let c = ch[i + 1];
+    let (c, hw) = (ch[i + 1], h * w);
+    let mut x = at(x.t, f0 * c * hw, c * hw);
     if let Some(sw) = &up.skip {
         let s = arch
             .levels
             .iter()
             .position(|&l| l == i)
             .expect("skip level");
-        let y = g.tensor(bn * c * h * w, format!("up{j}.skip"));
-        conv2d(
+        let y = g.tensor(nf * c * hw, format!("up{j}.skip"));
+        let skip = src(at(dec_out[s], f0 * c * hw, c * hw), c);
+        let geom = ConvGeom::same2d(nf, h, w, 1, true);
+        ops::conv(
             g,
-            x,
-            Some((dec_out[s], c)),
-            y,
+            src(x, c),
+            Some(skip),
+            whole(y, c * hw),
             sw,
-            bn,
-            h,
-            w,
-            1,
-            true,
+            geom,
             Act::Leaky,
         );
-        x = y;
+        x = whole(y, c * hw);
     }
-    let y = g.tensor(bn * c * h * 2 * w * 4, format!("up{j}.convt"));
-    ops::convt(
-        g,
-        whole(x, c * h * w),
-        whole(y, c * h * w * 8),
-        &up.convt,
-        bn,
-        (1, h, w),
-        Act::Leaky,
-    );
+    let y = g.tensor(nf * c * hw * 8, format!("up{j}.convt"));
+    let yw = whole(y, c * hw * 8);
+    ops::convt(g, x, yw, &up.convt, nf, (1, h, w), Act::Leaky);
     let (h, w) = (h * 2, w * 4);
-    let z = g.tensor(bn * ch[i] * h * w, format!("up{j}.conv1"));
-    conv2d(g, y, None, z, &up.conv1, bn, h, w, 1, true, Act::Leaky);
+    let z = g.tensor(nf * ch[i] * h * w, format!("up{j}.conv1"));
+    let geom = ConvGeom::same2d(nf, h, w, 1, true);
+    let zw = whole(z, ch[i] * h * w);
+    ops::conv(g, src(yw, c), None, zw, &up.conv1, geom, Act::Leaky);
     z
 }
 
@@ -421,10 +506,6 @@ fn src(s: Slice, ch: usize) -> Src {
         ch,
         relu6: false,
     }
-}
-
-fn cur_slice(t: TensorId, fs: usize) -> Slice {
-    whole(t, fs)
 }
 
 /// A stride-1 2D conv over whole b-major tensors, with an optional second source.

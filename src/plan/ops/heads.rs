@@ -9,11 +9,13 @@ uniform_struct! {
     /// `struct Heads` of shaders/heads.wgsl.
     HeadsP = "Heads" {
         frames: u32, c: u32, hw: u32, w_off: u32,
-        b_off: u32, min_range: f32, max_range: f32, _pad: u32,
+        b_off: u32, min_range: f32, max_range: f32, s_off: u32,
+        o_off: u32, _p0: u32, _p1: u32, _p2: u32,
     }
 }
 
-/// `output_layer` fused with the rv and mask heads.
+/// `output_layer` fused with the rv and mask heads: `frames` contiguous frames of `src`
+/// from its offset into `rv` and `mask` from theirs (`rv.off` must equal `mask.off`).
 #[allow(clippy::too_many_arguments)]
 pub fn heads(
     g: &mut Graph,
@@ -34,8 +36,11 @@ pub fn heads(
         b_off: w.bias.unwrap_or(0),
         min_range,
         max_range,
-        _pad: 0,
+        s_off: src.off,
+        o_off: rv.off,
+        ..HeadsP::default()
     };
+    debug_assert_eq!(rv.off, mask.off, "heads: rv and mask share one offset");
     let bind = [
         ("src", Res::T(src.t)),
         ("rv", Res::T(rv.t)),
