@@ -10,47 +10,113 @@ mod common;
 
 use std::path::Path;
 
-use atppnet::{Session, SessionOptions, Tuning};
+use atppnet::plan::network::{self, BuildOptions};
+use atppnet::plan::Plan;
+use atppnet::tensors::TensorFile;
+use atppnet::{Precision, Session, SessionOptions, Tuning};
+
+/// The forms every case runs under: the adapter's own choice (lavapipe: the CPU forms
+/// with subgroup rows), the CPU forms without subgroups (llvmpipe-GL's), and the GPU
+/// forms under `wgpu::Limits::default()` at f32 and at f16.
+fn forms() -> Vec<(
+    &'static str,
+    &'static atppnet::Context,
+    Option<Tuning>,
+    Precision,
+)> {
+    let cpu = Tuning::for_device_type(wgpu::DeviceType::Cpu);
+    let dl = common::ctx_default_limits();
+    vec![
+        ("auto", common::ctx(), None, Precision::F32),
+        ("cpu-nosg", common::ctx(), Some(cpu), Precision::F32),
+        ("gpu", dl, Some(Tuning::gpu()), Precision::F32),
+        ("gpu-f16", dl, Some(Tuning::gpu()), Precision::F16),
+    ]
+}
 
 fn run_case(name: &str) {
     let (model, io) = common::golden_case(name);
     let past = io.f32("past").unwrap();
     let s = &past.shape;
-    let mut sess = Session::with_channels(common::ctx(), &model, s[0], s[2], s[3], s[4]).unwrap();
-    let pred = sess.predict(&past.data).unwrap();
+    for (form, ctx, tuning, precision) in forms() {
+        let opts = SessionOptions {
+            channels: Some(s[2]),
+            tuning,
+            precision,
+            ..SessionOptions::default()
+        };
+        let mut sess = Session::with_options(ctx, &model, s[0], s[3], s[4], &opts).unwrap();
+        let pred = sess.predict(&past.data).unwrap();
+        check(&format!("{name} {form}"), &pred, &io, precision);
+    }
+}
+
+/// Issue #2's tolerances at f32; at f16 issue #11's: rv mean abs <= 0.01 m and mask
+/// decisions on <= 0.5% of pixels against the reference (the f32 golden, itself within
+/// `fp64_max_abs_rv` <= 0.001 m of the f64 forward), max abs reported. f16 has 11
+/// significant bits: activations of O(1..10) round by up to 5e-3 at every layer.
+fn check(what: &str, pred: &atppnet::Prediction, io: &TensorFile, precision: Precision) {
     let rv = io.f32("rv").unwrap();
     let ml = io.f32("mask_logits").unwrap();
-    assert_eq!(pred.shape().to_vec(), rv.shape, "{name}: output shape");
+    assert_eq!(pred.shape().to_vec(), rv.shape, "{what}: output shape");
     let d_rv = common::diff(&pred.rv, &rv.data);
     let d_m = common::diff(&pred.mask_logits, &ml.data);
     let flips = common::mask_flips(&pred.mask_logits, &ml.data);
-    eprintln!("{name}: rv {d_rv:?} mask {d_m:?} flips {flips:.5}");
-    assert!(d_rv.max_abs <= 0.05, "{name}: rv max abs {}", d_rv.max_abs);
+    eprintln!("{what}: rv {d_rv:?} mask {d_m:?} flips {flips:.5}");
+    if precision == Precision::F16 {
+        assert!(
+            d_rv.mean_abs <= 0.01,
+            "{what}: rv mean abs {}",
+            d_rv.mean_abs
+        );
+        assert!(flips <= 5e-3, "{what}: mask decision flips {flips}");
+        return;
+    }
+    assert!(d_rv.max_abs <= 0.05, "{what}: rv max abs {}", d_rv.max_abs);
     assert!(
         d_rv.mean_abs <= 2e-3,
-        "{name}: rv mean abs {}",
+        "{what}: rv mean abs {}",
         d_rv.mean_abs
     );
-    assert!(d_m.max_abs <= 0.02, "{name}: mask max abs {}", d_m.max_abs);
-    assert!(flips <= 1e-3, "{name}: mask decision flips {flips}");
+    assert!(d_m.max_abs <= 0.02, "{what}: mask max abs {}", d_m.max_abs);
+    assert!(flips <= 1e-3, "{what}: mask decision flips {flips}");
 }
 
-/// The one-pixel Conv-LSTM kernel hardware GPUs get (`Tuning::default()`); the other
-/// cases run with the adapter's own choice, four pixels on lavapipe / llvmpipe.
+/// The full-resolution stages in frame groups (here one frame per group, the budget
+/// lowered to 1 byte) give the same bits as all frames at once, for the CPU and the
+/// GPU forms: grouping only splits per-frame ops.
 #[test]
-fn kitti_16x128_gpu_tuning() {
-    let (model, io) = common::golden_case("kitti_16x128");
+fn frame_groups_change_no_value() {
+    let (model, io) = common::golden_case("b2");
     let past = io.f32("past").unwrap();
     let s = &past.shape;
-    let opts = SessionOptions {
-        channels: Some(s[2]),
-        tuning: Some(Tuning::default()),
-        ..SessionOptions::default()
-    };
-    let mut sess = Session::with_options(common::ctx(), &model, s[0], s[3], s[4], &opts).unwrap();
-    let pred = sess.predict(&past.data).unwrap();
-    let d = common::diff(&pred.rv, &io.f32("rv").unwrap().data);
-    assert!(d.max_abs <= 0.05 && d.mean_abs <= 2e-3, "{d:?}");
+    for (form, ctx, tuning, precision) in forms().into_iter().filter(|f| f.3 == Precision::F32) {
+        let tuning = tuning.unwrap_or_else(|| Tuning::for_context(ctx));
+        let run = |group: usize| {
+            let opts = BuildOptions {
+                tuning,
+                precision,
+                frame_group_bytes: group,
+            };
+            let (g, nio) = network::build_opts(&model, s[0], s[2], s[3], s[4], &opts);
+            let plan = Plan::new(
+                ctx,
+                &g,
+                &model.params().data,
+                &[nio.past],
+                &[nio.rv, nio.mask],
+            );
+            (g.ops.len(), plan.unwrap().run(&[&past.data]).unwrap())
+        };
+        let (n_all, all) = run(network::FRAME_GROUP_BYTES);
+        let (n_one, one) = run(1);
+        assert!(
+            n_one > n_all,
+            "{form}: grouping split nothing ({n_one} vs {n_all} dispatches)"
+        );
+        assert_eq!(all[0], one[0], "{form}: rv differs in frame groups");
+        assert_eq!(all[1], one[1], "{form}: mask logits differ in frame groups");
+    }
 }
 
 #[test]

@@ -75,6 +75,9 @@ pub struct Graph {
     pub tuning: Tuning,
     /// Element type of the activation tensors (and the WGSL `st` of every kernel).
     pub precision: Precision,
+    /// Byte budget of a frame group at full resolution (0: the default,
+    /// `network::FRAME_GROUP_BYTES`).
+    pub frame_group_bytes: usize,
 }
 
 /// A strided window into a tensor: frame `f` starts at `off + f * fs` (elements).

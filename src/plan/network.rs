@@ -137,10 +137,40 @@ pub fn build_with(
     tuning: Tuning,
     precision: Precision,
 ) -> (Graph, Io) {
-    let (b, m, n) = (batch, model.n_past(), model.n_future());
-    let mut g = Graph {
+    let opts = BuildOptions {
         tuning,
         precision,
+        frame_group_bytes: FRAME_GROUP_BYTES,
+    };
+    build_opts(model, batch, channels, height, width, &opts)
+}
+
+/// Everything a graph is built with beyond the shapes.
+#[derive(Clone, Copy, Debug)]
+pub struct BuildOptions {
+    /// Kernel choices.
+    pub tuning: Tuning,
+    /// Activation precision.
+    pub precision: Precision,
+    /// Full-resolution stages run in frame groups whose tensors stay under this many
+    /// bytes ([`FRAME_GROUP_BYTES`]; tests lower it to check grouping changes nothing).
+    pub frame_group_bytes: usize,
+}
+
+/// [`build_with`] with every option.
+pub fn build_opts(
+    model: &Model,
+    batch: usize,
+    channels: usize,
+    height: usize,
+    width: usize,
+    opts: &BuildOptions,
+) -> (Graph, Io) {
+    let (b, m, n) = (batch, model.n_past(), model.n_future());
+    let mut g = Graph {
+        tuning: opts.tuning,
+        precision: opts.precision,
+        frame_group_bytes: opts.frame_group_bytes,
         ..Graph::default()
     };
     let hw0 = height * width;
@@ -242,7 +272,7 @@ fn encoder(
         let (fin, fout) = (ch[i] * h * w, ch[i + 1] * h2 * w2);
         let o = g.tensor(bm * fout, format!("down{i}.conv1"));
         let group = match cur {
-            None => frame_group(fin * g.precision.bytes()),
+            None => frame_group(g, fin * g.precision.bytes()),
             Some(_) => bm,
         };
         for (f0, nf) in frame_groups(bm, group) {
@@ -292,9 +322,14 @@ fn encoder(
 /// (KITTI 64 x 2048 x 16 channels x 5 frames: 40 MiB each; in groups of 2 frames 16).
 pub const FRAME_GROUP_BYTES: usize = 16 << 20;
 
-/// Frames per group for tensors of `frame_bytes` per frame (at least 1).
-fn frame_group(frame_bytes: usize) -> usize {
-    (FRAME_GROUP_BYTES / frame_bytes.max(1)).max(1)
+/// Frames per group for tensors of `frame_bytes` per frame (at least 1) under the
+/// graph's budget (`Graph::frame_group_bytes`, [`FRAME_GROUP_BYTES`] when 0).
+fn frame_group(g: &Graph, frame_bytes: usize) -> usize {
+    let budget = match g.frame_group_bytes {
+        0 => FRAME_GROUP_BYTES,
+        b => b,
+    };
+    (budget / frame_bytes.max(1)).max(1)
 }
 
 /// `(first frame, frames)` of consecutive groups of at most `group` frames.
@@ -414,7 +449,7 @@ fn decoder2d(
         // in frame groups (every op is per frame: no value changes).
         let convt_frame = arch.channels[arch.n_down() - j] * h2 * w2 * g.precision.bytes();
         let group = if j == last {
-            frame_group(convt_frame)
+            frame_group(g, convt_frame)
         } else {
             bn
         };
