@@ -3,6 +3,10 @@
 
     python -m tools.bench_pytorch --device cpu --threads 2 --preset kitti --batch 1 \
         --iters 3 --warmup 1 [--weights model.safetensors] [--dtype f32] [--json]
+    python -m tools.bench_pytorch --device cuda --tf32 off|on ...
+
+On CUDA, `--tf32 off` is strict fp32 (cuDNN and cuBLAS TF32 disabled) and `--tf32 on`
+allows TF32 tensor cores (PyTorch's default for convolutions, cudnn.allow_tf32 = True).
 
 Presets: kitti 64x2048 (FOV 3/-25, 1..85 m), nuscenes 32x1024 (FOV 10/-30, 1..70 m),
 M = N = 5. Without --weights the KITTI architecture (CHANNELS 16/32/64/128,
@@ -115,6 +119,8 @@ def main():
     ap.add_argument("--warmup", type=int, default=2)
     ap.add_argument("--weights")
     ap.add_argument("--dtype", choices=sorted(DTYPES), default="f32")
+    ap.add_argument("--tf32", choices=["off", "on"], default="on",
+                    help="CUDA: allow TF32 in cuDNN convolutions and cuBLAS matmuls (PyTorch's conv default: on)")
     ap.add_argument("--no-stages", action="store_true")
     ap.add_argument("--json", action="store_true", help="print only the JSON object")
     a = ap.parse_args()
@@ -123,6 +129,8 @@ def main():
     device = torch.device(a.device)
     if device.type == "cuda":
         torch.backends.cudnn.benchmark = True
+        torch.backends.cudnn.allow_tf32 = a.tf32 == "on"
+        torch.backends.cuda.matmul.allow_tf32 = a.tf32 == "on"
     net, cfg = build(a)
     net = net.to(device=device, dtype=DTYPES[a.dtype])
     p = PRESETS[a.preset]
@@ -163,6 +171,7 @@ def main():
         "height": p["H"], "width": p["W"],
         "batch": a.batch,
         "dtype": a.dtype,
+        "tf32": a.tf32 if device.type == "cuda" else None,
         "threads": torch.get_num_threads() if device.type == "cpu" else None,
         "iters": a.iters, "warmup": a.warmup,
         "latency_ms": {"median": round(med, 3), "p95": round(float(np.percentile(times, 95)), 3),
