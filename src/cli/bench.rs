@@ -262,6 +262,16 @@ fn adapter_json(ctx: &crate::Context) -> serde_json::Value {
         "backend": format!("{:?}", info.backend),
         "device_type": format!("{:?}", info.device_type),
         "driver": info.driver_info,
+        "shader_f16": ctx.has_f16(),
+        "subgroups": [info.subgroup_min_size, info.subgroup_max_size],
+        "cooperative_matrices": ctx.offered().map(|o| o
+            .cooperative_matrices
+            .iter()
+            .map(|c| format!("{}x{}x{} {:?}->{:?}", c.m_size, c.n_size, c.k_size, c.ab_type, c.cr_type))
+            .collect::<Vec<_>>()),
+        "offers_cooperative_matrix": ctx.offered().map(|o| o
+            .features
+            .contains(wgpu::Features::EXPERIMENTAL_COOPERATIVE_MATRIX)),
     })
 }
 

@@ -57,6 +57,20 @@ struct Inner {
     pipelines: Mutex<HashMap<PipelineKey, Arc<wgpu::ComputePipeline>>>,
     /// First uncaptured wgpu error on a device this context created (see `take_error`).
     uncaptured: Arc<Mutex<Option<String>>>,
+    /// What the adapter offers beyond the enabled features (`None` on a caller's device).
+    offered: Option<Offered>,
+}
+
+/// What an adapter offers, read when the context opened it (for reports: the planner
+/// only uses what the device has enabled).
+#[derive(Clone, Debug)]
+pub struct Offered {
+    /// The adapter's features (a superset of what the engine enables).
+    pub features: wgpu::Features,
+    /// Its cooperative-matrix configurations (`M x N x K`, A/B and C types). wgpu 30
+    /// exposes `EXPERIMENTAL_COOPERATIVE_MATRIX` only for 8x8 f32 (Metal; Vulkan drivers
+    /// that have it), which is why the engine has no cooperative-matrix form yet.
+    pub cooperative_matrices: Vec<wgpu::wgt::CooperativeMatrixProperties>,
 }
 
 /// Identifies a compiled pipeline: shader file, entry point, override constants,
@@ -218,7 +232,13 @@ impl Context {
                 adapter: info.name.clone(),
                 message: e.to_string(),
             })?;
-        let ctx = Self::from_device(device, queue, info);
+        let mut ctx = Self::from_device(device, queue, info);
+        if let Some(inner) = Arc::get_mut(&mut ctx.inner) {
+            inner.offered = Some(Offered {
+                features: adapter.features(),
+                cooperative_matrices: adapter.cooperative_matrix_properties(),
+            });
+        }
         // On a device we own, route uncaptured errors into the context instead of
         // wgpu's default handler, which panics.
         let slot = ctx.inner.uncaptured.clone();
@@ -245,6 +265,7 @@ impl Context {
                 modules: Mutex::new(HashMap::new()),
                 pipelines: Mutex::new(HashMap::new()),
                 uncaptured: Arc::new(Mutex::new(None)),
+                offered: None,
             }),
         }
     }
@@ -302,6 +323,12 @@ impl Context {
             Some(msg) => Err(Error::Gpu(msg)),
             None => Ok(()),
         }
+    }
+
+    /// What the adapter offered when this context opened it (`None` for a caller's
+    /// device, see [`Context::from_device`]).
+    pub fn offered(&self) -> Option<&Offered> {
+        self.inner.offered.as_ref()
     }
 
     /// Whether the device can run [`Precision::F16`] kernels (`SHADER_F16` enabled).

@@ -10,7 +10,7 @@ mod readback;
 pub mod shaders;
 
 pub use buffers::{dispatch_once, storage_buffer, uniform_buffer};
-pub use context::{Context, ContextOptions, LimitsChoice};
+pub use context::{Context, ContextOptions, LimitsChoice, Offered};
 pub(crate) use readback::map_and_copy_async;
 pub use readback::{read_f32, read_u32};
 pub use shaders::Precision;
