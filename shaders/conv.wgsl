@@ -10,6 +10,9 @@
 // Each invocation computes 4 output channels of one output element: every input
 // value is loaded once and used 4 times.
 
+//! include precision.wgsl
+//! f32 only
+
 //! include conv_params.wgsl
 //! include math.wgsl
 

@@ -4,6 +4,9 @@
 // output channels, then HB bias vec4s). The row helpers and why they look as they do:
 // row_common.wgsl.
 
+//! include precision.wgsl
+//! f32 only
+
 override HB: u32 = 4u;
 override WG: u32 = 64u;
 

@@ -6,6 +6,9 @@
 // per-lane loop; each input value read then feeds 4*NB FMAs. Taps are branch-free (clamped address,
 // zero weight factor) so every lane runs the same instruction stream.
 
+//! include precision.wgsl
+//! f32 only
+
 override NB: u32 = 4u;
 
 //! include conv_params.wgsl

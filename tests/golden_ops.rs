@@ -10,7 +10,7 @@ use atppnet::model::params::{
     pack_conv_tiled, pack_lstm, transpose_io, AttentionW, Branch3dW, ConvW,
 };
 use atppnet::model::schema::attention_parts;
-use atppnet::plan::graph::{Graph, Tuning};
+use atppnet::plan::graph::{Graph, Precision, Tuning};
 use atppnet::plan::network::{self, at, whole, AttScratch};
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
 use atppnet::plan::Plan;
@@ -72,10 +72,62 @@ impl Pack {
 }
 
 fn run(g: &Graph, pack: &Pack, inputs: &[(usize, &[f32])], outputs: &[usize]) -> Vec<Vec<f32>> {
+    run_on(common::ctx(), g, pack, inputs, outputs)
+}
+
+fn run_on(
+    ctx: &atppnet::Context,
+    g: &Graph,
+    pack: &Pack,
+    inputs: &[(usize, &[f32])],
+    outputs: &[usize],
+) -> Vec<Vec<f32>> {
     let ids: Vec<usize> = inputs.iter().map(|x| x.0).collect();
     let data: Vec<&[f32]> = inputs.iter().map(|x| x.1).collect();
-    let plan = Plan::new(common::ctx(), g, &pack.data, &ids, outputs).unwrap();
+    let plan = Plan::new(ctx, g, &pack.data, &ids, outputs).unwrap();
     plan.run(&data).unwrap()
+}
+
+/// The f16 tolerance of a GEMM-form op: inputs, weights and the output are rounded to
+/// f16 (unit roundoff u = 2^-11), products and sums are f32. The output's rounding is
+/// at most u |y|; each product carries about 2u of its own from its factors, with
+/// random signs, so for sums that do not cancel their total is about 2u |y| too,
+/// independent of K. 4u max|y| (2^-9 of the output's largest magnitude) leaves a
+/// margin of 3 over the largest error seen on these goldens (1.3u max|y|, mean 0.1u),
+/// while a wrong tap or channel moves outputs by O(|y|).
+fn tol_f16(want: &[f32]) -> f32 {
+    let ymax = want.iter().fold(0f32, |m, v| m.max(v.abs()));
+    (4.0 * 2f32.powi(-11) * ymax).max(TOL)
+}
+
+/// Runs `g` (one GEMM-form op) on the `Limits::default()` context and checks it against
+/// `want` with tolerance `tol`, after asserting the op is one dispatch of `entry`.
+fn check_gemm(
+    name: &str,
+    g: &Graph,
+    entry: &str,
+    pack: &Pack,
+    io: (usize, usize, &[f32]),
+    want: &Tensor,
+    tol: f32,
+) {
+    assert_eq!(g.ops.len(), 1, "{name}: one dispatch");
+    assert_eq!(g.ops[0].entry, entry, "{name}: kernel under test");
+    let r = run_on(
+        common::ctx_default_limits(),
+        g,
+        pack,
+        &[(io.0, io.2)],
+        &[io.1],
+    );
+    let d = common::diff(&r[0], &want.data);
+    eprintln!("{name} ({entry} {:?}): {d:?}, tol {tol:e}", g.precision);
+    assert!(
+        d.max_abs <= tol,
+        "{name} {:?}: max abs {} > {tol}",
+        g.precision,
+        d.max_abs
+    );
 }
 
 fn check(name: &str, got: &[f32], want: &Tensor) {
@@ -121,14 +173,21 @@ fn conv_case(name: &str) {
     // Both forms of the tiled kernel: one output pixel per invocation (GPUs) and four
     // (CPU adapters; these small images end in partial invocations).
     // And the adapter's own choice (lavapipe: subgroups, so 3x3 "same" convs on widths
-    // that are a multiple of 4 run conv_sg4).
-    for tuning in [
-        Tuning::default(),
-        Tuning::for_device_type(wgpu::DeviceType::Cpu),
-        Tuning::for_context(common::ctx()),
+    // that are a multiple of 4 run conv_sg4). Then the GPU form (conv_gemm) at f32 and
+    // f16 on the Limits::default() context.
+    for (tuning, precision) in [
+        (Tuning::one_pixel(), Precision::F32),
+        (
+            Tuning::for_device_type(wgpu::DeviceType::Cpu),
+            Precision::F32,
+        ),
+        (Tuning::for_context(common::ctx()), Precision::F32),
+        (Tuning::gpu(), Precision::F32),
+        (Tuning::gpu(), Precision::F16),
     ] {
         let mut g = Graph {
             tuning,
+            precision,
             ..Graph::default()
         };
         let xin = g.pinned(x.data.len(), "x");
@@ -147,6 +206,14 @@ fn conv_case(name: &str) {
             geom,
             act,
         );
+        if tuning.gemm {
+            let tol = match precision {
+                Precision::F32 => TOL,
+                Precision::F16 => tol_f16(&y.data),
+            };
+            check_gemm(name, &g, "conv_gemm", &pack, (xin, out, &x.data), &y, tol);
+            continue;
+        }
         if cw.tiled.is_some() {
             let row = !three_d
                 && (cw.kh, cw.kw) == (3, 3)
@@ -244,16 +311,21 @@ fn convt_case(name: &str) {
         cw.tiled.is_some(),
         "{name}: the tiled form is one under test"
     );
-    // GPUs run the plain kernel, CPU adapters the tiled 4-pixel one.
-    for (tuning, entry) in [
-        (Tuning::default(), "convt"),
+    // The plain kernel (one pixel per invocation), CPU adapters' tiled 4-pixel one, and
+    // the GPU form at f32 and f16 (on the Limits::default() context).
+    for (tuning, entry, precision) in [
+        (Tuning::one_pixel(), "convt", Precision::F32),
         (
             Tuning::for_device_type(wgpu::DeviceType::Cpu),
             "convt_tiled4",
+            Precision::F32,
         ),
+        (Tuning::gpu(), "convt_gemm", Precision::F32),
+        (Tuning::gpu(), "convt_gemm", Precision::F16),
     ] {
         let mut g = Graph {
             tuning,
+            precision,
             ..Graph::default()
         };
         let xin = g.pinned(x.data.len(), "x");
@@ -267,6 +339,14 @@ fn convt_case(name: &str) {
             input,
             Act::None,
         );
+        if tuning.gemm {
+            let tol = match precision {
+                Precision::F32 => TOL,
+                Precision::F16 => tol_f16(&y.data),
+            };
+            check_gemm(name, &g, entry, &pack, (xin, out, &x.data), &y, tol);
+            continue;
+        }
         assert!(
             g.ops.iter().all(|o| o.entry == entry),
             "{name}: kernel under test"

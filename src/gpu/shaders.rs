@@ -57,6 +57,7 @@ pub const ALL: &[(&str, &str)] = registry![
     "conv.wgsl",
     "conv_tiled.wgsl",
     "conv_sg.wgsl",
+    "conv_gemm.wgsl",
     "convt.wgsl",
     "lstm.wgsl",
     "lstm_tiled.wgsl",

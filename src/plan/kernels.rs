@@ -126,6 +126,8 @@ forms! {
     Conv, ConvTiled, ConvTiled4, ConvSg4, Conv1Sg4, Conv1Sg8,
     // Transposed convs.
     Convt, ConvtTiled4,
+    // The GPU forms of both (implicit GEMM, one dispatch per op).
+    ConvGemm, ConvtGemm,
     // Conv-LSTM cells.
     LstmCell, LstmTiled, LstmTiledSmall, LstmTiled4, LstmSgW1, LstmSgW2, LstmSgW4, LstmSgW8,
     // Reductions, attention, heads.
@@ -286,10 +288,12 @@ const STAT: fn() -> UniformLayout = StatP::layout;
 const ATT: fn() -> UniformLayout = AttP::layout;
 const SG: &[&str] = &["HB", "WG"];
 const TILED: &[&str] = &["HB", "STORAGE"];
+/// The GEMM forms' tile shape (`plan::ops::conv::GemmTile`).
+const GEMM_TILE: &[&str] = &["WM", "WN", "TN", "BK"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 24] = {
+const DESCS: [(KernelForm, KernelDesc); 26] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -301,6 +305,8 @@ const DESCS: [(KernelForm, KernelDesc); 24] = {
         (K::Conv1Sg8, row("conv_sg.wgsl", "conv1_sg8", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
         (K::Convt, row("convt.wgsl", "convt", CONVT, 3, &[("src", 0), ("dst", 1), ("wts", 2)], &[], P::Storage)),
         (K::ConvtTiled4, row("convt.wgsl", "convt_tiled4", CONVT, 3, &[("src", 0), ("dst", 1), ("wb", 4)], &["NB"], P::ConvBlocks)),
+        (K::ConvGemm, row("conv_gemm.wgsl", "conv_gemm", CONV, 4, &CONV_STORAGE, GEMM_TILE, P::Storage)),
+        (K::ConvtGemm, row("conv_gemm.wgsl", "convt_gemm", CONVT, 5, &[("src_a", 0), ("dst", 2), ("wts", 3)], GEMM_TILE, P::Storage)),
         (K::LstmCell, row("lstm.wgsl", "lstm_cell", LSTM, 7, &LSTM_STORAGE, &[], P::Storage)),
         (K::LstmTiled, row("lstm_tiled.wgsl", "lstm_tiled", LSTM, 7, &LSTM_WINDOW, TILED, P::LstmBlocks)),
         (K::LstmTiledSmall, row("lstm_tiled.wgsl", "lstm_tiled_small", LSTM, 7, &LSTM_WINDOW, TILED, P::LstmBlocksStorage)),
@@ -379,6 +385,9 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
     use KernelForm as K;
     let conv4 = t.conv_px() == 4;
     match *op {
+        // The GPU forms take every conv shape (tile shape per op: plan::ops::conv::GemmTile).
+        Op::Conv { .. } if t.gemm => K::ConvGemm,
+        Op::ConvTranspose { .. } if t.gemm => K::ConvtGemm,
         Op::Conv { w, geom } => {
             let Some(tiled) = w.tiled else {
                 return K::Conv;

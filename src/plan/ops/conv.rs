@@ -1,5 +1,6 @@
-//! The direct convolution (2D or 3D) and its forms: `conv` (storage weights, GPUs
-//! without packing), `conv_tiled` / `conv_tiled4` (uniform weight windows, 1 or 4
+//! The direct convolution (2D or 3D) and its forms: `conv_gemm` (the GPU form, implicit
+//! GEMM, one dispatch per op, tile shape by [`GemmTile::for_cols`]), `conv` (storage
+//! weights, no packing), `conv_tiled` / `conv_tiled4` (uniform weight windows, 1 or 4
 //! pixels per invocation), `conv_sg4` / `conv1_sg4` / `conv1_sg8` (subgroup row kernels
 //! on CPU adapters).
 
@@ -146,6 +147,14 @@ pub fn conv(
         ("dst", Res::T(dst.t)),
     ];
     let form = choose(&Op::Conv { w, geom: &geom }, &g.tuning);
+    if form == KernelForm::ConvGemm {
+        let m = geom.frames * npix;
+        let bind = [io[0], io[1], io[2], ("wts", Res::Weights)];
+        let flops = 2 * (w.cout * macs) as u64;
+        let t = GemmTile::for_cols(w.cout);
+        g.push(form.dispatch(&p, &bind, t.groups(m, w.cout), t.constants(), flops));
+        return;
+    }
     match (form, w.tiled) {
         (KernelForm::Conv, _) | (_, None) => {
             let groups = [
@@ -194,5 +203,87 @@ fn blocks(
         }
         let flops = 2 * (n * macs) as u64;
         g.push(form.dispatch(&q, &bind, groups, constants.clone(), flops));
+    }
+}
+
+/// The tile shape of one GEMM-form dispatch (`shaders/conv_gemm.wgsl`'s overrides):
+/// `wm x wn` invocations, each a register tile of 4 rows (output pixels) x `tn`
+/// columns (output channels), so a workgroup computes `4 wm x wn tn` outputs and stages
+/// `bk` values of K per barrier pair. Every shape keeps `wn` a multiple of 4 (the A
+/// loader's row stays fixed across K) and at most 2048 A values and 16 x 65 B values
+/// staged (12.6 KiB of workgroup memory at f32).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GemmTile {
+    /// Invocations along M (the tile has `4 * wm` rows).
+    pub wm: u32,
+    /// Invocations along N.
+    pub wn: u32,
+    /// Columns per invocation: 1, 2, 4 or 8.
+    pub tn: u32,
+    /// K values staged per chunk.
+    pub bk: u32,
+}
+
+impl GemmTile {
+    /// The tile for `n` GEMM columns (output channels; `cout x 8` for the transposed
+    /// conv): the narrowest column tile that holds them, up to 64, so narrow convs (the
+    /// 16-channel full-resolution convs, the attention's 8- and 1-channel ones) do not
+    /// compute 4-16x padding columns, and the rows grow as the columns shrink so every
+    /// tile has 256 invocations (1-4 columns: 64, with 4 columns for 1 channel).
+    /// Arithmetic intensity as staged (2 BM BN BK FLOPs per (BM + BN) BK values loaded):
+    /// 21.3 / 12.8 / 7.5 / 3.9 / 1.9 FLOP per byte at f32 for 64 / 32 / 16 / 8 / 4
+    /// columns, twice that at f16.
+    pub fn for_cols(n: usize) -> Self {
+        let (wm, wn, tn, bk) = match n {
+            0..=4 => (64, 4, 1, 8),
+            5..=8 => (64, 4, 2, 8),
+            9..=16 => (64, 4, 4, 8),
+            17..=32 => (32, 8, 4, 16),
+            _ => (32, 8, 8, 16),
+        };
+        Self { wm, wn, tn, bk }
+    }
+
+    /// Rows (GEMM M) per workgroup.
+    pub fn bm(&self) -> usize {
+        4 * self.wm as usize
+    }
+
+    /// Columns (GEMM N) per workgroup.
+    pub fn bn(&self) -> usize {
+        (self.wn * self.tn) as usize
+    }
+
+    /// Invocations per workgroup.
+    pub fn invocations(&self) -> usize {
+        (self.wm * self.wn) as usize
+    }
+
+    /// Workgroup memory the shader declares for its tiles, in bytes, at `elem` bytes
+    /// per activation (the declaration is sized for the largest tile: 2048 A + 1040 B
+    /// values, plus 32 16-byte K-table entries).
+    pub fn workgroup_bytes(elem: usize) -> usize {
+        (2048 + 1040) * elem + 32 * 16
+    }
+
+    /// The override constants.
+    pub fn constants(&self) -> Vec<(&'static str, u64)> {
+        vec![
+            ("WM", self.wm as u64),
+            ("WN", self.wn as u64),
+            ("TN", self.tn as u64),
+            ("BK", self.bk as u64),
+        ]
+    }
+
+    /// The grid for `m` rows and `n` columns in one dispatch: row tiles on x (and y past
+    /// 65535), column tiles on z.
+    pub fn groups(&self, m: usize, n: usize) -> [u32; 3] {
+        let mt = m.div_ceil(self.bm());
+        [
+            mt.min(65535) as u32,
+            mt.div_ceil(65535) as u32,
+            n.div_ceil(self.bn()) as u32,
+        ]
     }
 }

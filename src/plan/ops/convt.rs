@@ -1,6 +1,9 @@
-//! The transposed conv, kernel `(kt, 2, 4)` = stride `(1, 2, 4)`: `convt` (storage
-//! weights) and `convt_tiled4` (uniform windows, 4 pixels per invocation).
+//! The transposed conv, kernel `(kt, 2, 4)` = stride `(1, 2, 4)`: `convt_gemm` (the GPU
+//! form: implicit GEMM over rows (frame, output time, input pixel) x columns (output
+//! channel, spatial tap), one dispatch), `convt` (storage weights) and `convt_tiled4`
+//! (uniform windows, 4 pixels per invocation).
 
+use super::conv::GemmTile;
 use super::Act;
 use crate::model::pack::ConvW;
 use crate::plan::graph::{Graph, Res, Slice};
@@ -51,6 +54,14 @@ pub fn convt(
     let flops_per_co = 2 * (frames * h * 2 * ww * 4 * tout * w.cin * w.kt.min(t)) as u64;
     let io = [("src", Res::T(src.t)), ("dst", Res::T(dst.t))];
     match (choose(&Op::ConvTranspose { w }, &g.tuning), w.tiled) {
+        (KernelForm::ConvtGemm, _) => {
+            let (m, n) = (frames * tout * h * ww, w.cout * 8);
+            let t = GemmTile::for_cols(n);
+            let bind = [("src_a", io[0].1), ("dst", io[1].1), ("wts", Res::Weights)];
+            let flops = flops_per_co * w.cout as u64;
+            let form = KernelForm::ConvtGemm;
+            g.push(form.dispatch(&p, &bind, t.groups(m, n), t.constants(), flops));
+        }
         (KernelForm::ConvtTiled4, Some(tc)) => {
             // Workgroup row y = the spatial tap (8 of them).
             let groups = [(tout * h * ww).div_ceil(256) as u32, 8, frames as u32];

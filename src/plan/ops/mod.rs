@@ -13,7 +13,7 @@ use super::graph::Slice;
 
 pub use super::kernels::{sg_windows, SEQ_HW, SMALL_PIXELS};
 pub use attention::{att_chan_gate, att_combine, window_init, AttDims};
-pub use conv::{conv, ConvGeom};
+pub use conv::{conv, ConvGeom, GemmTile};
 pub use convt::convt;
 pub use heads::heads;
 pub use lstm::{lstm, LstmIo};
