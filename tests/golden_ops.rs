@@ -107,19 +107,13 @@ fn check_gemm(
     g: &Graph,
     entry: &str,
     pack: &Pack,
-    io: (usize, usize, &[f32]),
+    io: (&[(usize, &[f32])], usize),
     want: &Tensor,
     tol: f32,
 ) {
     assert_eq!(g.ops.len(), 1, "{name}: one dispatch");
     assert_eq!(g.ops[0].entry, entry, "{name}: kernel under test");
-    let r = run_on(
-        common::ctx_default_limits(),
-        g,
-        pack,
-        &[(io.0, io.2)],
-        &[io.1],
-    );
+    let r = run_on(common::ctx_default_limits(), g, pack, io.0, &[io.1]);
     let d = common::diff(&r[0], &want.data);
     eprintln!("{name} ({entry} {:?}): {d:?}, tol {tol:e}", g.precision);
     assert!(
@@ -138,12 +132,20 @@ fn check(name: &str, got: &[f32], want: &Tensor) {
 
 fn conv_case(name: &str) {
     let f = load(name);
-    let x = f.f32("x").unwrap();
+    // One source `x`, or two channel-concatenated ones `xa`, `xb` (b through ReLU6 where
+    // the metadata says so).
+    let srcs: Vec<(Tensor, bool)> = if f.contains("x") {
+        vec![(f.f32("x").unwrap(), false)]
+    } else {
+        let relu6 = f.metadata("relu6_b") == Some("true");
+        vec![(f.f32("xa").unwrap(), false), (f.f32("xb").unwrap(), relu6)]
+    };
+    let x = &srcs[0].0;
     let w = f.f32("weight").unwrap();
     let b = f.contains("bias").then(|| f.f32("bias").unwrap());
     let y = f.f32("y").unwrap();
     let three_d = x.shape.len() == 5;
-    let (n, cin) = (x.shape[0], x.shape[1]);
+    let n = x.shape[0];
     let input = if three_d {
         (x.shape[2], x.shape[3], x.shape[4])
     } else {
@@ -190,18 +192,21 @@ fn conv_case(name: &str) {
             precision,
             ..Graph::default()
         };
-        let xin = g.pinned(x.data.len(), "x");
+        let ins: Vec<(usize, &[f32])> = srcs
+            .iter()
+            .map(|(t, _)| (g.pinned(t.data.len(), "x"), &t.data[..]))
+            .collect();
         let out = g.pinned(y.data.len(), "y");
-        let per = |v: usize| v / n;
+        let src = |i: usize| Src {
+            s: whole(ins[i].0, srcs[i].0.data.len() / n),
+            ch: srcs[i].0.shape[1],
+            relu6: srcs[i].1,
+        };
         ops::conv(
             &mut g,
-            Src {
-                s: whole(xin, per(x.data.len())),
-                ch: cin,
-                relu6: false,
-            },
-            None,
-            whole(out, per(y.data.len())),
+            src(0),
+            (srcs.len() > 1).then(|| src(1)),
+            whole(out, y.data.len() / n),
             &cw,
             geom,
             act,
@@ -211,7 +216,7 @@ fn conv_case(name: &str) {
                 Precision::F32 => TOL,
                 Precision::F16 => tol_f16(&y.data),
             };
-            check_gemm(name, &g, "conv_gemm", &pack, (xin, out, &x.data), &y, tol);
+            check_gemm(name, &g, "conv_gemm", &pack, (&ins, out), &y, tol);
             continue;
         }
         if cw.tiled.is_some() {
@@ -239,7 +244,7 @@ fn conv_case(name: &str) {
                 "{name}: kernel under test"
             );
         }
-        let r = run(&g, &pack, &[(xin, &x.data)], &[out]);
+        let r = run(&g, &pack, &ins, &[out]);
         check(&format!("{name} ({tuning:?})"), &r[0], &y);
     }
 }
@@ -284,6 +289,13 @@ fn conv2d_1x1_bias() {
     conv_case("conv2d_1x1_bias");
 }
 
+/// Two sources (b through ReLU6), two column tiles of conv_gemm (70 channels), 25 K
+/// chunks (the last partial), a row tile across the frame boundary.
+#[test]
+fn conv2d_two_sources() {
+    conv_case("conv2d_two_src");
+}
+
 #[test]
 fn conv3d_3x3x3_circular() {
     conv_case("conv3d_3x3x3");
@@ -305,8 +317,9 @@ fn convt_case(name: &str) {
     } else {
         (1, x.shape[2], x.shape[3])
     };
+    let b = f.contains("bias").then(|| f.f32("bias").unwrap());
     let mut pack = Pack { data: Vec::new() };
-    let cw = pack.conv(&w, None, true);
+    let cw = pack.conv(&w, b.as_ref(), true);
     assert!(
         cw.tiled.is_some(),
         "{name}: the tiled form is one under test"
@@ -344,7 +357,7 @@ fn convt_case(name: &str) {
                 Precision::F32 => TOL,
                 Precision::F16 => tol_f16(&y.data),
             };
-            check_gemm(name, &g, entry, &pack, (xin, out, &x.data), &y, tol);
+            check_gemm(name, &g, entry, &pack, (&[(xin, &x.data)], out), &y, tol);
             continue;
         }
         assert!(
@@ -364,6 +377,13 @@ fn convt2d() {
 #[test]
 fn convt3d_overlapping_time_taps() {
     convt_case("convt3d_basic");
+}
+
+/// 96 GEMM columns (12 channels x 8 taps: two column tiles of convt_gemm), a partial K
+/// chunk, bias.
+#[test]
+fn convt2d_two_column_tiles() {
+    convt_case("convt2d_wide");
 }
 
 fn lstm_case(name: &str) {

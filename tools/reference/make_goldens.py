@@ -435,6 +435,33 @@ def make_ops():
     _save_op("convt3d_basic", {"x": x, "weight": w, "y": y}, {"stride": "1,2,4", "padding": "0,0,0"})
     names.append("convt3d_basic")
 
+    # The GEMM form's tiles (conv_gemm): two channel-concatenated sources, b read
+    # through ReLU6 (as the Conv-LSTM stack's inputs are), into 70 channels = two
+    # column tiles of 64 (the second partial); K = 44 x 9 = 396 (25 chunks of 16, the
+    # last partial); two frames of 95 pixels, the first tile of 128 rows spanning the
+    # frame boundary; bias. Its own generator.
+    g = np.random.default_rng(20261222)
+    xa = _rand(g, (2, 24, 5, 19), -2, 2)
+    xb = _rand(g, (2, 20, 5, 19), -3, 9)
+    w = _rand(g, (70, 44, 3, 3)) * math.sqrt(3.0 / (44 * 9))
+    b = _rand(g, (70,), -0.5, 0.5)
+    xab = torch.cat([xa, F.relu6(xb)], 1)
+    y = ar.lrelu(ar.conv2d_ref(xab, w, b, (1, 1), (1, 1), (1, 1), True))
+    _save_op("conv2d_two_src", {"xa": xa, "xb": xb, "weight": w, "bias": b, "y": y},
+             {"stride": "1,1", "padding": "1,1", "dilation": "1,1", "circular": "true",
+              "act": "leaky_relu", "relu6_b": "true"})
+    names.append("conv2d_two_src")
+    # convt_gemm's column tiles: 12 channels x 8 taps = 96 columns (64 + 32), K = 20
+    # (16 + a partial 4), with bias. Its own generator.
+    g = np.random.default_rng(20261223)
+    x = _rand(g, (2, 20, 3, 5), -2, 2)
+    w = _rand(g, (20, 12, 2, 4)) * math.sqrt(3.0 / 20)
+    b = _rand(g, (12,), -0.5, 0.5)
+    y = F.conv_transpose2d(x, w, b, stride=(2, 4))
+    _save_op("convt2d_wide", {"x": x, "weight": w, "bias": b, "y": y},
+             {"stride": "2,4", "padding": "0,0"})
+    names.append("convt2d_wide")
+
     # 3-D branch memory reinterpretation with the two 1x1x1 convs
     B, M, C, D, h, w_ = 2, 5, 6, 4, 2, 3
     e = torch.from_numpy(rng.normal(0, 1, (B, M, C, h, w_)).astype(np.float32))

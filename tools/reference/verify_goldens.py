@@ -42,13 +42,18 @@ def check_ops():
         name = os.path.basename(path)[: -len(".safetensors")]
         t, m = load_file(path), _meta(path)
         if name.startswith("conv2d_"):
-            y = ar.conv2d_ref(t["x"], t["weight"], t.get("bias"), _ints(m["stride"]),
+            x = t.get("x")
+            if x is None:  # two sources, b through ReLU6 where the metadata says so
+                xb = F.relu6(t["xb"]) if m.get("relu6_b") == "true" else t["xb"]
+                x = torch.cat([t["xa"], xb], 1)
+            y = ar.conv2d_ref(x, t["weight"], t.get("bias"), _ints(m["stride"]),
                               _ints(m["padding"]), _ints(m["dilation"]), m["circular"] == "true")
             if m["act"] == "leaky_relu":
                 y = ar.lrelu(y)
             err = (y - t["y"]).abs().max().item()
         elif name.startswith("convt2d_"):
-            err = (F.conv_transpose2d(t["x"], t["weight"], stride=_ints(m["stride"])) - t["y"]).abs().max().item()
+            y = F.conv_transpose2d(t["x"], t["weight"], t.get("bias"), stride=_ints(m["stride"]))
+            err = (y - t["y"]).abs().max().item()
         elif name.startswith("convt3d_"):
             err = (F.conv_transpose3d(t["x"], t["weight"], stride=_ints(m["stride"])) - t["y"]).abs().max().item()
         elif name.startswith("conv3d_"):

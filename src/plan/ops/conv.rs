@@ -287,3 +287,37 @@ impl GemmTile {
         ]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::GemmTile;
+
+    #[test]
+    fn gemm_tiles_fit_the_default_limits() {
+        for n in 1..=200 {
+            let t = GemmTile::for_cols(n);
+            // 256 invocations, A tile <= 2048 values, B tile <= 1040 (what the shader
+            // declares), the loader's row fixed across K (invocations a multiple of BM).
+            assert!(t.invocations() <= 256, "{n}: {t:?}");
+            assert!(t.bk as usize * t.bm() <= 2048, "{n}: {t:?}");
+            assert!(t.bk as usize * (t.bn() + 1) <= 1040, "{n}: {t:?}");
+            assert_eq!(t.invocations() % t.bm(), 0, "{n}: {t:?}");
+            assert!([1, 2, 4, 8].contains(&t.tn), "{n}: {t:?}");
+            // No more than 4x padding columns, and none past 64 columns.
+            assert!(t.bn() <= 4 * n && (n < 64 || t.bn() == 64), "{n}: {t:?}");
+        }
+        assert!(GemmTile::workgroup_bytes(4) <= 16384);
+        assert_eq!(GemmTile::workgroup_bytes(4), 12864);
+        assert_eq!(GemmTile::workgroup_bytes(2), 6688);
+    }
+
+    #[test]
+    fn gemm_grid_covers_every_row_and_column() {
+        let t = GemmTile::for_cols(70);
+        assert_eq!(t.groups(190, 70), [2, 1, 2]);
+        // Past 65535 row tiles the rest goes on y (the shader's tile is x + 65535 y).
+        let g = t.groups(128 * 70000, 70);
+        assert_eq!(g, [65535, 2, 2]);
+        assert!(g[0] as usize * g[1] as usize >= 70000);
+    }
+}
