@@ -216,7 +216,13 @@ fn conv_case(name: &str) {
                 Precision::F32 => TOL,
                 Precision::F16 => tol_f16(&y.data),
             };
-            check_gemm(name, &g, "conv_gemm", &pack, (&ins, out), &y, tol);
+            // 3x3 stride-1 2D convs stage a halo patch, the others im2col rows.
+            let rows = !three_d
+                && (cw.kh, cw.kw) == (3, 3)
+                && geom.stride == (1, 1, 1)
+                && geom.dil == (1, 1);
+            let entry = if rows { "conv_gemm_rows" } else { "conv_gemm" };
+            check_gemm(name, &g, entry, &pack, (&ins, out), &y, tol);
             continue;
         }
         if cw.tiled.is_some() {

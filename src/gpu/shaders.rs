@@ -58,6 +58,7 @@ pub const ALL: &[(&str, &str)] = registry![
     "conv_tiled.wgsl",
     "conv_sg.wgsl",
     "conv_gemm.wgsl",
+    "conv_gemm_rows.wgsl",
     "convt.wgsl",
     "lstm.wgsl",
     "lstm_tiled.wgsl",

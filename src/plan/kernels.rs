@@ -127,7 +127,7 @@ forms! {
     // Transposed convs.
     Convt, ConvtTiled4,
     // The GPU forms of both (implicit GEMM, one dispatch per op).
-    ConvGemm, ConvtGemm,
+    ConvGemm, ConvGemmRows, ConvtGemm,
     // Conv-LSTM cells.
     LstmCell, LstmTiled, LstmTiledSmall, LstmTiled4, LstmSgW1, LstmSgW2, LstmSgW4, LstmSgW8,
     // Reductions, attention, heads.
@@ -290,10 +290,12 @@ const SG: &[&str] = &["HB", "WG"];
 const TILED: &[&str] = &["HB", "STORAGE"];
 /// The GEMM forms' tile shape (`plan::ops::conv::GemmTile`).
 const GEMM_TILE: &[&str] = &["WM", "WN", "TN", "BK"];
+/// The halo-patch GEMM's (its K chunk is fixed: 4 channels x 9 taps).
+const GEMM_ROWS_TILE: &[&str] = &["WM", "WN", "TN"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 26] = {
+const DESCS: [(KernelForm, KernelDesc); 27] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -306,6 +308,7 @@ const DESCS: [(KernelForm, KernelDesc); 26] = {
         (K::Convt, row("convt.wgsl", "convt", CONVT, 3, &[("src", 0), ("dst", 1), ("wts", 2)], &[], P::Storage)),
         (K::ConvtTiled4, row("convt.wgsl", "convt_tiled4", CONVT, 3, &[("src", 0), ("dst", 1), ("wb", 4)], &["NB"], P::ConvBlocks)),
         (K::ConvGemm, row("conv_gemm.wgsl", "conv_gemm", CONV, 4, &CONV_STORAGE, GEMM_TILE, P::Storage)),
+        (K::ConvGemmRows, row("conv_gemm_rows.wgsl", "conv_gemm_rows", CONV, 4, &CONV_STORAGE, GEMM_ROWS_TILE, P::Storage)),
         (K::ConvtGemm, row("conv_gemm.wgsl", "convt_gemm", CONVT, 5, &[("src_a", 0), ("dst", 2), ("wts", 3)], GEMM_TILE, P::Storage)),
         (K::LstmCell, row("lstm.wgsl", "lstm_cell", LSTM, 7, &LSTM_STORAGE, &[], P::Storage)),
         (K::LstmTiled, row("lstm_tiled.wgsl", "lstm_tiled", LSTM, 7, &LSTM_WINDOW, TILED, P::LstmBlocks)),
@@ -385,7 +388,10 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
     use KernelForm as K;
     let conv4 = t.conv_px() == 4;
     match *op {
-        // The GPU forms take every conv shape (tile shape per op: plan::ops::conv::GemmTile).
+        // The GPU forms take every conv shape (tile shape per op: plan::ops::conv::GemmTile):
+        // 3x3 stride-1 2D convs stage a halo patch (each input value loaded once for its
+        // 9 taps), the others im2col rows.
+        Op::Conv { w, geom } if t.gemm && halo_patch(w, geom) => K::ConvGemmRows,
         Op::Conv { .. } if t.gemm => K::ConvGemm,
         Op::ConvTranspose { .. } if t.gemm => K::ConvtGemm,
         Op::Conv { w, geom } => {
@@ -453,6 +459,16 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
         Op::AttCombine => K::AttCombine,
         Op::Heads => K::Heads,
     }
+}
+
+/// Whether a conv takes `conv_gemm_rows` under the GPU forms: 2D, 3x3, stride 1, no
+/// dilation (any padding, circular or zero).
+fn halo_patch(w: &ConvW, geom: &ConvGeom) -> bool {
+    (w.kt, w.kh, w.kw) == (1, 3, 3)
+        && geom.input.0 == 1
+        && geom.stride == (1, 1, 1)
+        && geom.dil == (1, 1)
+        && geom.pad.0 == 0
 }
 
 /// Windows per dispatch of the subgroup LSTM for `blocks` blocks of `hb` channels: the

@@ -1,5 +1,6 @@
-//! The direct convolution (2D or 3D) and its forms: `conv_gemm` (the GPU form, implicit
-//! GEMM, one dispatch per op, tile shape by [`GemmTile::for_cols`]), `conv` (storage
+//! The direct convolution (2D or 3D) and its forms: `conv_gemm` / `conv_gemm_rows` (the
+//! GPU forms, implicit GEMM, one dispatch per op, tile shape by [`GemmTile::for_cols`];
+//! `_rows` stages a halo patch for 3x3 stride-1 2D convs), `conv` (storage
 //! weights, no packing), `conv_tiled` / `conv_tiled4` (uniform weight windows, 1 or 4
 //! pixels per invocation), `conv_sg4` / `conv1_sg4` / `conv1_sg8` (subgroup row kernels
 //! on CPU adapters).
@@ -147,12 +148,23 @@ pub fn conv(
         ("dst", Res::T(dst.t)),
     ];
     let form = choose(&Op::Conv { w, geom: &geom }, &g.tuning);
-    if form == KernelForm::ConvGemm {
-        let m = geom.frames * npix;
+    if matches!(form, KernelForm::ConvGemm | KernelForm::ConvGemmRows) {
         let bind = [io[0], io[1], io[2], ("wts", Res::Weights)];
         let flops = 2 * (w.cout * macs) as u64;
         let t = GemmTile::for_cols(w.cout);
-        g.push(form.dispatch(&p, &bind, t.groups(m, w.cout), t.constants(), flops));
+        let (groups, mut constants) = if form == KernelForm::ConvGemmRows {
+            // Tiles of wm / 8 output rows x 32 columns of one frame.
+            let rows = (t.wm / 8) as usize;
+            let (h, ww) = (p.hout as usize, p.wout as usize);
+            let tiles = geom.frames * h.div_ceil(rows) * ww.div_ceil(32);
+            (t.groups(tiles * t.bm(), w.cout), t.constants())
+        } else {
+            (t.groups(geom.frames * npix, w.cout), t.constants())
+        };
+        if form == KernelForm::ConvGemmRows {
+            constants.retain(|(c, _)| *c != "BK");
+        }
+        g.push(form.dispatch(&p, &bind, groups, constants, flops));
         return;
     }
     match (form, w.tiled) {
@@ -266,6 +278,12 @@ impl GemmTile {
         (2048 + 1040) * elem + 32 * 16
     }
 
+    /// Workgroup memory `conv_gemm_rows` declares, in bytes: its halo patch (4 channels
+    /// x up to 10 rows x 35) and B tile (36 x up to 65 values).
+    pub fn rows_workgroup_bytes(elem: usize) -> usize {
+        (1400 + 2340) * elem
+    }
+
     /// The override constants.
     pub fn constants(&self) -> Vec<(&'static str, u64)> {
         vec![
@@ -306,6 +324,16 @@ mod tests {
             // No more than 4x padding columns, and none past 64 columns.
             assert!(t.bn() <= 4 * n && (n < 64 || t.bn() == 64), "{n}: {t:?}");
         }
+        // conv_gemm_rows: the halo patch of 4 channels x (wm / 8 + 2) rows x 35 and the
+        // B tile of 36 K values fit what it declares, 1400 + 2340 values.
+        for n in 1..=200 {
+            let t = GemmTile::for_cols(n);
+            assert_eq!(t.wm % 8, 0, "{n}: {t:?}");
+            assert!(4 * (t.wm as usize / 8 + 2) * 35 <= 1400, "{n}: {t:?}");
+            assert!(36 * (t.bn() + 1) <= 2340, "{n}: {t:?}");
+        }
+        assert_eq!(GemmTile::rows_workgroup_bytes(4), 14960);
+        assert_eq!(GemmTile::rows_workgroup_bytes(2), 7480);
         assert!(GemmTile::workgroup_bytes(4) <= 16384);
         assert_eq!(GemmTile::workgroup_bytes(4), 12864);
         assert_eq!(GemmTile::workgroup_bytes(2), 6688);
