@@ -9,6 +9,8 @@
 // h because neighbours still read h. An optional second output writes h' again (the
 // decoder's last layer feeds both the up path and the attention window).
 
+//! include precision.wgsl
+//! f32 only
 //! include lstm_common.wgsl
 //! include math.wgsl
 

@@ -1,9 +1,13 @@
-// Shared by the Conv-LSTM kernels (lstm.wgsl, lstm_tiled.wgsl, lstm_sg.wgsl): the
-// cell's parameters (plan::ops::lstm's LstmP, field for field), the bindings all of
-// them have (each adds its weights at 6, and more windows or the storage copy), and
-// the gate math and stores. `w_off` / `bias_off` are read by the plain kernel (storage
-// layout), `ch0` (first hidden channel), `blk_off` / `blk_stride` / `nblk` (vec4
-// units; the one-dispatch small-image form) by the tiled ones.
+// Shared by the Conv-LSTM kernels (lstm.wgsl, lstm_tiled.wgsl, lstm_sg.wgsl,
+// lstm_gemm.wgsl): the cell's parameters (plan::ops::lstm's LstmP, field for field), the
+// bindings all of them have (each adds its weights at 6, and more windows or the storage
+// copy), and the gate math and stores. `w_off` / `bias_off` are read by the plain kernel
+// (storage layout), `ch0` (first hidden channel), `blk_off` / `blk_stride` / `nblk` (vec4
+// units; the one-dispatch small-image form) by the tiled ones, `w_hb` (hidden channels
+// per block, 0 for the storage layout) by lstm_gemm.wgsl. Activations are `st`
+// (precision.wgsl, which every includer includes first); the gate math is f32. Only
+// lstm_gemm.wgsl has an f16 form: the CPU adapters' kernels compute in f32 types and
+// are marked `//! f32 only`.
 // The gates follow the reference's ConvLSTM cell: i, f, g, o from one conv over
 // concat(x, h); c' = sig(f) c + sig(i) relu6(g); h' = sig(o) relu6(c').
 
@@ -14,15 +18,15 @@ struct Lstm {
     has_h: u32, c_off: u32, c_fs: u32, has_c: u32,
     o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
     has_o2: u32, w_off: u32, bias_off: u32, ch0: u32,
-    blk_off: u32, blk_stride: u32, nblk: u32, _pad: u32,
+    blk_off: u32, blk_stride: u32, nblk: u32, w_hb: u32,
 }
 
-@group(0) @binding(0) var<storage, read_write> src_a: array<f32>;
-@group(0) @binding(1) var<storage, read_write> src_b: array<f32>;
-@group(0) @binding(2) var<storage, read_write> src_h: array<f32>;
-@group(0) @binding(3) var<storage, read_write> cell: array<f32>;
-@group(0) @binding(4) var<storage, read_write> out_h: array<f32>;
-@group(0) @binding(5) var<storage, read_write> out_h2: array<f32>;
+@group(0) @binding(0) var<storage, read_write> src_a: array<st>;
+@group(0) @binding(1) var<storage, read_write> src_b: array<st>;
+@group(0) @binding(2) var<storage, read_write> src_h: array<st>;
+@group(0) @binding(3) var<storage, read_write> cell: array<st>;
+@group(0) @binding(4) var<storage, read_write> out_h: array<st>;
+@group(0) @binding(5) var<storage, read_write> out_h2: array<st>;
 @group(0) @binding(7) var<uniform> p: Lstm;
 
 // Gate math and stores for one pixel's hidden channels ch_first .. ch_first+nch-1
@@ -43,14 +47,14 @@ fn cell_out(pix: u32, f: u32, ch_first: u32, nch: u32,
         let ci_idx = p.c_off + f * p.c_fs + ch * hw + pix;
         var c_old = 0.0;
         if (p.has_c != 0u) {
-            c_old = cell[ci_idx];
+            c_old = f32(cell[ci_idx]);
         }
         let c_new = sigmoid(z.y) * c_old + sigmoid(z.x) * clamp(z.z, 0.0, 6.0);
         let h_new = sigmoid(z.w) * clamp(c_new, 0.0, 6.0);
-        cell[ci_idx] = c_new;
-        out_h[p.o_off + f * p.o_fs + ch * hw + pix] = h_new;
+        cell[ci_idx] = st(c_new);
+        out_h[p.o_off + f * p.o_fs + ch * hw + pix] = st(h_new);
         if (p.has_o2 != 0u) {
-            out_h2[p.o2_off + f * p.o2_fs + ch * hw + pix] = h_new;
+            out_h2[p.o2_off + f * p.o2_fs + ch * hw + pix] = st(h_new);
         }
     }
 }

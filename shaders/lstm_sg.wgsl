@@ -6,6 +6,8 @@
 override HB: u32 = 4u;
 override WG: u32 = 64u;
 
+//! include precision.wgsl
+//! f32 only
 //! include lstm_common.wgsl
 //! include math.wgsl
 //! include row_common.wgsl

@@ -14,6 +14,8 @@ override HB: u32 = 4u;
 // cost per dispatch that dominates when a cell has few pixels and many blocks.
 override STORAGE: bool = false;
 
+//! include precision.wgsl
+//! f32 only
 //! include lstm_common.wgsl
 //! include math.wgsl
 

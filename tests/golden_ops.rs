@@ -7,10 +7,10 @@
 mod common;
 
 use atppnet::model::params::{
-    pack_conv_tiled, pack_lstm, transpose_io, AttentionW, Branch3dW, ConvW,
+    pack_conv_tiled, pack_lstm, transpose_io, AttentionW, Branch3dW, ConvW, LstmW,
 };
 use atppnet::model::schema::attention_parts;
-use atppnet::plan::graph::{Graph, Tuning};
+use atppnet::plan::graph::{Graph, Precision, Tuning};
 use atppnet::plan::network::{self, at, whole, AttScratch};
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
 use atppnet::plan::Plan;
@@ -286,8 +286,10 @@ fn convt3d_overlapping_time_taps() {
     convt_case("convt3d_basic");
 }
 
+/// The one-pixel forms (`Tuning::one_pixel`, the GPU path before `lstm_gemm`; the GPU
+/// form's cases are `lstm_gemm_*`).
 fn lstm_case(name: &str) {
-    lstm_case_tuned(name, Tuning::default());
+    lstm_case_tuned(name, Tuning::one_pixel());
 }
 
 fn lstm_case_tuned(name: &str, tuning: Tuning) {
@@ -373,7 +375,7 @@ fn lstm_cell_1x1() {
 /// blocks, the second partial).
 #[test]
 fn lstm_cell_uniform_one_pixel() {
-    lstm_case_tuned("lstm_7x37", Tuning::default());
+    lstm_case_tuned("lstm_7x37", Tuning::one_pixel());
 }
 
 #[test]
@@ -439,6 +441,152 @@ fn lstm_cell_subgroup_eight_windows() {
 #[test]
 fn lstm_cell_rows_without_subgroups() {
     lstm_case_tuned("lstm_8x36", Tuning::for_device_type(wgpu::DeviceType::Cpu));
+}
+
+/// The GPU form (`lstm_gemm`) on a context with exactly `wgpu::Limits::default()`: the
+/// golden's input split into `x_a` (first `a_ch` channels) and `x_b` (the rest) when
+/// `a_ch` is given, so both in-place sources are read, and a second output copy of h'.
+/// Asserts the step is one dispatch of `lstm_gemm`. f32: TOL. f16: four roundings of
+/// 2^-11 relative to max(1, the output's max magnitude): the output's own store, the c
+/// input's, and x / h and the weights (and their f16 products) reaching the gates
+/// through the f32 sums: with PyTorch's weight init (|w| ~ 1/sqrt(K), these goldens)
+/// the K terms' independent roundings add up to about 2^-11 of a gate's magnitude, not
+/// sqrt(K) times it. Measured: at most 1.8 x 2^-11 x max(1, |out|) over every golden.
+fn lstm_gemm_case(name: &str, precision: Precision, a_ch: Option<usize>) {
+    lstm_gemm_case_with(name, precision, a_ch, false)
+}
+
+/// [`lstm_gemm_case`], with the weights in the checkpoint layout when `plain`.
+fn lstm_gemm_case_with(name: &str, precision: Precision, a_ch: Option<usize>, plain: bool) {
+    let f = load(name);
+    let (x, h, c) = (
+        f.f32("x").unwrap(),
+        f.f32("h").unwrap(),
+        f.f32("c").unwrap(),
+    );
+    let (w, b) = (f.f32("weight").unwrap(), f.f32("bias").unwrap());
+    let (n, cx, hh, ww) = (x.shape[0], x.shape[1], x.shape[2], x.shape[3]);
+    let hid = h.shape[1];
+    let hw = hh * ww;
+    let mut pack = Pack { data: Vec::new() };
+    let cw = if plain {
+        let (off, bias) = (pack.push(&w.data), pack.push(&b.data));
+        LstmW {
+            conv: ConvW::from_shape(off, Some(bias), &w.shape, false),
+            tiled: None,
+        }
+    } else {
+        pack_lstm(&mut pack.data, &w.data, &b.data, hid, cx + hid)
+    };
+    assert_eq!(cw.tiled.is_none(), plain);
+    let mut g = Graph {
+        tuning: Tuning::gpu(),
+        precision,
+        ..Graph::default()
+    };
+    let a_ch = a_ch.unwrap_or(cx);
+    let b_ch = cx - a_ch;
+    // x split channel-wise per frame into [n, a_ch, h, w] and [n, b_ch, h, w].
+    let part = |lo: usize, hi: usize| -> Vec<f32> {
+        (0..n)
+            .flat_map(|i| x.data[(i * cx + lo) * hw..(i * cx + hi) * hw].to_vec())
+            .collect()
+    };
+    let (xa, xb) = (part(0, a_ch), part(a_ch, cx));
+    let ta = g.pinned(xa.len(), "x_a");
+    let tb = g.pinned(xb.len().max(1), "x_b");
+    let th = g.pinned(h.data.len(), "h");
+    let tc = g.pinned(c.data.len(), "c");
+    let to = g.pinned(h.data.len(), "h_out");
+    let to2 = g.pinned(h.data.len(), "h_out2");
+    let chw = hid * hw;
+    let io = LstmIo {
+        a: whole(ta, a_ch * hw),
+        a_ch,
+        b: (b_ch > 0).then(|| (whole(tb, b_ch * hw), b_ch)),
+        h: Some(whole(th, chw)),
+        c: whole(tc, chw),
+        has_c: true,
+        out: whole(to, chw),
+        out2: Some(whole(to2, chw)),
+    };
+    ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
+    let entries: Vec<&str> = g.ops.iter().map(|o| o.entry).collect();
+    assert_eq!(entries, ["lstm_gemm"], "{name}: one GEMM dispatch per step");
+    let mut inputs = vec![(ta, &xa[..]), (th, &h.data[..]), (tc, &c.data[..])];
+    if b_ch > 0 {
+        inputs.push((tb, &xb[..]));
+    }
+    let ids: Vec<usize> = inputs.iter().map(|x| x.0).collect();
+    let data: Vec<&[f32]> = inputs.iter().map(|x| x.1).collect();
+    let plan = Plan::new(
+        common::ctx_default_limits(),
+        &g,
+        &pack.data,
+        &ids,
+        &[to, tc, to2],
+    );
+    let r = plan.unwrap().run(&data).unwrap();
+    for (out, got) in [("h_out", &r[0]), ("c_out", &r[1]), ("h_out", &r[2])] {
+        let want = f.f32(out).unwrap();
+        let tol = match precision {
+            Precision::F32 => TOL,
+            Precision::F16 => {
+                let big = want.data.iter().fold(1f32, |m, v| m.max(v.abs()));
+                4.0 * 2f32.powi(-11) * big
+            }
+        };
+        let d = common::diff(got, &want.data);
+        eprintln!("{name} gemm {precision:?} {out}: {d:?} (tol {tol})");
+        assert!(
+            d.max_abs <= tol,
+            "{name} {precision:?} {out}: max abs {}",
+            d.max_abs
+        );
+    }
+}
+
+/// Every LSTM golden under the GPU form, f32 and f16: 1x1 and 2x8 images (tiles of one
+/// and four pixel groups), W not a multiple of 4, 5 / 9 / 17 hidden channels (partial
+/// channel tiles), 116-228 input channels in blocks of 1 to 4.
+#[test]
+fn lstm_gemm_every_golden() {
+    let names = [
+        "lstm_c5",
+        "lstm_1x1",
+        "lstm_7x37",
+        "lstm_8x36",
+        "lstm_2x8_small",
+        "lstm_4x64_c17",
+        "lstm_8x32_c3",
+        "lstm_4x64_hb3",
+        "lstm_4x64_hb2",
+        "lstm_4x64_hb1",
+    ];
+    for name in names {
+        lstm_gemm_case(name, Precision::F32, None);
+        lstm_gemm_case(name, Precision::F16, None);
+    }
+}
+
+/// Both in-place input sources (x split into x_a and x_b, as the decoder's
+/// concat(ctx, g)), f32 and f16.
+#[test]
+fn lstm_gemm_two_sources() {
+    for p in [Precision::F32, Precision::F16] {
+        lstm_gemm_case("lstm_7x37", p, Some(3));
+        lstm_gemm_case("lstm_4x64_hb1", p, Some(100));
+    }
+}
+
+/// The checkpoint layout (what the packer keeps when no block fits a 64 KiB window):
+/// the GPU form reads `[4 hid][cin][3][3]` at `w_off`, the bias at `bias_off`.
+#[test]
+fn lstm_gemm_plain_layout() {
+    for p in [Precision::F32, Precision::F16] {
+        lstm_gemm_case_with("lstm_7x37", p, Some(3), true);
+        lstm_gemm_case_with("lstm_1x1", p, None, true);
+    }
 }
 
 fn attention_case(name: &str) {

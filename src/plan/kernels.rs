@@ -81,6 +81,9 @@ pub enum Packing {
     LstmBlocks,
     /// The LSTM blocks read from the storage copy, every block in one dispatch.
     LstmBlocksStorage,
+    /// Either LSTM packing read from storage: the blocks when the cell has them, else
+    /// the checkpoint layout (`lstm_gemm`, which takes every cell).
+    LstmAnyStorage,
 }
 
 /// One kernel's contract.
@@ -128,6 +131,7 @@ forms! {
     Convt, ConvtTiled4,
     // Conv-LSTM cells.
     LstmCell, LstmTiled, LstmTiledSmall, LstmTiled4, LstmSgW1, LstmSgW2, LstmSgW4, LstmSgW8,
+    LstmGemm,
     // Reductions, attention, heads.
     InstanceNorm, InstanceNormSeq, PlaneMean, PlaneMeanSeq, WindowInit, AttChanGate,
     AttCombine, Heads,
@@ -286,10 +290,11 @@ const STAT: fn() -> UniformLayout = StatP::layout;
 const ATT: fn() -> UniformLayout = AttP::layout;
 const SG: &[&str] = &["HB", "WG"];
 const TILED: &[&str] = &["HB", "STORAGE"];
+const GEMM: &[&str] = &["WM", "WN"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 24] = {
+const DESCS: [(KernelForm, KernelDesc); 25] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -309,6 +314,7 @@ const DESCS: [(KernelForm, KernelDesc); 24] = {
         (K::LstmSgW2, row("lstm_sg.wgsl", "lstm_sg_w2", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
         (K::LstmSgW4, row("lstm_sg.wgsl", "lstm_sg_w4", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
         (K::LstmSgW8, row("lstm_sg.wgsl", "lstm_sg_w8", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
+        (K::LstmGemm, row("lstm_gemm.wgsl", "lstm_gemm", LSTM, 7, &LSTM_STORAGE, GEMM, P::LstmAnyStorage)),
         (K::InstanceNorm, row("norm.wgsl", "instance_norm", STAT, 2, &[("buf", 0)], &[], P::None)),
         (K::InstanceNormSeq, row("norm.wgsl", "instance_norm_seq", STAT, 2, &[("buf", 0)], &[], P::None)),
         (K::PlaneMean, row("norm.wgsl", "plane_mean", STAT, 2, &[("buf", 0), ("dst", 1)], &[], P::None)),
@@ -414,6 +420,16 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
             (Some(_), true) => K::ConvtTiled4,
             _ => K::Convt,
         },
+        // The GPU form takes every cell step in one dispatch, in either packing (the
+        // blocks must be evenly spaced, which model::pack's always are).
+        Op::Lstm { w, .. }
+            if t.gemm
+                && w.tiled
+                    .as_ref()
+                    .is_none_or(|(_, b)| lstm_block_stride(b).is_some()) =>
+        {
+            K::LstmGemm
+        }
         Op::Lstm { w, pixels, width } => {
             let Some((hb, blocks)) = &w.tiled else {
                 return K::LstmCell;

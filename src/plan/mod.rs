@@ -396,10 +396,14 @@ impl Plan {
 }
 
 /// `data` as the bytes of a tensor with `eb`-byte elements (f32, or f16 rounded to
-/// nearest).
+/// nearest), whole 4-byte words (`write_buffer`'s alignment; an odd f16 count gets one
+/// zero pad element, which the arena's rounded-up size holds).
 fn element_bytes(data: &[f32], eb: usize) -> std::borrow::Cow<'_, [u8]> {
     if eb == 2 {
-        let h: Vec<half::f16> = data.iter().map(|&v| half::f16::from_f32(v)).collect();
+        let mut h: Vec<half::f16> = data.iter().map(|&v| half::f16::from_f32(v)).collect();
+        if h.len() % 2 == 1 {
+            h.push(half::f16::ZERO);
+        }
         std::borrow::Cow::Owned(bytemuck::cast_slice(&h).to_vec())
     } else {
         std::borrow::Cow::Borrowed(bytemuck::cast_slice(data))

@@ -2,10 +2,11 @@
 //! `lstm_tiled` / `lstm_tiled4` (one dispatch per hidden-channel block, weights in a
 //! uniform window; `lstm_tiled_small` for small images: every block in one dispatch,
 //! weights from storage), `lstm_sg_w{1,2,4,8}` (subgroup row kernels, several blocks' windows per
-//! dispatch).
+//! dispatch), `lstm_gemm` (the GPU form: one implicit GEMM per step for every hidden
+//! channel, weights from storage in either packing).
 
 use crate::model::pack::{lstm_block_stride, LstmW};
-use crate::plan::graph::{Graph, Res, Slice};
+use crate::plan::graph::{Graph, OpDesc, Res, Slice};
 use crate::plan::kernels::{choose, uniform_struct, workgroup_for, KernelForm, Op};
 
 uniform_struct! {
@@ -17,7 +18,7 @@ uniform_struct! {
         has_h: u32, c_off: u32, c_fs: u32, has_c: u32,
         o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
         has_o2: u32, w_off: u32, bias_off: u32, ch0: u32,
-        blk_off: u32, blk_stride: u32, nblk: u32, _pad: u32,
+        blk_off: u32, blk_stride: u32, nblk: u32, w_hb: u32,
     }
 }
 
@@ -99,6 +100,10 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
         },
         &g.tuning,
     );
+    if form == KernelForm::LstmGemm {
+        g.push(gemm(p, w, bind, per_ch * hid as u64));
+        return;
+    }
     let Some((hb, blocks)) = w.tiled.as_ref().filter(|_| form != KernelForm::LstmCell) else {
         let mut bind = bind;
         bind.push(("wts", Res::Weights));
@@ -130,6 +135,43 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
         return;
     }
     windows(g, form, p, bind, hb, blocks, per_ch);
+}
+
+/// The GPU form's workgroup, `(WM, WN)` invocations: WN hidden channels (4, 8 or 16:
+/// the fewest multiple of 4 that holds `hid`, at most 16), WM groups of 4 pixels (a
+/// power of two up to 256 / WN and 32, the ta tile's 128 pixels, no more than the
+/// step's `m` pixels need). So KITTI level 2 (8x32 at batch 1, hid 128) runs 16 x 16
+/// tiles of 64 pixels x 16 channels without an idle lane, and a 1x1 image of 2 frames
+/// one invocation row of 4 pixel slots.
+pub fn gemm_tile(m: usize, hid: usize) -> (u32, u32) {
+    let wn = hid.next_multiple_of(4).clamp(4, 16).next_power_of_two();
+    let wm = m.div_ceil(4).next_power_of_two().min(256 / wn).min(32);
+    (wm as u32, wn as u32)
+}
+
+/// The GPU form (`lstm_gemm`): one dispatch, tiles of 4 WM pixels x WN channels.
+fn gemm(p: LstmP, w: &LstmW, mut bind: Vec<(&'static str, Res)>, flops: u64) -> OpDesc {
+    let (hid, m) = (p.hid as usize, (p.frames * p.h * p.w) as usize);
+    let q = match &w.tiled {
+        // blk_off / blk_stride in vec4s (choose() sent only evenly spaced blocks here).
+        Some((hb, blocks)) => LstmP {
+            w_hb: *hb as u32,
+            blk_off: blocks[0] / 4,
+            blk_stride: lstm_block_stride(blocks).unwrap_or(0) / 4,
+            nblk: blocks.len() as u32,
+            ..p
+        },
+        None => p,
+    };
+    bind.push(("wts", Res::Weights));
+    let (wm, wn) = gemm_tile(m, hid);
+    let groups = [
+        m.div_ceil(4 * wm as usize) as u32,
+        hid.div_ceil(wn as usize) as u32,
+        1,
+    ];
+    let constants = vec![("WM", wm as u64), ("WN", wn as u64)];
+    KernelForm::LstmGemm.dispatch(&q, &bind, groups, constants, flops)
 }
 
 /// The windowed forms: `form.windows()` blocks per dispatch (a partial last group
