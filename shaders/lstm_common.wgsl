@@ -4,7 +4,8 @@
 // copy), and the gate math and stores. `w_off` / `bias_off` are read by the plain kernel
 // (storage layout), `ch0` (first hidden channel), `blk_off` / `blk_stride` / `nblk` (vec4
 // units; the one-dispatch small-image form) by the tiled ones, `w_hb` (hidden channels
-// per block, 0 for the storage layout) by lstm_gemm.wgsl. Activations are `st`
+// per block, 0 for the storage layout) and `has_pre` / `pre_off` / `pre_fs` (the
+// hoisted pre-gates) by lstm_gemm.wgsl. Activations are `st`
 // (precision.wgsl, which every includer includes first); the gate math is f32. Only
 // lstm_gemm.wgsl has an f16 form: the CPU adapters' kernels compute in f32 types and
 // are marked `//! f32 only`.
@@ -19,6 +20,7 @@ struct Lstm {
     o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
     has_o2: u32, w_off: u32, bias_off: u32, ch0: u32,
     blk_off: u32, blk_stride: u32, nblk: u32, w_hb: u32,
+    has_pre: u32, pre_off: u32, pre_fs: u32, _pad: u32,
 }
 
 @group(0) @binding(0) var<storage, read_write> src_a: array<st>;

@@ -22,8 +22,13 @@
 // `w_hb` hidden channels ([cin][tap][hb] x vec4(i, f, g, o), then hb bias vec4s; first
 // block at `blk_off`, blocks `blk_stride` apart, both in vec4s), or, when `w_hb` is 0,
 // the checkpoint layout [4 hid][cin][3][3] at `w_off` with the bias at `bias_off`.
-// Storage buffers: src_a, src_b, src_h, cell, out_h, out_h2, wts = 7 of the 8 that
+// Storage buffers: src_a, src_b, src_h, cell, out_h, out_h2, wts and pre, the 8 that
 // wgpu::Limits::default() allows.
+//
+// Hoisting (lstm_gemm_pre): an encoder layer's input half, conv3x3(relu6(x)) + bias,
+// does not depend on h, so it runs for all B x M frames as one GEMM before the
+// recurrence, into pre-gates [B M][4 hid][h][w]; each step then runs only the h part
+// of K and adds its frame's pre-gates (`has_pre`) where the bias would go.
 
 //! include precision.wgsl
 //! include lstm_common.wgsl
@@ -34,6 +39,9 @@ override WN: u32 = 16u;
 const BK: u32 = 16u;
 
 @group(0) @binding(6) var<storage, read> wts: array<f32>;
+// Pre-gates of the hoisted input half (lstm_gemm_pre writes them, lstm_gemm reads them
+// where `has_pre`): the 8th storage buffer.
+@group(0) @binding(8) var<storage, read_write> pre: array<st>;
 
 // [BK][BM] im2col values of the chunk (BM <= 128) and [BK][WN] weight vec4s (WN <= 16).
 var<workgroup> ta: array<st, 2048>;
@@ -89,19 +97,28 @@ fn bias_of(ch: u32, cin_all: u32) -> vec4<f32> {
     return gates(vec2<u32>(blk + 4u * (cin_all * 9u * p.w_hb + ch % p.w_hb), 1u));
 }
 
-@compute @workgroup_size(WM, WN)
-fn lstm_gemm(@builtin(workgroup_id) wid: vec3<u32>,
-             @builtin(local_invocation_id) lid3: vec3<u32>,
-             @builtin(local_invocation_index) lid: u32) {
+// The 4 pixels x 4 gates of one invocation's register tile.
+struct Tile {
+    a0: vec4<f32>, a1: vec4<f32>, a2: vec4<f32>, a3: vec4<f32>,
+}
+
+fn pick(t: Tile, i: u32) -> vec4<f32> {
+    var z = t.a0;
+    if (i == 1u) { z = t.a1; }
+    if (i == 2u) { z = t.a2; }
+    if (i == 3u) { z = t.a3; }
+    return z;
+}
+
+// The GEMM main loop over K values [k_begin, k_end) for the tile of pixels m0 .. m0 +
+// 4 WM - 1 (of m_all) and hidden channels ch0 .. ch0 + WN - 1: returns this
+// invocation's accumulators (pixels m0 + 4 lid3.x + i, channel ch0 + lid3.y).
+fn main_loop(m0: u32, ch0: u32, lid3: vec3<u32>, lid: u32, k_begin: u32, k_end: u32,
+             m_all: u32) -> Tile {
     let hw = p.h * p.w;
-    let m_all = p.frames * hw;
     let bm = 4u * WM;
     let wg = WM * WN;
     let cin_all = p.a_ch + p.b_ch + p.hid;
-    let k_all = (p.a_ch + p.b_ch + select(0u, p.hid, p.has_h != 0u)) * 9u;
-    let m0 = wid.x * bm;
-    let ch0 = wid.y * WN;
-
     // This invocation's A loads: always pixel `ml` of the tile, rows kl, kl + WN / 4, ..
     let ml = lid % bm;
     let kstep = wg / bm;
@@ -112,16 +129,13 @@ fn lstm_gemm(@builtin(workgroup_id) wid: vec3<u32>,
     let oy = i32(pix / p.w);
     let ox = i32(pix % p.w);
 
-    var acc0 = vec4<f32>(0.0);
-    var acc1 = vec4<f32>(0.0);
-    var acc2 = vec4<f32>(0.0);
-    var acc3 = vec4<f32>(0.0);
+    var t = Tile(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
     let ta0 = 4u * lid3.x;
-    for (var k0 = 0u; k0 < k_all; k0 += BK) {
+    for (var k0 = k_begin; k0 < k_end; k0 += BK) {
         for (var kl = lid / bm; kl < BK; kl += kstep) {
             let k = k0 + kl;
             var v = st(0.0);
-            if (live && k < k_all) {
+            if (live && k < k_end) {
                 v = a_val(f, oy, ox, k);
             }
             ta[kl * bm + ml] = v;
@@ -130,7 +144,7 @@ fn lstm_gemm(@builtin(workgroup_id) wid: vec3<u32>,
             let k = k0 + e / WN;
             let ch = ch0 + e % WN;
             var wv = vec4<f32>(0.0);
-            if (k < k_all && ch < p.hid) {
+            if (k < k_end && ch < p.hid) {
                 wv = gates(w_at(k, ch, cin_all));
             }
             tb[e] = vec4<st>(wv);
@@ -139,29 +153,91 @@ fn lstm_gemm(@builtin(workgroup_id) wid: vec3<u32>,
         for (var kk = 0u; kk < BK; kk++) {
             let b = tb[kk * WN + lid3.y];
             let a = kk * bm + ta0;
-            acc0 += vec4<f32>(b * ta[a]);
-            acc1 += vec4<f32>(b * ta[a + 1u]);
-            acc2 += vec4<f32>(b * ta[a + 2u]);
-            acc3 += vec4<f32>(b * ta[a + 3u]);
+            t.a0 += vec4<f32>(b * ta[a]);
+            t.a1 += vec4<f32>(b * ta[a + 1u]);
+            t.a2 += vec4<f32>(b * ta[a + 2u]);
+            t.a3 += vec4<f32>(b * ta[a + 3u]);
         }
         workgroupBarrier();
     }
+    return t;
+}
+
+// Pre-gates (i, f, g, o) of channel ch at pixel pix of frame f: [frames][4 hid][h][w].
+fn pre_at(f: u32, ch: u32, pix: u32) -> u32 {
+    return p.pre_off + f * p.pre_fs + ch * p.h * p.w + pix;
+}
+
+// One cell step for every hidden channel. With `has_pre` the x part of K was hoisted
+// (lstm_gemm_pre): only the h part runs here, and the pre-gates (bias included) take
+// the bias's place.
+@compute @workgroup_size(WM, WN)
+fn lstm_gemm(@builtin(workgroup_id) wid: vec3<u32>,
+             @builtin(local_invocation_id) lid3: vec3<u32>,
+             @builtin(local_invocation_index) lid: u32) {
+    let hw = p.h * p.w;
+    let m_all = p.frames * hw;
+    let m0 = wid.x * 4u * WM;
+    let ch0 = wid.y * WN;
+    let k_x = (p.a_ch + p.b_ch) * 9u;
+    let k_begin = select(0u, k_x, p.has_pre != 0u);
+    let k_end = k_x + select(0u, p.hid * 9u, p.has_h != 0u);
+    let t = main_loop(m0, ch0, lid3, lid, k_begin, k_end, m_all);
 
     let ch = ch0 + lid3.y;
     if (ch >= p.hid) {
         return;
     }
-    let bias = bias_of(ch, cin_all);
+    let bias = bias_of(ch, p.a_ch + p.b_ch + p.hid);
     let zero = vec4<f32>(0.0);
+    let gs = p.hid * hw;
     for (var i = 0u; i < 4u; i++) {
-        let mi = m0 + ta0 + i;
+        let mi = m0 + 4u * lid3.x + i;
         if (mi >= m_all) {
             break;
         }
-        var z = acc0;
-        if (i == 1u) { z = acc1; }
-        if (i == 2u) { z = acc2; }
-        if (i == 3u) { z = acc3; }
-        cell_out(mi % hw, mi / hw, ch, 1u, z + bias, zero, zero, zero);
+        let f = mi / hw;
+        let pix = mi % hw;
+        var z = pick(t, i);
+        if (p.has_pre != 0u) {
+            let q = pre_at(f, ch, pix);
+            z += vec4<f32>(f32(pre[q]), f32(pre[q + gs]), f32(pre[q + 2u * gs]), f32(pre[q + 3u * gs]));
+        } else {
+            z += bias;
+        }
+        cell_out(pix, f, ch, 1u, z, zero, zero, zero);
+    }
+}
+
+// The hoisted input half of an encoder layer: z_x = conv3x3(relu6(x)) + bias for all
+// `frames` (B x M) frames at once, written as pre-gates [frames][4 hid][h][w] at
+// pre_off / pre_fs (K = (a_ch + b_ch) x 9; no cell update).
+@compute @workgroup_size(WM, WN)
+fn lstm_gemm_pre(@builtin(workgroup_id) wid: vec3<u32>,
+                 @builtin(local_invocation_id) lid3: vec3<u32>,
+                 @builtin(local_invocation_index) lid: u32) {
+    let hw = p.h * p.w;
+    let m_all = p.frames * hw;
+    let m0 = wid.x * 4u * WM;
+    let ch0 = wid.y * WN;
+    let t = main_loop(m0, ch0, lid3, lid, 0u, (p.a_ch + p.b_ch) * 9u, m_all);
+
+    let ch = ch0 + lid3.y;
+    if (ch >= p.hid) {
+        return;
+    }
+    let bias = bias_of(ch, p.a_ch + p.b_ch + p.hid);
+    let gs = p.hid * hw;
+    for (var i = 0u; i < 4u; i++) {
+        let mi = m0 + 4u * lid3.x + i;
+        if (mi >= m_all) {
+            break;
+        }
+        let z = pick(t, i) + bias;
+        let q = pre_at(mi / hw, ch, mi % hw);
+        pre[q] = st(z.x);
+        pre[q + gs] = st(z.y);
+        pre[q + 2u * gs] = st(z.z);
+        pre[q + 3u * gs] = st(z.w);
     }
 }

@@ -453,22 +453,32 @@ fn lstm_cell_rows_without_subgroups() {
 /// the K terms' independent roundings add up to about 2^-11 of a gate's magnitude, not
 /// sqrt(K) times it. Measured: at most 1.8 x 2^-11 x max(1, |out|) over every golden.
 fn lstm_gemm_case(name: &str, precision: Precision, a_ch: Option<usize>) {
-    lstm_gemm_case_with(name, precision, a_ch, false)
+    lstm_gemm_case_with(
+        name,
+        precision,
+        GemmCase {
+            a_ch,
+            ..GemmCase::default()
+        },
+    )
 }
 
-/// [`lstm_gemm_case`], with the weights in the checkpoint layout when `plain`.
-fn lstm_gemm_case_with(name: &str, precision: Precision, a_ch: Option<usize>, plain: bool) {
-    let f = load(name);
-    let (x, h, c) = (
-        f.f32("x").unwrap(),
-        f.f32("h").unwrap(),
-        f.f32("c").unwrap(),
-    );
+/// Variants of [`lstm_gemm_case`].
+#[derive(Clone, Copy, Default)]
+struct GemmCase {
+    /// Channels of x_a (the rest go to x_b); all of x when `None`.
+    a_ch: Option<usize>,
+    /// The weights in the checkpoint layout instead of the blocks.
+    plain: bool,
+    /// The input half hoisted: `lstm_gemm_pre` on all frames, then the step on the
+    /// pre-gates (one source only).
+    hoist: bool,
+}
+
+/// The golden's weights in the packing `plain` asks for.
+fn lstm_weights(f: &TensorFile, pack: &mut Pack, plain: bool) -> LstmW {
     let (w, b) = (f.f32("weight").unwrap(), f.f32("bias").unwrap());
-    let (n, cx, hh, ww) = (x.shape[0], x.shape[1], x.shape[2], x.shape[3]);
-    let hid = h.shape[1];
-    let hw = hh * ww;
-    let mut pack = Pack { data: Vec::new() };
+    let (hid, cin) = (w.shape[0] / 4, w.shape[1]);
     let cw = if plain {
         let (off, bias) = (pack.push(&w.data), pack.push(&b.data));
         LstmW {
@@ -476,15 +486,47 @@ fn lstm_gemm_case_with(name: &str, precision: Precision, a_ch: Option<usize>, pl
             tiled: None,
         }
     } else {
-        pack_lstm(&mut pack.data, &w.data, &b.data, hid, cx + hid)
+        pack_lstm(&mut pack.data, &w.data, &b.data, hid, cin)
     };
     assert_eq!(cw.tiled.is_none(), plain);
+    cw
+}
+
+/// f32: TOL; f16: see [`lstm_gemm_case`].
+fn lstm_check(what: &str, precision: Precision, got: &[f32], want: &Tensor) {
+    let tol = match precision {
+        Precision::F32 => TOL,
+        Precision::F16 => {
+            let big = want.data.iter().fold(1f32, |m, v| m.max(v.abs()));
+            4.0 * 2f32.powi(-11) * big
+        }
+    };
+    let d = common::diff(got, &want.data);
+    eprintln!("{what} {precision:?}: {d:?} (tol {tol})");
+    assert!(
+        d.max_abs <= tol,
+        "{what} {precision:?}: max abs {}",
+        d.max_abs
+    );
+}
+
+fn lstm_gemm_case_with(name: &str, precision: Precision, case: GemmCase) {
+    let f = load(name);
+    let (x, h, c) = (
+        f.f32("x").unwrap(),
+        f.f32("h").unwrap(),
+        f.f32("c").unwrap(),
+    );
+    let (n, cx, hh, ww) = (x.shape[0], x.shape[1], x.shape[2], x.shape[3]);
+    let (hid, hw) = (h.shape[1], hh * ww);
+    let mut pack = Pack { data: Vec::new() };
+    let cw = lstm_weights(&f, &mut pack, case.plain);
     let mut g = Graph {
         tuning: Tuning::gpu(),
         precision,
         ..Graph::default()
     };
-    let a_ch = a_ch.unwrap_or(cx);
+    let a_ch = case.a_ch.unwrap_or(cx);
     let b_ch = cx - a_ch;
     // x split channel-wise per frame into [n, a_ch, h, w] and [n, b_ch, h, w].
     let part = |lo: usize, hi: usize| -> Vec<f32> {
@@ -495,10 +537,7 @@ fn lstm_gemm_case_with(name: &str, precision: Precision, a_ch: Option<usize>, pl
     let (xa, xb) = (part(0, a_ch), part(a_ch, cx));
     let ta = g.pinned(xa.len(), "x_a");
     let tb = g.pinned(xb.len().max(1), "x_b");
-    let th = g.pinned(h.data.len(), "h");
-    let tc = g.pinned(c.data.len(), "c");
-    let to = g.pinned(h.data.len(), "h_out");
-    let to2 = g.pinned(h.data.len(), "h_out2");
+    let [th, tc, to, to2] = ["h", "c", "h_out", "h_out2"].map(|s| g.pinned(h.data.len(), s));
     let chw = hid * hw;
     let io = LstmIo {
         a: whole(ta, a_ch * hw),
@@ -510,38 +549,32 @@ fn lstm_gemm_case_with(name: &str, precision: Precision, a_ch: Option<usize>, pl
         out: whole(to, chw),
         out2: Some(whole(to2, chw)),
     };
-    ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
-    let entries: Vec<&str> = g.ops.iter().map(|o| o.entry).collect();
-    assert_eq!(entries, ["lstm_gemm"], "{name}: one GEMM dispatch per step");
+    let entries: &[&str] = if case.hoist {
+        assert_eq!(b_ch, 0, "the hoisted half has one source");
+        let pre = ops::lstm_input(&mut g, io.a, a_ch, &cw, n, hid, (hh, ww), "pre");
+        ops::lstm_hoisted(&mut g, io, whole(pre, 4 * chw), &cw, n, hid, hh, ww);
+        &["lstm_gemm_pre", "lstm_gemm"]
+    } else {
+        ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
+        &["lstm_gemm"]
+    };
+    let got: Vec<&str> = g.ops.iter().map(|o| o.entry).collect();
+    assert_eq!(got, entries, "{name}: one GEMM dispatch per step");
     let mut inputs = vec![(ta, &xa[..]), (th, &h.data[..]), (tc, &c.data[..])];
     if b_ch > 0 {
         inputs.push((tb, &xb[..]));
     }
     let ids: Vec<usize> = inputs.iter().map(|x| x.0).collect();
     let data: Vec<&[f32]> = inputs.iter().map(|x| x.1).collect();
-    let plan = Plan::new(
-        common::ctx_default_limits(),
-        &g,
-        &pack.data,
-        &ids,
-        &[to, tc, to2],
-    );
+    let outs = [to, tc, to2];
+    let plan = Plan::new(common::ctx_default_limits(), &g, &pack.data, &ids, &outs);
     let r = plan.unwrap().run(&data).unwrap();
     for (out, got) in [("h_out", &r[0]), ("c_out", &r[1]), ("h_out", &r[2])] {
-        let want = f.f32(out).unwrap();
-        let tol = match precision {
-            Precision::F32 => TOL,
-            Precision::F16 => {
-                let big = want.data.iter().fold(1f32, |m, v| m.max(v.abs()));
-                4.0 * 2f32.powi(-11) * big
-            }
-        };
-        let d = common::diff(got, &want.data);
-        eprintln!("{name} gemm {precision:?} {out}: {d:?} (tol {tol})");
-        assert!(
-            d.max_abs <= tol,
-            "{name} {precision:?} {out}: max abs {}",
-            d.max_abs
+        lstm_check(
+            &format!("{name} gemm {out}"),
+            precision,
+            got,
+            &f.f32(out).unwrap(),
         );
     }
 }
@@ -584,8 +617,34 @@ fn lstm_gemm_two_sources() {
 #[test]
 fn lstm_gemm_plain_layout() {
     for p in [Precision::F32, Precision::F16] {
-        lstm_gemm_case_with("lstm_7x37", p, Some(3), true);
-        lstm_gemm_case_with("lstm_1x1", p, None, true);
+        let plain = |a_ch| GemmCase {
+            a_ch,
+            plain: true,
+            ..GemmCase::default()
+        };
+        lstm_gemm_case_with("lstm_7x37", p, plain(Some(3)));
+        lstm_gemm_case_with("lstm_1x1", p, plain(None));
+    }
+}
+
+/// The hoisted input half (`lstm_gemm_pre` over the golden's frames into pre-gates,
+/// then `lstm_gemm` adding the hidden half to them), f32 and f16, in both packings:
+/// the same golden as the one-dispatch step.
+#[test]
+fn lstm_gemm_hoisted() {
+    for p in [Precision::F32, Precision::F16] {
+        for (name, plain) in [
+            ("lstm_7x37", false),
+            ("lstm_4x64_hb1", false),
+            ("lstm_2x8_small", true),
+        ] {
+            let case = GemmCase {
+                plain,
+                hoist: true,
+                ..GemmCase::default()
+            };
+            lstm_gemm_case_with(name, p, case);
+        }
     }
 }
 

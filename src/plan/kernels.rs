@@ -131,7 +131,7 @@ forms! {
     Convt, ConvtTiled4,
     // Conv-LSTM cells.
     LstmCell, LstmTiled, LstmTiledSmall, LstmTiled4, LstmSgW1, LstmSgW2, LstmSgW4, LstmSgW8,
-    LstmGemm,
+    LstmGemm, LstmGemmPre,
     // Reductions, attention, heads.
     InstanceNorm, InstanceNormSeq, PlaneMean, PlaneMeanSeq, WindowInit, AttChanGate,
     AttCombine, Heads,
@@ -176,6 +176,15 @@ const CONV_STORAGE: [(&str, u32); 4] = cat(CONV_IO, [("wts", 3)]);
 const CONV_WINDOW: [(&str, u32); 4] = cat(CONV_IO, [("wb", 3)]);
 const CONV_PAIR: [(&str, u32); 5] = cat(CONV_IO, [("wb", 3), ("wb1", 5)]);
 const LSTM_STORAGE: [(&str, u32); 7] = cat(LSTM_IO, [("wts", 6)]);
+// The GPU form: the eight storage buffers of wgpu::Limits::default() (pre-gates at 8).
+const LSTM_GEMM: [(&str, u32); 8] = cat(LSTM_STORAGE, [("pre", 8)]);
+const LSTM_PRE: [(&str, u32); 5] = [
+    ("src_a", 0),
+    ("src_b", 1),
+    ("src_h", 2),
+    ("wts", 6),
+    ("pre", 8),
+];
 const LSTM_WINDOW: [(&str, u32); 8] = cat(LSTM_IO, [("wb", 6), ("wbs", 8)]);
 const LSTM_SG: [(&str, u32); 14] = cat(
     LSTM_IO,
@@ -294,7 +303,7 @@ const GEMM: &[&str] = &["WM", "WN"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 25] = {
+const DESCS: [(KernelForm, KernelDesc); 26] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -314,7 +323,8 @@ const DESCS: [(KernelForm, KernelDesc); 25] = {
         (K::LstmSgW2, row("lstm_sg.wgsl", "lstm_sg_w2", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
         (K::LstmSgW4, row("lstm_sg.wgsl", "lstm_sg_w4", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
         (K::LstmSgW8, row("lstm_sg.wgsl", "lstm_sg_w8", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
-        (K::LstmGemm, row("lstm_gemm.wgsl", "lstm_gemm", LSTM, 7, &LSTM_STORAGE, GEMM, P::LstmAnyStorage)),
+        (K::LstmGemm, row("lstm_gemm.wgsl", "lstm_gemm", LSTM, 7, &LSTM_GEMM, GEMM, P::LstmAnyStorage)),
+        (K::LstmGemmPre, row("lstm_gemm.wgsl", "lstm_gemm_pre", LSTM, 7, &LSTM_PRE, GEMM, P::LstmAnyStorage)),
         (K::InstanceNorm, row("norm.wgsl", "instance_norm", STAT, 2, &[("buf", 0)], &[], P::None)),
         (K::InstanceNormSeq, row("norm.wgsl", "instance_norm_seq", STAT, 2, &[("buf", 0)], &[], P::None)),
         (K::PlaneMean, row("norm.wgsl", "plane_mean", STAT, 2, &[("buf", 0), ("dst", 1)], &[], P::None)),
@@ -374,6 +384,27 @@ pub enum Op<'a> {
 /// weight blocks from storage, lanes spanning (block, pixel): with a handful of pixels
 /// the per-block dispatches would be mostly idle lanes and launch overhead.
 pub const SMALL_PIXELS: usize = 256;
+
+/// The largest pre-gate tensor an encoder Conv-LSTM layer's hoisted input half may
+/// write (see [`hoist_lstm_input`]).
+pub const HOIST_BYTES: usize = 8 << 20;
+
+/// Whether an encoder Conv-LSTM layer's input-to-hidden half runs as one GEMM over all
+/// B x M frames before the recurrence (`lstm_gemm_pre`, then `lstm_gemm` with the
+/// pre-gates for the hidden half of each step): with the GPU form, and where the
+/// pre-gate tensor `[B M, 4 hid, h, w]` of `pre_bytes` is at most [`HOIST_BYTES`], so
+/// the small levels, where a step has few pixels and the hoisted GEMM five times as
+/// many tiles, get it and the large ones do not double their memory (KITTI b1 at f32:
+/// level 2's 2.6 MB is hoisted, level 1's 10.5 MB and level 0's 42 MB are not; the plan
+/// must stay under 150 MiB).
+pub fn hoist_lstm_input(t: &Tuning, w: &LstmW, pre_bytes: usize) -> bool {
+    let op = Op::Lstm {
+        w,
+        pixels: 0,
+        width: 0,
+    };
+    choose(&op, t) == KernelForm::LstmGemm && pre_bytes <= HOIST_BYTES
+}
 
 /// Planes of at most this many pixels are reduced one invocation per plane on CPU
 /// adapters (`norm.wgsl`'s `*_seq` entries).

@@ -5,6 +5,7 @@ use super::{at, attention, whole, AttScratch, Level};
 use crate::model::params::{AttentionW, LstmW};
 use crate::model::Model;
 use crate::plan::graph::{Graph, Slice, TensorId};
+use crate::plan::kernels::hoist_lstm_input;
 use crate::plan::ops::{self, LstmIo};
 
 /// Spec "Forward pass" step 3, one level `s`: the encoder stack over M frames, the
@@ -89,6 +90,14 @@ fn level_encoder(
     for (k, cw) in enc.iter().enumerate() {
         let seq = g.tensor(b * m * chw, format!("enc{s}.{k}.h"));
         let cell = g.tensor(b * chw, format!("enc{s}.{k}.c"));
+        // The input half for all B x M frames at once where the policy says so (the
+        // inputs are b-major frames [B, M, C, h, w], so frame b * M + t is contiguous;
+        // the pre-gates keep that order).
+        let pre_bytes = b * m * 4 * chw * g.precision.bytes();
+        let pre = hoist_lstm_input(&g.tuning, cw, pre_bytes).then(|| {
+            let name = format!("enc{s}.{k}.pre");
+            ops::lstm_input(g, whole(input, chw), c, cw, b * m, c, (h, w), &name)
+        });
         for t in 0..m {
             let io = LstmIo {
                 a: at(input, t * chw, m * chw),
@@ -100,7 +109,13 @@ fn level_encoder(
                 out: at(seq, t * chw, m * chw),
                 out2: None,
             };
-            ops::lstm(g, io, cw, b, c, h, w);
+            match pre {
+                Some(pre) => {
+                    let slice = at(pre, t * 4 * chw, m * 4 * chw);
+                    ops::lstm_hoisted(g, io, slice, cw, b, c, h, w);
+                }
+                None => ops::lstm(g, io, cw, b, c, h, w),
+            }
         }
         seqs.push(seq);
         cells.push(cell);

@@ -6,7 +6,7 @@
 //! channel, weights from storage in either packing).
 
 use crate::model::pack::{lstm_block_stride, LstmW};
-use crate::plan::graph::{Graph, OpDesc, Res, Slice};
+use crate::plan::graph::{Graph, OpDesc, Res, Slice, TensorId};
 use crate::plan::kernels::{choose, uniform_struct, workgroup_for, KernelForm, Op};
 
 uniform_struct! {
@@ -19,6 +19,7 @@ uniform_struct! {
         o_off: u32, o_fs: u32, o2_off: u32, o2_fs: u32,
         has_o2: u32, w_off: u32, bias_off: u32, ch0: u32,
         blk_off: u32, blk_stride: u32, nblk: u32, w_hb: u32,
+        has_pre: u32, pre_off: u32, pre_fs: u32, _pad: u32,
     }
 }
 
@@ -80,15 +81,7 @@ fn params(io: &LstmIo, w: &LstmW, frames: usize, hid: usize, h: usize, ww: usize
 pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: usize, ww: usize) {
     let p = params(&io, w, frames, hid, h, ww);
     let cin = (p.a_ch + p.b_ch) as usize + if io.h.is_some() { hid } else { 0 };
-    let t = |s: Slice| Res::T(s.t);
-    let bind = vec![
-        ("src_a", t(io.a)),
-        ("src_b", t(io.b.map_or(io.a, |b| b.0))),
-        ("src_h", t(io.h.unwrap_or(io.a))),
-        ("cell", t(io.c)),
-        ("out_h", t(io.out)),
-        ("out_h2", t(io.out2.unwrap_or(io.out))),
-    ];
+    let bind = io_bindings(&io);
     // Floating-point operations per hidden channel.
     let per_ch = 2 * (frames * 4 * h * ww * cin * 9) as u64;
     let pixels = h * ww * frames;
@@ -101,7 +94,10 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
         &g.tuning,
     );
     if form == KernelForm::LstmGemm {
-        g.push(gemm(p, w, bind, per_ch * hid as u64));
+        let mut bind = bind;
+        // No pre-gates: `pre` is bound to the cell (unread).
+        bind.push(("pre", Res::T(io.c.t)));
+        g.push(gemm(KernelForm::LstmGemm, p, w, bind, per_ch * hid as u64));
         return;
     }
     let Some((hb, blocks)) = w.tiled.as_ref().filter(|_| form != KernelForm::LstmCell) else {
@@ -149,8 +145,103 @@ pub fn gemm_tile(m: usize, hid: usize) -> (u32, u32) {
     (wm as u32, wn as u32)
 }
 
-/// The GPU form (`lstm_gemm`): one dispatch, tiles of 4 WM pixels x WN channels.
-fn gemm(p: LstmP, w: &LstmW, mut bind: Vec<(&'static str, Res)>, flops: u64) -> OpDesc {
+/// The six slices of a cell step by WGSL name (absent ones bound to a present tensor,
+/// unread).
+fn io_bindings(io: &LstmIo) -> Vec<(&'static str, Res)> {
+    let t = |s: Slice| Res::T(s.t);
+    vec![
+        ("src_a", t(io.a)),
+        ("src_b", t(io.b.map_or(io.a, |b| b.0))),
+        ("src_h", t(io.h.unwrap_or(io.a))),
+        ("cell", t(io.c)),
+        ("out_h", t(io.out)),
+        ("out_h2", t(io.out2.unwrap_or(io.out))),
+    ]
+}
+
+/// The pre-gates `[frames, 4 hid, h, w]` (bias included) of the input half of a
+/// Conv-LSTM layer, `conv3x3(relu6(x))` for all `frames` frames of `x` (`x_ch`
+/// channels) in one GEMM (`lstm_gemm_pre`): the hoisted part of an encoder layer, whose
+/// steps then run [`lstm_hoisted`]. Only for the GPU form (see
+/// [`crate::plan::kernels::hoist_lstm_input`]).
+#[allow(clippy::too_many_arguments)]
+pub fn lstm_input(
+    g: &mut Graph,
+    x: Slice,
+    x_ch: usize,
+    w: &LstmW,
+    frames: usize,
+    hid: usize,
+    (h, ww): (usize, usize),
+    name: &str,
+) -> TensorId {
+    let hw = h * ww;
+    let pre = g.tensor(frames * 4 * hid * hw, name);
+    let p = LstmP {
+        frames: frames as u32,
+        hid: hid as u32,
+        h: h as u32,
+        w: ww as u32,
+        a_ch: x_ch as u32,
+        a_off: x.off,
+        a_fs: x.fs,
+        b_off: x.off,
+        b_fs: x.fs,
+        h_off: x.off,
+        h_fs: x.fs,
+        w_off: w.conv.off,
+        bias_off: w.conv.bias.unwrap_or(0),
+        pre_fs: (4 * hid * hw) as u32,
+        ..LstmP::default()
+    };
+    let bind = vec![
+        ("src_a", Res::T(x.t)),
+        ("src_b", Res::T(x.t)),
+        ("src_h", Res::T(x.t)),
+        ("pre", Res::T(pre)),
+    ];
+    let flops = 2 * (frames * 4 * hid * hw * x_ch * 9) as u64;
+    g.push(gemm(KernelForm::LstmGemmPre, p, w, bind, flops));
+    pre
+}
+
+/// A cell step whose input half was hoisted ([`lstm_input`]): `pre` is this step's
+/// slice of the pre-gates (frame `f` at `pre.off + f * pre.fs`), which take the place of
+/// `io.a`'s part of the conv (and of the bias); only the hidden-to-hidden half runs.
+/// `io.a` / `io.a_ch` still name the input (its channel count places h's weights).
+#[allow(clippy::too_many_arguments)]
+pub fn lstm_hoisted(
+    g: &mut Graph,
+    io: LstmIo,
+    pre: Slice,
+    w: &LstmW,
+    frames: usize,
+    hid: usize,
+    h: usize,
+    ww: usize,
+) {
+    let p = LstmP {
+        has_pre: 1,
+        pre_off: pre.off,
+        pre_fs: pre.fs,
+        ..params(&io, w, frames, hid, h, ww)
+    };
+    let mut bind = io_bindings(&io);
+    bind.push(("pre", Res::T(pre.t)));
+    let cin = if io.h.is_some() { hid } else { 0 };
+    let flops = 2 * (frames * 4 * hid * h * ww * cin * 9) as u64;
+    g.push(gemm(KernelForm::LstmGemm, p, w, bind, flops));
+}
+
+/// A GPU-form dispatch (`lstm_gemm` or `lstm_gemm_pre`): one dispatch, tiles of 4 WM
+/// pixels x WN channels, the weight fields for `w`'s packing.
+fn gemm(
+    form: KernelForm,
+    p: LstmP,
+    w: &LstmW,
+    mut bind: Vec<(&'static str, Res)>,
+    flops: u64,
+) -> OpDesc {
     let (hid, m) = (p.hid as usize, (p.frames * p.h * p.w) as usize);
     let q = match &w.tiled {
         // blk_off / blk_stride in vec4s (choose() sent only evenly spaced blocks here).
@@ -171,7 +262,7 @@ fn gemm(p: LstmP, w: &LstmW, mut bind: Vec<(&'static str, Res)>, flops: u64) -> 
         1,
     ];
     let constants = vec![("WM", wm as u64), ("WN", wn as u64)];
-    KernelForm::LstmGemm.dispatch(&q, &bind, groups, constants, flops)
+    form.dispatch(&q, &bind, groups, constants, flops)
 }
 
 /// The windowed forms: `form.windows()` blocks per dispatch (a partial last group

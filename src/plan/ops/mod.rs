@@ -16,7 +16,7 @@ pub use attention::{att_chan_gate, att_combine, window_init, AttDims};
 pub use conv::{conv, ConvGeom};
 pub use convt::convt;
 pub use heads::heads;
-pub use lstm::{gemm_tile, lstm, LstmIo};
+pub use lstm::{gemm_tile, lstm, lstm_hoisted, lstm_input, LstmIo};
 pub use norm::{instance_norm, plane_mean};
 
 /// Activation fused after a conv (`activate` in shaders/math.wgsl).
