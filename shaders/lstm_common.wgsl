@@ -26,7 +26,7 @@ struct Lstm {
 @group(0) @binding(0) var<storage, read_write> src_a: array<st>;
 @group(0) @binding(1) var<storage, read_write> src_b: array<st>;
 @group(0) @binding(2) var<storage, read_write> src_h: array<st>;
-@group(0) @binding(3) var<storage, read_write> cell: array<st>;
+@group(0) @binding(3) var<storage, read_write> cell: array<f32>;
 @group(0) @binding(4) var<storage, read_write> out_h: array<st>;
 @group(0) @binding(5) var<storage, read_write> out_h2: array<st>;
 @group(0) @binding(7) var<uniform> p: Lstm;
@@ -49,11 +49,11 @@ fn cell_out(pix: u32, f: u32, ch_first: u32, nch: u32,
         let ci_idx = p.c_off + f * p.c_fs + ch * hw + pix;
         var c_old = 0.0;
         if (p.has_c != 0u) {
-            c_old = f32(cell[ci_idx]);
+            c_old = cell[ci_idx];
         }
         let c_new = sigmoid(z.y) * c_old + sigmoid(z.x) * clamp(z.z, 0.0, 6.0);
         let h_new = sigmoid(z.w) * clamp(c_new, 0.0, 6.0);
-        cell[ci_idx] = st(c_new);
+        cell[ci_idx] = c_new;
         out_h[p.o_off + f * p.o_fs + ch * hw + pix] = st(h_new);
         if (p.has_o2 != 0u) {
             out_h2[p.o2_off + f * p.o2_fs + ch * hw + pix] = st(h_new);

@@ -36,6 +36,24 @@ fn forms() -> Vec<(
 
 fn run_case(name: &str) {
     let (model, io) = common::golden_case(name);
+    run_forms(name, &model, &io, F16_RANDOM);
+}
+
+/// f16 bounds `(rv mean abs m, mask decision flips)` on the random-weight cases. Their
+/// weights are calibrated so rv spans the whole range, which makes them hypersensitive
+/// to rounding: fp32 alone (6e-8 relative) moves rv by up to 8e-4 m, so f16's 2.4e-4
+/// moves it by ~0.1 m whatever the kernels do (measured by rounding only the conv
+/// stores, or only the staged weights, to f16 in the f32 build: 0.07 / 0.09 m mean).
+/// So here f16 is checked for running the right network (an ablated rule moves rv by
+/// > 30 m, tests/golden/ABLATIONS.md); issue 11's tolerance is checked on the trained
+/// weights (`demo_trained`).
+const F16_RANDOM: (f64, f64) = (0.25, 5e-3);
+
+/// Issue 11's f16 tolerance against the f64 reference: rv mean abs <= 0.01 m, mask
+/// decisions differ on <= 0.5% of pixels.
+const F16_TRAINED: (f64, f64) = (0.01, 5e-3);
+
+fn run_forms(name: &str, model: &atppnet::Model, io: &TensorFile, f16: (f64, f64)) {
     let past = io.f32("past").unwrap();
     let s = &past.shape;
     for (form, ctx, tuning, precision) in forms() {
@@ -45,17 +63,37 @@ fn run_case(name: &str) {
             precision,
             ..SessionOptions::default()
         };
-        let mut sess = Session::with_options(ctx, &model, s[0], s[3], s[4], &opts).unwrap();
+        let mut sess = Session::with_options(ctx, model, s[0], s[3], s[4], &opts).unwrap();
         let pred = sess.predict(&past.data).unwrap();
-        check(&format!("{name} {form}"), &pred, &io, precision);
+        check(
+            &format!("{name} {form}"),
+            &pred,
+            io,
+            (precision == Precision::F16).then_some(f16),
+        );
     }
 }
 
-/// Issue #2's tolerances at f32; at f16 issue #11's: rv mean abs <= 0.01 m and mask
-/// decisions on <= 0.5% of pixels against the reference (the f32 golden, itself within
-/// `fp64_max_abs_rv` <= 0.001 m of the f64 forward), max abs reported. f16 has 11
-/// significant bits: activations of O(1..10) round by up to 5e-3 at every layer.
-fn check(what: &str, pred: &atppnet::Prediction, io: &TensorFile, precision: Precision) {
+/// The shipped trained weights on two scene.py scenes against the reference's fp64
+/// forward (tools/reference/make_trained_golden.py), every form; the f16 forms to
+/// issue 11's tolerance.
+#[test]
+fn demo_trained_weights_fp64() {
+    let path = common::root().join(atppnet::demo::DEFAULT_WEIGHTS);
+    let model = atppnet::Model::from_file(
+        &TensorFile::read(&path).unwrap(),
+        &atppnet::ModelOptions::default(),
+    )
+    .unwrap();
+    let io = TensorFile::read(&common::root().join("tests/golden/net/demo_trained.io.safetensors"))
+        .unwrap();
+    run_forms("demo_trained", &model, &io, F16_TRAINED);
+}
+
+/// Issue #2's tolerances at f32; at f16 `f16 = (rv mean abs, mask flips)`, max abs
+/// reported (the random cases' reference is the f32 golden, within `fp64_max_abs_rv`
+/// <= 0.001 m of the f64 forward; the trained case's is the f64 forward itself).
+fn check(what: &str, pred: &atppnet::Prediction, io: &TensorFile, f16: Option<(f64, f64)>) {
     let rv = io.f32("rv").unwrap();
     let ml = io.f32("mask_logits").unwrap();
     assert_eq!(pred.shape().to_vec(), rv.shape, "{what}: output shape");
@@ -63,13 +101,13 @@ fn check(what: &str, pred: &atppnet::Prediction, io: &TensorFile, precision: Pre
     let d_m = common::diff(&pred.mask_logits, &ml.data);
     let flips = common::mask_flips(&pred.mask_logits, &ml.data);
     eprintln!("{what}: rv {d_rv:?} mask {d_m:?} flips {flips:.5}");
-    if precision == Precision::F16 {
+    if let Some((mean, flip)) = f16 {
         assert!(
-            d_rv.mean_abs <= 0.01,
+            d_rv.mean_abs <= mean,
             "{what}: rv mean abs {}",
             d_rv.mean_abs
         );
-        assert!(flips <= 5e-3, "{what}: mask decision flips {flips}");
+        assert!(flips <= flip, "{what}: mask decision flips {flips}");
         return;
     }
     assert!(d_rv.max_abs <= 0.05, "{what}: rv max abs {}", d_rv.max_abs);

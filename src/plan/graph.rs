@@ -112,6 +112,14 @@ impl Graph {
         id
     }
 
+    /// Adds an unpinned tensor of f32 values whatever the precision (state that must
+    /// keep f32 at f16: the Conv-LSTM cell states, the hoisted pre-gates).
+    pub fn tensor_f32(&mut self, len: usize, name: impl Into<String>) -> TensorId {
+        let id = self.tensor(len, name);
+        self.tensors[id].elem_bytes = 4;
+        id
+    }
+
     /// Adds a pinned tensor of f32 values whatever the precision (the heads' outputs).
     pub fn pinned_f32(&mut self, len: usize, name: impl Into<String>) -> TensorId {
         let id = self.pinned(len, name);

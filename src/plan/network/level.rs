@@ -89,7 +89,7 @@ fn level_encoder(
     let mut input = lv.feat;
     for (k, cw) in enc.iter().enumerate() {
         let seq = g.tensor(b * m * chw, format!("enc{s}.{k}.h"));
-        let cell = g.tensor(b * chw, format!("enc{s}.{k}.c"));
+        let cell = g.tensor_f32(b * chw, format!("enc{s}.{k}.c"));
         // The input half for all B x M frames at once where the policy says so (the
         // inputs are b-major frames [B, M, C, h, w], so frame b * M + t is contiguous;
         // the pre-gates keep that order).
