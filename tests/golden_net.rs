@@ -45,8 +45,8 @@ fn run_case(name: &str) {
 /// moves it by ~0.1 m whatever the kernels do (measured by rounding only the conv
 /// stores, or only the staged weights, to f16 in the f32 build: 0.07 / 0.09 m mean).
 /// So here f16 is checked for running the right network (an ablated rule moves rv by
-/// > 30 m, tests/golden/ABLATIONS.md); issue 11's tolerance is checked on the trained
-/// weights (`demo_trained`).
+/// more than 30 m, tests/golden/ABLATIONS.md); issue 11's tolerance is checked on the
+/// trained weights (`demo_trained`).
 const F16_RANDOM: (f64, f64) = (0.25, 5e-3);
 
 /// Issue 11's f16 tolerance against the f64 reference: rv mean abs <= 0.01 m, mask
