@@ -553,8 +553,8 @@ fn lstm_cell_rows_without_subgroups() {
 /// golden's input split into `x_a` (first `a_ch` channels) and `x_b` (the rest) when
 /// `a_ch` is given, so both in-place sources are read, and a second output copy of h'.
 /// Asserts the step is one dispatch of `lstm_gemm`. f32: TOL. f16: four roundings of
-/// 2^-11 relative to max(1, the output's max magnitude): the output's own store, the c
-/// input's, and x / h and the weights (and their f16 products) reaching the gates
+/// 2^-11 relative to max(1, the output's max magnitude): the output's own store (the c
+/// state stays f32), x / h and the weights (and their f16 products) reaching the gates
 /// through the f32 sums: with PyTorch's weight init (|w| ~ 1/sqrt(K), these goldens)
 /// the K terms' independent roundings add up to about 2^-11 of a gate's magnitude, not
 /// sqrt(K) times it. Measured: at most 1.8 x 2^-11 x max(1, |out|) over every golden.
@@ -643,7 +643,9 @@ fn lstm_gemm_case_with(name: &str, precision: Precision, case: GemmCase) {
     let (xa, xb) = (part(0, a_ch), part(a_ch, cx));
     let ta = g.pinned(xa.len(), "x_a");
     let tb = g.pinned(xb.len().max(1), "x_b");
-    let [th, tc, to, to2] = ["h", "c", "h_out", "h_out2"].map(|s| g.pinned(h.data.len(), s));
+    let [th, to, to2] = ["h", "h_out", "h_out2"].map(|s| g.pinned(h.data.len(), s));
+    // The cell state is f32 at every precision (lstm_common.wgsl), as the network's.
+    let tc = g.pinned_f32(h.data.len(), "c");
     let chw = hid * hw;
     let io = LstmIo {
         a: whole(ta, a_ch * hw),
