@@ -43,11 +43,13 @@ const BK: u32 = 16u;
 // where `has_pre`): the 8th storage buffer.
 @group(0) @binding(8) var<storage, read_write> pre: array<st>;
 
-// [BK][BM] im2col values of the chunk (BM <= 128) and [BK][WN] weight vec4s (WN <= 16).
-var<workgroup> ta: array<st, 2048>;
+// [BK][WM] im2col vec4s of the chunk (4 consecutive pixels each, so an invocation reads
+// its 4 pixels with one 16-byte load and a warp's reads are consecutive, free of bank
+// conflicts; WM <= 32) and [BK][WN] weight vec4s (WN <= 16).
+var<workgroup> ta: array<vec4<st>, 512>;
 var<workgroup> tb: array<vec4<st>, 256>;
 
-// Input channel `ci` (of concat(x_a, x_b, h)) of frame `f` at (iy, ix), inside the image.
+// Input channel `ci` (of concat(x_a, x_b, h)) of frame `f` at pixel `sp` of the image.
 fn a_in(f: u32, ci: u32, sp: u32) -> st {
     let hw = p.h * p.w;
     if (ci < p.a_ch) {
@@ -60,17 +62,18 @@ fn a_in(f: u32, ci: u32, sp: u32) -> st {
     return src_h[p.h_off + f * p.h_fs + (cb - p.b_ch) * hw + sp];
 }
 
-// Element k = ci * 9 + tap of the im2col row of pixel (oy, ox) of frame f (0 in the
-// zero padding).
-fn a_val(f: u32, oy: i32, ox: i32, k: u32) -> st {
-    let ci = k / 9u;
-    let tap = k % 9u;
-    let iy = oy + i32(tap / 3u) - 1;
-    let ix = ox + i32(tap % 3u) - 1;
-    if (iy < 0 || iy >= i32(p.h) || ix < 0 || ix >= i32(p.w)) {
-        return st(0.0);
+// Bit ky * 3 + kx set where tap (ky, kx) of pixel (oy, ox) lies inside the image (the
+// others read the zero padding).
+fn inside_taps(oy: i32, ox: i32) -> u32 {
+    var bits = 0u;
+    for (var tap = 0u; tap < 9u; tap++) {
+        let iy = oy + i32(tap / 3u) - 1;
+        let ix = ox + i32(tap % 3u) - 1;
+        if (iy >= 0 && iy < i32(p.h) && ix >= 0 && ix < i32(p.w)) {
+            bits |= 1u << tap;
+        }
     }
-    return a_in(f, ci, u32(iy) * p.w + u32(ix));
+    return bits;
 }
 
 // Float index of gate i's weight (k, ch) and the stride to gates f, g, o.
@@ -126,19 +129,30 @@ fn main_loop(m0: u32, ch0: u32, lid3: vec3<u32>, lid: u32, k_begin: u32, k_end: 
     let live = m < m_all;
     let f = m / hw;
     let pix = m % hw;
-    let oy = i32(pix / p.w);
-    let ox = i32(pix % p.w);
+    let inside = inside_taps(i32(pix / p.w), i32(pix % p.w));
+    // The invocation's K values k_begin + lid / bm + j kstep, j = 0, 1, .. run on
+    // unbroken across chunks (kstep divides BK), so (ci, tap) of k = ci * 9 + tap is
+    // stepped rather than divided out for every load.
+    var k = k_begin + lid / bm;
+    var ci = k / 9u;
+    var tap = k % 9u;
 
     var t = Tile(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
-    let ta0 = 4u * lid3.x;
     for (var k0 = k_begin; k0 < k_end; k0 += BK) {
         for (var kl = lid / bm; kl < BK; kl += kstep) {
-            let k = k0 + kl;
             var v = st(0.0);
-            if (live && k < k_end) {
-                v = a_val(f, oy, ox, k);
+            if (live && k < k_end && ((inside >> tap) & 1u) != 0u) {
+                let dy = i32(tap / 3u) - 1;
+                let dx = i32(tap % 3u) - 1;
+                v = a_in(f, ci, u32(i32(pix) + dy * i32(p.w) + dx));
             }
-            ta[kl * bm + ml] = v;
+            ta[kl * WM + ml / 4u][ml % 4u] = v;
+            k += kstep;
+            tap += kstep;
+            if (tap >= 9u) {
+                tap -= 9u;
+                ci += 1u;
+            }
         }
         for (var e = lid; e < BK * WN; e += wg) {
             let k = k0 + e / WN;
@@ -152,11 +166,11 @@ fn main_loop(m0: u32, ch0: u32, lid3: vec3<u32>, lid: u32, k_begin: u32, k_end: 
         workgroupBarrier();
         for (var kk = 0u; kk < BK; kk++) {
             let b = tb[kk * WN + lid3.y];
-            let a = kk * bm + ta0;
-            t.a0 += vec4<f32>(b * ta[a]);
-            t.a1 += vec4<f32>(b * ta[a + 1u]);
-            t.a2 += vec4<f32>(b * ta[a + 2u]);
-            t.a3 += vec4<f32>(b * ta[a + 3u]);
+            let a = ta[kk * WM + lid3.x];
+            t.a0 += vec4<f32>(b * a.x);
+            t.a1 += vec4<f32>(b * a.y);
+            t.a2 += vec4<f32>(b * a.z);
+            t.a3 += vec4<f32>(b * a.w);
         }
         workgroupBarrier();
     }
