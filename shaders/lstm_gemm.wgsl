@@ -177,6 +177,12 @@ fn main_loop(m0: u32, ch0: u32, lid3: vec3<u32>, lid: u32, k_begin: u32, k_end: 
     return t;
 }
 
+// The workgroup's pixel tile: x, continued in z rows of nwg.x tiles (a dispatch has at
+// most 65535 workgroups per dimension).
+fn pixel_tile(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return wid.z * nwg.x + wid.x;
+}
+
 // Pre-gates (i, f, g, o) of channel ch at pixel pix of frame f: [frames][4 hid][h][w].
 fn pre_at(f: u32, ch: u32, pix: u32) -> u32 {
     return p.pre_off + f * p.pre_fs + ch * p.h * p.w + pix;
@@ -187,11 +193,15 @@ fn pre_at(f: u32, ch: u32, pix: u32) -> u32 {
 // the bias's place.
 @compute @workgroup_size(WM, WN)
 fn lstm_gemm(@builtin(workgroup_id) wid: vec3<u32>,
+             @builtin(num_workgroups) nwg: vec3<u32>,
              @builtin(local_invocation_id) lid3: vec3<u32>,
              @builtin(local_invocation_index) lid: u32) {
     let hw = p.h * p.w;
     let m_all = p.frames * hw;
-    let m0 = wid.x * 4u * WM;
+    let m0 = pixel_tile(wid, nwg) * 4u * WM;
+    if (m0 >= m_all) {
+        return; // the last z row's spare tiles (uniform: the whole workgroup)
+    }
     let ch0 = wid.y * WN;
     let k_x = (p.a_ch + p.b_ch) * 9u;
     let k_begin = select(0u, k_x, p.has_pre != 0u);
@@ -228,11 +238,15 @@ fn lstm_gemm(@builtin(workgroup_id) wid: vec3<u32>,
 // pre_off / pre_fs (K = (a_ch + b_ch) x 9; no cell update).
 @compute @workgroup_size(WM, WN)
 fn lstm_gemm_pre(@builtin(workgroup_id) wid: vec3<u32>,
+                 @builtin(num_workgroups) nwg: vec3<u32>,
                  @builtin(local_invocation_id) lid3: vec3<u32>,
                  @builtin(local_invocation_index) lid: u32) {
     let hw = p.h * p.w;
     let m_all = p.frames * hw;
-    let m0 = wid.x * 4u * WM;
+    let m0 = pixel_tile(wid, nwg) * 4u * WM;
+    if (m0 >= m_all) {
+        return; // the last z row's spare tiles (uniform: the whole workgroup)
+    }
     let ch0 = wid.y * WN;
     let t = main_loop(m0, ch0, lid3, lid, 0u, (p.a_ch + p.b_ch) * 9u, m_all);
 

@@ -233,6 +233,9 @@ pub fn lstm_hoisted(
     g.push(gemm(KernelForm::LstmGemm, p, w, bind, flops));
 }
 
+/// Workgroups per dispatch dimension (`wgpu::Limits::default()`).
+const MAX_GROUPS: usize = 65535;
+
 /// A GPU-form dispatch (`lstm_gemm` or `lstm_gemm_pre`): one dispatch, tiles of 4 WM
 /// pixels x WN channels, the weight fields for `w`'s packing.
 fn gemm(
@@ -256,10 +259,13 @@ fn gemm(
     };
     bind.push(("wts", Res::Weights));
     let (wm, wn) = gemm_tile(m, hid);
+    // Pixel tiles along x, in z rows where there are more than a dimension's 65535.
+    let tiles = m.div_ceil(4 * wm as usize);
+    let gx = tiles.min(MAX_GROUPS);
     let groups = [
-        m.div_ceil(4 * wm as usize) as u32,
+        gx as u32,
         hid.div_ceil(wn as usize) as u32,
-        1,
+        tiles.div_ceil(gx.max(1)) as u32,
     ];
     let constants = vec![("WM", wm as u64), ("WN", wn as u64)];
     form.dispatch(&q, &bind, groups, constants, flops)
@@ -306,5 +312,30 @@ fn windows(
         }
         let n = (per * hb).min(hid - per * k * hb);
         g.push(form.dispatch(&q, &bind, groups, constants.clone(), per_ch * n as u64));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::gemm_tile;
+
+    #[test]
+    fn gemm_tiles_fit_the_default_limits() {
+        // KITTI b1 levels 0-2 (hid 32 / 64 / 128): 64 pixels x 16 channels, no idle lane.
+        for (m, hid) in [(16384, 32), (2048, 64), (256, 128)] {
+            assert_eq!(gemm_tile(m, hid), (16, 16));
+        }
+        // A 1x1 image of 2 frames, 5 hidden channels: one pixel group, 8 channels.
+        assert_eq!(gemm_tile(2, 5), (1, 8));
+        assert_eq!(gemm_tile(1 << 20, 3), (32, 4));
+        for m in [1, 3, 4, 5, 63, 64, 65, 1000, 1 << 20] {
+            for hid in 1..40 {
+                let (wm, wn) = gemm_tile(m, hid);
+                // <= 256 invocations, the ta tile's 32 pixel groups, WN a multiple of 4
+                // (each invocation's A loads keep one pixel: kstep = WN / 4).
+                assert!(wm * wn <= 256 && wm <= 32 && wn % 4 == 0 && wn <= 16);
+                assert!(wn as usize >= hid.min(16));
+            }
+        }
     }
 }
