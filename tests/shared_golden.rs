@@ -6,7 +6,7 @@
 mod common;
 
 use atppnet::tensors::TensorFile;
-use atppnet::{Model, Session};
+use atppnet::{Model, Precision, Session, SessionOptions, Tuning};
 
 #[test]
 fn kitti_full_matches_authors_reference() {
@@ -18,23 +18,48 @@ fn kitti_full_matches_authors_reference() {
     let io = TensorFile::read(&dir.join("kitti_full_16x128_b1.io.safetensors")).unwrap();
     let past = io.f32("past").unwrap();
     let s = &past.shape;
-    let mut sess = Session::with_channels(common::ctx(), &model, s[0], s[2], s[3], s[4]).unwrap();
-    let t = std::time::Instant::now();
-    let pred = sess.predict(&past.data).unwrap();
-    eprintln!(
-        "forward {:?}, {} dispatches, {} bytes",
-        t.elapsed(),
-        sess.dispatch_count(),
-        sess.gpu_bytes()
-    );
-    let rv = io.f32("rv").unwrap();
-    let mask = io.f32("mask_logits").unwrap();
-    let d_rv = common::diff(&pred.rv, &rv.data);
-    let d_m = common::diff(&pred.mask_logits, &mask.data);
-    let flips = common::mask_flips(&pred.mask_logits, &mask.data);
-    eprintln!("rv {d_rv:?} mask {d_m:?} flips {flips}");
-    // Tolerances of issue #2: fp32 reorderings alone give ~0.005 m / 0.0006 here.
-    assert!(d_rv.max_abs <= 0.05 && d_rv.mean_abs <= 2e-3, "rv {d_rv:?}");
-    assert!(d_m.max_abs <= 0.02, "mask {d_m:?}");
-    assert!(flips <= 1e-3, "mask flips {flips}");
+    let gpu = Some(Tuning::gpu());
+    let forms = [
+        ("auto", common::ctx(), None, Precision::F32),
+        ("gpu", common::ctx_default_limits(), gpu, Precision::F32),
+        ("gpu-f16", common::ctx_default_limits(), gpu, Precision::F16),
+    ];
+    for (form, ctx, tuning, precision) in forms {
+        let opts = SessionOptions {
+            channels: Some(s[2]),
+            tuning,
+            precision,
+            ..SessionOptions::default()
+        };
+        let mut sess = Session::with_options(ctx, &model, s[0], s[3], s[4], &opts).unwrap();
+        let t = std::time::Instant::now();
+        let pred = sess.predict(&past.data).unwrap();
+        eprintln!(
+            "{form}: forward {:?}, {} dispatches, {} bytes",
+            t.elapsed(),
+            sess.dispatch_count(),
+            sess.gpu_bytes()
+        );
+        let rv = io.f32("rv").unwrap();
+        let mask = io.f32("mask_logits").unwrap();
+        let d_rv = common::diff(&pred.rv, &rv.data);
+        let d_m = common::diff(&pred.mask_logits, &mask.data);
+        let flips = common::mask_flips(&pred.mask_logits, &mask.data);
+        eprintln!("{form}: rv {d_rv:?} mask {d_m:?} flips {flips}");
+        if precision == Precision::F16 {
+            // Random weights: see tests/golden_net.rs F16_RANDOM.
+            assert!(
+                d_rv.mean_abs <= 0.25 && flips <= 5e-3,
+                "{form}: rv {d_rv:?}"
+            );
+            continue;
+        }
+        // Tolerances of issue #2: fp32 reorderings alone give ~0.005 m / 0.0006 here.
+        assert!(
+            d_rv.max_abs <= 0.05 && d_rv.mean_abs <= 2e-3,
+            "{form}: rv {d_rv:?}"
+        );
+        assert!(d_m.max_abs <= 0.02, "{form}: mask {d_m:?}");
+        assert!(flips <= 1e-3, "{form}: mask flips {flips}");
+    }
 }
