@@ -23,13 +23,17 @@
 // repeated address), the B tile as [k][BN + 1] (the padding spreads the loader's
 // k-fastest writes over the banks). Loader invocations take consecutive rows, so the
 // A gathers are coalesced along the pixels of an image row; B loads are consecutive in
-// K (conv) or N (convt). At most 2048 A values + 1040 B values + 32 table entries:
-// 12.6 KiB of workgroup memory at f32, 6.5 KiB at f16, within the 16 KiB of
+// K (conv) or N (convt). At most 2048 A values (`st`) + 1040 B values (f32) + 32 table
+// entries: 12.6 KiB of workgroup memory at f32, 8.6 KiB at f16, within the 16 KiB of
 // wgpu::Limits::default().
 //
-// Precision: activations are `st` (precision.wgsl), weights f32 in storage rounded to
-// `st` when staged; products of staged values are formed in f32 (exact for f16 x f16)
-// and summed in f32; the epilogue adds the f32 bias, applies `act` and stores `st`.
+// Precision: activations are `st` (precision.wgsl) in memory and in the A tile; the
+// weights stay f32 at every precision, also when staged: rounding them to f16 is a
+// systematic error per output channel that does not average out over pixels (emulated
+// on golden_net kitti_16x128, f16 weights in the conv forms alone moved rv by 0.090 m
+// mean abs against 0.067 m for f16 conv outputs alone), and the products are formed
+// in f32 anyway. Sums are f32; the epilogue adds the f32 bias, applies `act` and
+// stores `st`.
 
 //! include precision.wgsl
 //! include conv_params.wgsl
@@ -54,7 +58,7 @@ struct ConvTranspose {
 @group(0) @binding(5) var<uniform> q: ConvTranspose;
 
 var<workgroup> a_s: array<vec4<st>, 512>;
-var<workgroup> b_s: array<st, 1040>;
+var<workgroup> b_s: array<f32, 1040>;
 // conv_gemm's K decode for the chunk being loaded (double-buffered so one barrier
 // orders it before the loads and the previous chunk's reads before its rewrite).
 var<workgroup> ktab: array<vec4<i32>, 32>;
@@ -70,19 +74,19 @@ fn mma(tm: u32, tn: u32) {
     for (var kk = 0u; kk < BK; kk++) {
         let a = vec4<f32>(a_s[kk * WM + tm]);
         let b = kk * bnp + tn;
-        acc[0] += a * f32(b_s[b]);
+        acc[0] += a * b_s[b];
         if (TN > 1u) {
-            acc[1] += a * f32(b_s[b + WN]);
+            acc[1] += a * b_s[b + WN];
         }
         if (TN > 2u) {
-            acc[2] += a * f32(b_s[b + 2u * WN]);
-            acc[3] += a * f32(b_s[b + 3u * WN]);
+            acc[2] += a * b_s[b + 2u * WN];
+            acc[3] += a * b_s[b + 3u * WN];
         }
         if (TN > 4u) {
-            acc[4] += a * f32(b_s[b + 4u * WN]);
-            acc[5] += a * f32(b_s[b + 5u * WN]);
-            acc[6] += a * f32(b_s[b + 6u * WN]);
-            acc[7] += a * f32(b_s[b + 7u * WN]);
+            acc[4] += a * b_s[b + 4u * WN];
+            acc[5] += a * b_s[b + 5u * WN];
+            acc[6] += a * b_s[b + 6u * WN];
+            acc[7] += a * b_s[b + 7u * WN];
         }
     }
 }
@@ -214,7 +218,7 @@ fn conv_gemm(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
             if (k0 + kk < kall && co < p.cout) {
                 w = wts[p.w_off + co * kall + k0 + kk];
             }
-            b_s[kk * (bn + 1u) + e / BK] = st(w);
+            b_s[kk * (bn + 1u) + e / BK] = w;
         }
         workgroupBarrier();
         mma(tm, tn);
@@ -324,7 +328,7 @@ fn convt_gemm(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
                 let kz = k - ci * q.kt;
                 w = wts[q.w_off + ((ci * q.cout + n / 8u) * q.kt + kz) * 8u + n % 8u];
             }
-            b_s[kk * (bn + 1u) + e % bn] = st(w);
+            b_s[kk * (bn + 1u) + e % bn] = w;
         }
         workgroupBarrier();
         mma(tm, tn);

@@ -15,7 +15,8 @@
 // reads over distinct banks); each K chunk is CB = 4 input channels (36 K values),
 // staged between two barriers.
 // Halo: zeros in H, circular or zeros in W, per source ReLU6 as conv_gemm.wgsl.
-// Workgroup memory: 1400 patch + 2340 B values: 14.6 KiB at f32, 7.3 KiB at f16.
+// Workgroup memory: 1400 patch values (`st`) + 2340 B values (f32, as conv_gemm.wgsl
+// says why): 14.6 KiB at f32, 11.9 KiB at f16.
 
 //! include precision.wgsl
 //! include conv_params.wgsl
@@ -31,7 +32,7 @@ const CB: u32 = 4u;
 const PS: u32 = 35u;
 
 var<workgroup> pa_s: array<st, 1400>;
-var<workgroup> b_s: array<st, 2340>;
+var<workgroup> b_s: array<f32, 2340>;
 var<private> acc: array<vec4<f32>, 8>;
 
 // Input value of channel ci at (iy, ix) of frame bases fa / fb, with the halo.
@@ -74,19 +75,19 @@ fn rows_taps(pb: u32, kk: u32, tn: u32) {
 // One K value (tap kk of the chunk) for the 4 pixels `a`.
 fn rows_tap(a: vec4<f32>, kk: u32, tn: u32) {
     let b = kk * (WN * TN + 1u) + tn;
-    acc[0] += a * f32(b_s[b]);
+    acc[0] += a * b_s[b];
     if (TN > 1u) {
-        acc[1] += a * f32(b_s[b + WN]);
+        acc[1] += a * b_s[b + WN];
     }
     if (TN > 2u) {
-        acc[2] += a * f32(b_s[b + 2u * WN]);
-        acc[3] += a * f32(b_s[b + 3u * WN]);
+        acc[2] += a * b_s[b + 2u * WN];
+        acc[3] += a * b_s[b + 3u * WN];
     }
     if (TN > 4u) {
-        acc[4] += a * f32(b_s[b + 4u * WN]);
-        acc[5] += a * f32(b_s[b + 5u * WN]);
-        acc[6] += a * f32(b_s[b + 6u * WN]);
-        acc[7] += a * f32(b_s[b + 7u * WN]);
+        acc[4] += a * b_s[b + 4u * WN];
+        acc[5] += a * b_s[b + 5u * WN];
+        acc[6] += a * b_s[b + 6u * WN];
+        acc[7] += a * b_s[b + 7u * WN];
     }
 }
 
@@ -159,7 +160,7 @@ fn conv_gemm_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
             if (k < kall && co < p.cout) {
                 w = wts[p.w_off + co * kall + k];
             }
-            b_s[kk * (bn + 1u) + e / 36u] = st(w);
+            b_s[kk * (bn + 1u) + e / 36u] = w;
         }
         workgroupBarrier();
         for (var ch = 0u; ch < CB; ch++) {

@@ -88,13 +88,13 @@ fn run_on(
     plan.run(&data).unwrap()
 }
 
-/// The f16 tolerance of a GEMM-form op: inputs, weights and the output are rounded to
-/// f16 (unit roundoff u = 2^-11), products and sums are f32. The output's rounding is
-/// at most u |y|; each product carries about 2u of its own from its factors, with
-/// random signs, so for sums that do not cancel their total is about 2u |y| too,
-/// independent of K. 4u max|y| (2^-9 of the output's largest magnitude) leaves a
-/// margin of 3 over the largest error seen on these goldens (1.3u max|y|, mean 0.1u),
-/// while a wrong tap or channel moves outputs by O(|y|).
+/// The f16 tolerance of a GEMM-form op: inputs and the output are rounded to f16 (unit
+/// roundoff u = 2^-11); weights, products and sums stay f32. The output's rounding is
+/// at most u |y|; each product carries u of its own from its input, with random signs,
+/// so for sums that do not cancel their total is about u |y| too, independent of K.
+/// 4u max|y| (2^-9 of the output's largest magnitude) leaves a margin of 4 over the
+/// largest error seen on these goldens (0.9u max|y|), while a wrong tap or channel moves
+/// outputs by O(|y|).
 fn tol_f16(want: &[f32]) -> f32 {
     let ymax = want.iter().fold(0f32, |m, v| m.max(v.abs()));
     (4.0 * 2f32.powi(-11) * ymax).max(TOL)

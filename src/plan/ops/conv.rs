@@ -223,7 +223,7 @@ fn blocks(
 /// columns (output channels), so a workgroup computes `4 wm x wn tn` outputs and stages
 /// `bk` values of K per barrier pair. Every shape keeps `wn` a multiple of 4 (the A
 /// loader's row stays fixed across K) and at most 2048 A values and 16 x 65 B values
-/// staged (12.6 KiB of workgroup memory at f32).
+/// staged (12.6 KiB of workgroup memory at f32, 8.6 KiB at f16).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct GemmTile {
     /// Invocations along M (the tile has `4 * wm` rows).
@@ -241,10 +241,11 @@ impl GemmTile {
     /// conv): the narrowest column tile that holds them, up to 64, so narrow convs (the
     /// 16-channel full-resolution convs, the attention's 8- and 1-channel ones) do not
     /// compute 4-16x padding columns, and the rows grow as the columns shrink so every
-    /// tile has 256 invocations (1-4 columns: 64, with 4 columns for 1 channel).
-    /// Arithmetic intensity as staged (2 BM BN BK FLOPs per (BM + BN) BK values loaded):
-    /// 21.3 / 12.8 / 7.5 / 3.9 / 1.9 FLOP per byte at f32 for 64 / 32 / 16 / 8 / 4
-    /// columns, twice that at f16.
+    /// tile has 256 invocations (1-4 channels take the 4-column tile).
+    /// Arithmetic intensity of `conv_gemm` as staged (2 BM BN BK FLOPs per BM BK
+    /// activations and BN BK f32 weights loaded): 21.3 / 12.8 / 7.5 / 3.9 / 1.9 FLOP
+    /// per byte at f32 for 64 / 32 / 16 / 8 / 4 columns, 32 / 21.3 / 14.2 / 7.5 / 3.9
+    /// at f16.
     pub fn for_cols(n: usize) -> Self {
         let (wm, wn, tn, bk) = match n {
             0..=4 => (64, 4, 1, 8),
@@ -272,16 +273,16 @@ impl GemmTile {
     }
 
     /// Workgroup memory the shader declares for its tiles, in bytes, at `elem` bytes
-    /// per activation (the declaration is sized for the largest tile: 2048 A + 1040 B
-    /// values, plus 32 16-byte K-table entries).
+    /// per activation (the declaration is sized for the largest tile: 2048 A values,
+    /// 1040 f32 B values, 32 16-byte K-table entries).
     pub fn workgroup_bytes(elem: usize) -> usize {
-        (2048 + 1040) * elem + 32 * 16
+        2048 * elem + 1040 * 4 + 32 * 16
     }
 
     /// Workgroup memory `conv_gemm_rows` declares, in bytes: its halo patch (4 channels
-    /// x up to 10 rows x 35) and B tile (36 x up to 65 values).
+    /// x up to 10 rows x 35, `elem` bytes each) and B tile (36 x up to 65 f32 values).
     pub fn rows_workgroup_bytes(elem: usize) -> usize {
-        (1400 + 2340) * elem
+        1400 * elem + 2340 * 4
     }
 
     /// The override constants.
@@ -333,10 +334,10 @@ mod tests {
             assert!(36 * (t.bn() + 1) <= 2340, "{n}: {t:?}");
         }
         assert_eq!(GemmTile::rows_workgroup_bytes(4), 14960);
-        assert_eq!(GemmTile::rows_workgroup_bytes(2), 7480);
+        assert_eq!(GemmTile::rows_workgroup_bytes(2), 12160);
         assert!(GemmTile::workgroup_bytes(4) <= 16384);
         assert_eq!(GemmTile::workgroup_bytes(4), 12864);
-        assert_eq!(GemmTile::workgroup_bytes(2), 6688);
+        assert_eq!(GemmTile::workgroup_bytes(2), 8768);
     }
 
     #[test]
