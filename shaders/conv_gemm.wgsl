@@ -68,26 +68,41 @@ var<private> acc: array<vec4<f32>, 8>;
 // An impossible time offset: a K row past the end (or a row past M) reads zeros.
 const FAR: i32 = -268435456;
 
-// One chunk of BK from the staged tiles into the register tile of invocation (tm, tn).
+// One chunk of BK from the staged tiles into the register tile of invocation (tm, tn):
+// its 4 rows are consecutive (one vec4 of the A tile).
 fn mma(tm: u32, tn: u32) {
-    let bnp = WN * TN + 1u;
     for (var kk = 0u; kk < BK; kk++) {
-        let a = vec4<f32>(a_s[kk * WM + tm]);
-        let b = kk * bnp + tn;
-        acc[0] += a * b_s[b];
-        if (TN > 1u) {
-            acc[1] += a * b_s[b + WN];
-        }
-        if (TN > 2u) {
-            acc[2] += a * b_s[b + 2u * WN];
-            acc[3] += a * b_s[b + 3u * WN];
-        }
-        if (TN > 4u) {
-            acc[4] += a * b_s[b + 4u * WN];
-            acc[5] += a * b_s[b + 5u * WN];
-            acc[6] += a * b_s[b + 6u * WN];
-            acc[7] += a * b_s[b + 7u * WN];
-        }
+        mma_cols(vec4<f32>(a_s[kk * WM + tm]), kk * (WN * TN + 1u) + tn);
+    }
+}
+
+// The same with rows tm + i WM (convt_gemm, see there): 4 scalar reads of the A tile
+// ([k][BM] values as vec4s), consecutive across the invocations that share a k.
+fn mma_strided(tm: u32, tn: u32) {
+    let c = tm % 4u;
+    let q = WM / 4u;
+    for (var kk = 0u; kk < BK; kk++) {
+        let r = kk * WM + tm / 4u;
+        let a = vec4<f32>(f32(a_s[r][c]), f32(a_s[r + q][c]), f32(a_s[r + 2u * q][c]), f32(a_s[r + 3u * q][c]));
+        mma_cols(a, kk * (WN * TN + 1u) + tn);
+    }
+}
+
+// acc[j] += a x B(k, tn + j WN) for the TN columns; `b` indexes B(k, tn).
+fn mma_cols(a: vec4<f32>, b: u32) {
+    acc[0] += a * b_s[b];
+    if (TN > 1u) {
+        acc[1] += a * b_s[b + WN];
+    }
+    if (TN > 2u) {
+        acc[2] += a * b_s[b + 2u * WN];
+        acc[3] += a * b_s[b + 3u * WN];
+    }
+    if (TN > 4u) {
+        acc[4] += a * b_s[b + 4u * WN];
+        acc[5] += a * b_s[b + 5u * WN];
+        acc[6] += a * b_s[b + 6u * WN];
+        acc[7] += a * b_s[b + 7u * WN];
     }
 }
 
@@ -243,19 +258,25 @@ fn conv_gemm(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
 }
 
 // ---- convt_gemm ----
+//
+// Invocation layout (WN = 8, the spatial taps): lanes run over the 4 x taps first,
+// then over WM input pixels, then over the 2 y taps; each invocation's 4 rows are
+// strided by WM and its TN columns are output channels (n = co * 8 + tap, tap fixed
+// per invocation). A store instruction of a warp then writes output x = 4 (ix + lane
+// / 4) + lane % 4: 32 consecutive floats of one output row, where consecutive rows per
+// invocation would scatter them 16 floats apart.
 
-// Column n = co * 8 + tap of rows m .. m + 3 (GEMM rows: (frame, output time, input
+// Output channel co, tap `tap`, rows m + i WM (GEMM rows: (frame, output time, input
 // pixel)): output pixel (2 iy + tap / 4, 4 ix + tap % 4), bias, activation, store.
-fn convt_store(v: vec4<f32>, m: u32, n: u32, m_total: u32) {
-    let co = n / 8u;
+fn convt_store(v: vec4<f32>, m: u32, co: u32, tap: u32, m_total: u32) {
     if (co >= q.cout) {
         return;
     }
     let b = wts[q.bias_off + co];
-    convt_store1(v.x + b, m, co, n % 8u, m_total);
-    convt_store1(v.y + b, m + 1u, co, n % 8u, m_total);
-    convt_store1(v.z + b, m + 2u, co, n % 8u, m_total);
-    convt_store1(v.w + b, m + 3u, co, n % 8u, m_total);
+    convt_store1(v.x + b, m, co, tap, m_total);
+    convt_store1(v.y + b, m + WM, co, tap, m_total);
+    convt_store1(v.z + b, m + 2u * WM, co, tap, m_total);
+    convt_store1(v.w + b, m + 3u * WM, co, tap, m_total);
 }
 
 fn convt_store1(v: f32, m: u32, co: u32, tap: u32, m_total: u32) {
@@ -304,8 +325,9 @@ fn convt_gemm(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     }
     let cs = q.tin * hw_in;
     let kstep = nt / bm;
-    let tm = lid % WM;
-    let tn = lid / WM;
+    // Lane layout (see above): tap = x tap + 4 y tap.
+    let tm = (lid / 4u) % WM;
+    let tap = lid % 4u + 4u * (lid / (4u * WM));
     acc = array<vec4<f32>, 8>();
     for (var k0 = 0u; k0 < kall; k0 += BK) {
         for (var kl = lid / bm; kl < BK; kl += kstep) {
@@ -331,23 +353,23 @@ fn convt_gemm(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
             b_s[kk * (bn + 1u) + e % bn] = w;
         }
         workgroupBarrier();
-        mma(tm, tn);
+        mma_strided(tm, tap);
         workgroupBarrier();
     }
-    let mr = m0 + tm * 4u;
-    let c = n0 + tn;
-    convt_store(acc[0], mr, c, m_total);
+    let mr = m0 + tm;
+    let c = n0 / 8u;
+    convt_store(acc[0], mr, c, tap, m_total);
     if (TN > 1u) {
-        convt_store(acc[1], mr, c + WN, m_total);
+        convt_store(acc[1], mr, c + 1u, tap, m_total);
     }
     if (TN > 2u) {
-        convt_store(acc[2], mr, c + 2u * WN, m_total);
-        convt_store(acc[3], mr, c + 3u * WN, m_total);
+        convt_store(acc[2], mr, c + 2u, tap, m_total);
+        convt_store(acc[3], mr, c + 3u, tap, m_total);
     }
     if (TN > 4u) {
-        convt_store(acc[4], mr, c + 4u * WN, m_total);
-        convt_store(acc[5], mr, c + 5u * WN, m_total);
-        convt_store(acc[6], mr, c + 6u * WN, m_total);
-        convt_store(acc[7], mr, c + 7u * WN, m_total);
+        convt_store(acc[4], mr, c + 4u, tap, m_total);
+        convt_store(acc[5], mr, c + 5u, tap, m_total);
+        convt_store(acc[6], mr, c + 6u, tap, m_total);
+        convt_store(acc[7], mr, c + 7u, tap, m_total);
     }
 }

@@ -257,6 +257,24 @@ impl GemmTile {
         Self { wm, wn, tn, bk }
     }
 
+    /// The transposed conv's tile (`convt_gemm`): 8 invocations along N, one per
+    /// spatial tap (its lane layout writes whole output rows, see the shader), each
+    /// holding up to 8 output channels; 32 x 4 rows.
+    pub fn for_convt(cout: usize) -> Self {
+        let tn = match cout {
+            0..=1 => 1,
+            2..=3 => 2,
+            4..=7 => 4,
+            _ => 8,
+        };
+        Self {
+            wm: 32,
+            wn: 8,
+            tn,
+            bk: 16,
+        }
+    }
+
     /// Rows (GEMM M) per workgroup.
     pub fn bm(&self) -> usize {
         4 * self.wm as usize
@@ -335,6 +353,15 @@ mod tests {
         }
         assert_eq!(GemmTile::rows_workgroup_bytes(4), 14960);
         assert_eq!(GemmTile::rows_workgroup_bytes(2), 12160);
+        for cout in 1..=200 {
+            let t = GemmTile::for_convt(cout);
+            assert_eq!((t.wn, t.bn() % 8), (8, 0), "{cout}: {t:?}");
+            assert!(
+                t.bn() <= 8 * cout && t.invocations() == 256,
+                "{cout}: {t:?}"
+            );
+            assert!(t.bk as usize * t.bm() <= 2048 && t.bk as usize * (t.bn() + 1) <= 1040);
+        }
         assert!(GemmTile::workgroup_bytes(4) <= 16384);
         assert_eq!(GemmTile::workgroup_bytes(4), 12864);
         assert_eq!(GemmTile::workgroup_bytes(2), 8768);

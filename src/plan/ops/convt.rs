@@ -56,7 +56,7 @@ pub fn convt(
     match (choose(&Op::ConvTranspose { w }, &g.tuning), w.tiled) {
         (KernelForm::ConvtGemm, _) => {
             let (m, n) = (frames * tout * h * ww, w.cout * 8);
-            let t = GemmTile::for_cols(n);
+            let t = GemmTile::for_convt(w.cout);
             let bind = [("src_a", io[0].1), ("dst", io[1].1), ("wts", Res::Weights)];
             let flops = flops_per_co * w.cout as u64;
             let form = KernelForm::ConvtGemm;
