@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
+use super::device_json::{adapter_json, limits_json};
 use super::{GpuArgs, KernelArgs};
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
@@ -255,26 +256,6 @@ fn stage_label(gpu_ts: bool) -> &'static str {
     }
 }
 
-fn adapter_json(ctx: &crate::Context) -> serde_json::Value {
-    let info = ctx.info();
-    serde_json::json!({
-        "adapter": info.name,
-        "backend": format!("{:?}", info.backend),
-        "device_type": format!("{:?}", info.device_type),
-        "driver": info.driver_info,
-        "shader_f16": ctx.has_f16(),
-        "subgroups": [info.subgroup_min_size, info.subgroup_max_size],
-        "cooperative_matrices": ctx.offered().map(|o| o
-            .cooperative_matrices
-            .iter()
-            .map(|c| format!("{}x{}x{} {:?}->{:?}", c.m_size, c.n_size, c.k_size, c.ab_type, c.cr_type))
-            .collect::<Vec<_>>()),
-        "offers_cooperative_matrix": ctx.offered().map(|o| o
-            .features
-            .contains(wgpu::Features::EXPERIMENTAL_COOPERATIVE_MATRIX)),
-    })
-}
-
 fn print_forward_json(
     a: &BenchArgs,
     ctx: &crate::Context,
@@ -300,7 +281,7 @@ fn print_forward_json(
         "chunk": sess.chunk(),
         "tuning": {"name": a.kernel.tuning.name(), "gemm": tuning.gemm, "lstm_pixels": tuning.lstm_pixels, "conv_pixels": tuning.conv_pixels, "subgroups": tuning.subgroups},
         "precision": sess.precision().name(),
-        "limits": limits_json(a, ctx),
+        "limits": limits_json(a.gpu.limits.choice(), ctx),
         "dispatches_per_stage": sess
             .stage_dispatches()
             .into_iter()
@@ -322,18 +303,6 @@ fn print_forward_json(
     });
     merge(&mut js, extra);
     println!("{js}");
-}
-
-/// The device limits the run had (`--limits` and the numbers the GPU forms depend on).
-fn limits_json(a: &BenchArgs, ctx: &crate::Context) -> serde_json::Value {
-    let l = ctx.limits();
-    serde_json::json!({
-        "requested": a.gpu.limits.choice().name(),
-        "max_compute_workgroup_storage_size": l.max_compute_workgroup_storage_size,
-        "max_storage_buffers_per_shader_stage": l.max_storage_buffers_per_shader_stage,
-        "max_compute_invocations_per_workgroup": l.max_compute_invocations_per_workgroup,
-        "max_storage_buffer_binding_size": l.max_storage_buffer_binding_size,
-    })
 }
 
 fn weights_name(a: &BenchArgs) -> String {

@@ -4,6 +4,7 @@
 
 mod bench;
 mod demo;
+mod device_json;
 mod eval;
 mod info;
 mod merge_stats;
