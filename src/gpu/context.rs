@@ -67,9 +67,9 @@ struct Inner {
 pub struct Offered {
     /// The adapter's features (a superset of what the engine enables).
     pub features: wgpu::Features,
-    /// Its cooperative-matrix configurations (`M x N x K`, A/B and C types). wgpu 30
-    /// exposes `EXPERIMENTAL_COOPERATIVE_MATRIX` only for 8x8 f32 (Metal; Vulkan drivers
-    /// that have it), which is why the engine has no cooperative-matrix form yet.
+    /// Its cooperative-matrix configurations (`M x N x K`, A/B and C types; wgpu 30's
+    /// Vulkan backend lists the subgroup-scope ones of size 8 or 16). Reported only:
+    /// the engine has no cooperative-matrix form yet (none could be run here).
     pub cooperative_matrices: Vec<wgpu::wgt::CooperativeMatrixProperties>,
 }
 
