@@ -71,8 +71,14 @@ impl Pack {
     }
 }
 
+/// Runs a one-op graph: the GPU forms (`tuning.gemm`) on the context holding exactly
+/// `wgpu::Limits::default()`, the CPU forms on the adapter's own.
 fn run(g: &Graph, pack: &Pack, inputs: &[(usize, &[f32])], outputs: &[usize]) -> Vec<Vec<f32>> {
-    run_on(common::ctx(), g, pack, inputs, outputs)
+    let ctx = match g.tuning.gemm {
+        true => common::ctx_default_limits(),
+        false => common::ctx(),
+    };
+    run_on(ctx, g, pack, inputs, outputs)
 }
 
 fn run_on(
@@ -785,8 +791,18 @@ fn attention_case(name: &str) {
     // GPU choices and the adapter's own (lavapipe: the 1x1 subgroup convs and the
     // one-invocation-per-plane reductions).
     for tuning in [Tuning::default(), Tuning::for_context(common::ctx())] {
-        attention_run(name, &att, &win, &want, (m, b, c, h, w), tuning, &pack);
+        attention_run(
+            name,
+            &att,
+            &win,
+            &want,
+            (m, b, c, h, w),
+            (tuning, Precision::F32),
+            &pack,
+        );
     }
+    let f16 = (Tuning::gpu(), Precision::F16);
+    attention_run(name, &att, &win, &want, (m, b, c, h, w), f16, &pack);
 }
 
 fn attention_run(
@@ -795,7 +811,7 @@ fn attention_run(
     win: &[f32],
     want: &Tensor,
     (m, b, c, h, w): (usize, usize, usize, usize, usize),
-    tuning: Tuning,
+    (tuning, precision): (Tuning, Precision),
     pack: &Pack,
 ) {
     let chw = c * h * w;
@@ -804,6 +820,7 @@ fn attention_run(
     };
     let mut g = Graph {
         tuning,
+        precision,
         ..Graph::default()
     };
     let tw = g.pinned(win.len(), "window");
@@ -831,7 +848,21 @@ fn attention_run(
         Act::None,
     );
     let r = run(&g, &pack, &[(tw, win)], &[out]);
-    check(&format!("{name} ({tuning:?})"), &r[0], want);
+    let what = format!("{name} ({tuning:?}, {precision:?})");
+    if precision == Precision::F16 {
+        // f16 window, scratch and context (u = 2^-11 each): the gates' instance norms
+        // divide by a plane's spread, so a rounding of a value near its plane's mean
+        // grows; measured at most 1.4 u of the context's magnitude, bounded at 4 u.
+        let big = want.data.iter().fold(1f32, |a, v| a.max(v.abs()));
+        let d = common::diff(&r[0], &want.data);
+        eprintln!(
+            "{what}: {d:?} ({:.2} u of max)",
+            d.max_abs / (big * 2f32.powi(-11))
+        );
+        assert!(d.max_abs <= 4.0 * 2f32.powi(-11) * big, "{what}: {d:?}");
+    } else {
+        check(&what, &r[0], want);
+    }
 }
 
 #[test]
