@@ -7,7 +7,9 @@ mod common;
 
 use atppnet::data::{masked_range, project, reproject};
 use atppnet::sim::{Scenario, SensorModel, SimConfig, Simulator};
-use atppnet::{Model, ScanInput, Session, SessionOptions, StreamOptions, StreamPredictor, Tuning};
+use atppnet::{
+    Model, Precision, ScanInput, Session, SessionOptions, StreamOptions, StreamPredictor, Tuning,
+};
 
 fn golden_model(name: &str) -> (Model, Vec<f32>, Vec<usize>) {
     let (model, io) = common::golden_case(name);
@@ -28,10 +30,14 @@ fn check_stream(
     c: usize,
     h: usize,
     w: usize,
-    tuning: Tuning,
+    (tuning, precision): (Tuning, Precision),
     single: bool,
 ) -> usize {
-    let ctx = common::ctx();
+    // The GPU forms on the context holding exactly wgpu::Limits::default().
+    let ctx = match tuning.gemm || precision == Precision::F16 {
+        true => common::ctx_default_limits(),
+        false => common::ctx(),
+    };
     let sensor = atppnet::SensorConfig {
         height: h,
         width: w,
@@ -40,12 +46,14 @@ fn check_stream(
     let opts = StreamOptions {
         channels: Some(c),
         tuning: Some(tuning),
+        precision,
         single_submission: Some(single),
     };
     let mut stream = StreamPredictor::with_options(ctx, model, &sensor, &opts).unwrap();
     let sopts = SessionOptions {
         channels: Some(c),
         tuning: Some(tuning),
+        precision,
         ..SessionOptions::default()
     };
     let mut sess = Session::with_options(ctx, model, 1, h, w, &sopts).unwrap();
@@ -102,19 +110,31 @@ fn stream_equals_fresh_forwards_general_3d_branch() {
         s[2],
         s[3],
         s[4],
-        atppnet::Tuning::for_context(common::ctx()),
+        (atppnet::Tuning::for_context(common::ctx()), Precision::F32),
         true,
     );
     assert_eq!(n, 3);
 }
 
 #[test]
+fn stream_equals_fresh_forwards_at_f16() {
+    // f16 (the GPU forms, Limits::default()): features cross the ring as f16 and the
+    // frame is converted on upload exactly as Session's input is, so still bit-identical.
+    let (model, past, s) = golden_model("m3");
+    let frames = frames_of(&past, &s, 2);
+    let form = (Tuning::gpu(), Precision::F16);
+    let n = check_stream(&model, &frames, s[2], s[3], s[4], form, true);
+    assert_eq!(n, 3);
+}
+
+#[test]
 fn stream_equals_fresh_forwards_gpu_tuning_m3() {
-    // m3 (M = 3) with the one-pixel kernels hardware GPUs get; the ring wraps twice;
-    // encoder, recurrent part and readback as separate submissions.
+    // m3 (M = 3) with the GPU forms hardware GPUs get; the ring wraps twice; encoder,
+    // recurrent part and readback as separate submissions.
     let (model, past, s) = golden_model("m3");
     let frames = frames_of(&past, &s, 4);
-    let n = check_stream(&model, &frames, s[2], s[3], s[4], Tuning::default(), false);
+    let form = (Tuning::default(), Precision::F32);
+    let n = check_stream(&model, &frames, s[2], s[3], s[4], form, false);
     assert_eq!(n, 5);
 }
 

@@ -110,11 +110,6 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     let (model, sensor) = bench_model(a)?;
     let ctx = a.gpu.context()?;
     let opts = a.kernel.session_options(&ctx);
-    if a.stream && opts.precision != crate::Precision::F32 {
-        return Err(Error::Config(
-            "--stream runs the streaming predictor, which is f32 only: drop --precision".into(),
-        ));
-    }
     let tuning = sess_tuning(&opts);
     let mut sess =
         Session::with_options(&ctx, &model, a.batch, sensor.height, sensor.width, &opts)?;
@@ -406,6 +401,7 @@ fn run_stream(
     let scans = frames_as_points(&random_frames(total, sensor), sensor);
     let opts = crate::StreamOptions {
         tuning: Some(tuning),
+        precision: sess.precision(),
         ..Default::default()
     };
     let mut stream = StreamPredictor::with_options(ctx, model, sensor, &opts)?;

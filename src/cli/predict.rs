@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 
-use super::{GpuArgs, KernelArgs, PrecisionArg, SensorArgs};
+use super::{GpuArgs, KernelArgs, SensorArgs};
 use crate::error::{Error, Result};
 use crate::model::{Model, ModelOptions};
 use crate::session::Session;
@@ -108,14 +108,10 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
             folder.scene_count()
         )));
     }
-    if a.kernel.precision != PrecisionArg::F32 {
-        return Err(Error::Input(
-            "--scans runs the streaming predictor, which is f32 only: drop --precision (--input takes f16)".into(),
-        ));
-    }
     let ctx = a.gpu.context()?;
     let opts = crate::StreamOptions {
         tuning: Some(a.kernel.tuning.resolve(&ctx)),
+        precision: a.kernel.precision.precision(),
         ..Default::default()
     };
     let mut stream = StreamPredictor::with_options(&ctx, model, model.sensor(), &opts)?;

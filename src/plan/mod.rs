@@ -409,7 +409,7 @@ impl Plan {
 /// `data` as the bytes of a tensor with `eb`-byte elements (f32, or f16 rounded to
 /// nearest), in whole 4-byte words (`write_buffer` takes nothing else; an odd f16
 /// count gets a zero pad element, inside the buffer, which is word-rounded too).
-fn element_bytes(data: &[f32], eb: usize) -> std::borrow::Cow<'_, [u8]> {
+pub(crate) fn element_bytes(data: &[f32], eb: usize) -> std::borrow::Cow<'_, [u8]> {
     if eb == 2 {
         let mut h: Vec<half::f16> = data.iter().map(|&v| half::f16::from_f32(v)).collect();
         if h.len() % 2 == 1 {

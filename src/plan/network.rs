@@ -192,10 +192,11 @@ pub fn build_encoder(
     channels: usize,
     height: usize,
     width: usize,
-    tuning: Tuning,
+    (tuning, precision): (Tuning, Precision),
 ) -> (Graph, EncoderIo) {
     let mut g = Graph {
         tuning,
+        precision,
         ..Graph::default()
     };
     let input = g.pinned(frames * channels * height * width, "frames");
@@ -214,11 +215,12 @@ pub fn build_recurrent(
     batch: usize,
     height: usize,
     width: usize,
-    tuning: Tuning,
+    (tuning, precision): (Tuning, Precision),
 ) -> (Graph, RecurrentIo) {
     let (b, m, n) = (batch, model.n_past(), model.n_future());
     let mut g = Graph {
         tuning,
+        precision,
         ..Graph::default()
     };
     let hw0 = height * width;

@@ -37,10 +37,10 @@ use std::time::Instant;
 
 use crate::config::SensorConfig;
 use crate::data::{masked_range, reproject};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::gpu::Context;
 use crate::model::Model;
-use crate::plan::graph::Tuning;
+use crate::plan::graph::{Precision, Tuning};
 use crate::plan::network::{self, EncoderIo, RecurrentIo};
 use crate::plan::Plan;
 
@@ -52,6 +52,9 @@ pub struct StreamOptions {
     pub channels: Option<usize>,
     /// Kernel choices (default: [`Tuning::for_device`] of the context's adapter).
     pub tuning: Option<Tuning>,
+    /// Activation precision (default f32; f16 as in `SessionOptions::precision`: needs
+    /// `SHADER_F16`, runs the GPU forms).
+    pub precision: Precision,
     /// `false`: submit the encoder, the recurrent part and the readback separately and
     /// time them on the host, even where the device has timestamp queries (default:
     /// one submission per prediction, stages timed by GPU timestamps, where it has).
@@ -139,6 +142,8 @@ pub struct StreamPredictor {
     model: Model,
     sensor: SensorConfig,
     channels: usize,
+    /// Bytes of an activation element (the features in the ring, the uploaded frame).
+    elem_bytes: usize,
     enc: Plan,
     enc_io: EncoderIo,
     rec: Plan,
@@ -198,11 +203,29 @@ impl StreamPredictor {
         let channels = opts.channels.unwrap_or(model.arch().in_channels);
         let (h, w, m) = (sensor.height, sensor.width, model.n_past());
         model.check_shape(1, m, channels, h, w)?;
-        let tuning = opts.tuning.unwrap_or_else(|| Tuning::for_context(ctx));
+        let mut tuning = opts.tuning.unwrap_or_else(|| Tuning::for_context(ctx));
+        let precision = opts.precision;
+        if precision == Precision::F16 {
+            if !ctx.has_f16() {
+                return Err(Error::Input(format!(
+                    "precision f16 needs SHADER_F16, which the device `{}` lacks",
+                    ctx.info().name
+                )));
+            }
+            tuning.gemm = true;
+        }
         let weights = &model.params().data;
-        let (eg, enc_io) = network::build_encoder(model, 1, channels, h, w, tuning);
+        let eb = precision.bytes();
+        let (eg, enc_io) = network::build_encoder(model, 1, channels, h, w, (tuning, precision));
+        if let Some(f) = enc_io.features.iter().find(|f| f.frame_len() * eb % 4 != 0) {
+            // Ring copies move whole 4-byte words.
+            return Err(Error::Shape(format!(
+                "a level feature of {} values per frame cannot be streamed at f16 (odd)",
+                f.frame_len()
+            )));
+        }
         let enc = Plan::new(ctx, &eg, weights, &[enc_io.input], &[])?;
-        let (rg, rec_io) = network::build_recurrent(model, 1, h, w, tuning);
+        let (rg, rec_io) = network::build_recurrent(model, 1, h, w, (tuning, precision));
         let rec = Plan::new(ctx, &rg, weights, &[], &[])?;
         let copy = wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
         let ring = enc_io
@@ -213,7 +236,7 @@ impl StreamPredictor {
                 buffer(
                     ctx,
                     &format!("ring{s}"),
-                    (m * f.frame_len() * 4) as u64,
+                    (m * f.frame_len() * eb) as u64,
                     copy,
                 )
             })
@@ -234,6 +257,7 @@ impl StreamPredictor {
             model: model.clone(),
             sensor: sensor.clone(),
             channels,
+            elem_bytes: eb,
             enc,
             enc_io,
             rec,
@@ -328,9 +352,11 @@ impl StreamPredictor {
         let m = self.model.n_past();
         let t = Instant::now();
         let input = self.pinned(&self.enc, self.enc_io.input)?;
-        self.ctx
-            .queue()
-            .write_buffer(input, 0, bytemuck::cast_slice(frame));
+        self.ctx.queue().write_buffer(
+            input,
+            0,
+            &crate::plan::element_bytes(frame, self.elem_bytes),
+        );
         cost.upload_ms = ms(t);
 
         let full = self.stamps.len() + 1 >= m;

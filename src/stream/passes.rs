@@ -91,7 +91,7 @@ impl StreamPredictor {
     fn record_encoder(&self, enc: &mut wgpu::CommandEncoder) -> Result<()> {
         self.enc.record(enc);
         for (f, ring) in self.enc_io.features.iter().zip(&self.ring) {
-            let bytes = (f.frame_len() * 4) as u64;
+            let bytes = (f.frame_len() * self.elem_bytes) as u64;
             let src = self.pinned(&self.enc, f.t)?;
             enc.copy_buffer_to_buffer(src, 0, ring, self.next_slot as u64 * bytes, bytes);
         }
@@ -104,7 +104,7 @@ impl StreamPredictor {
         let m = self.model.n_past();
         let levels = self.enc_io.features.iter().zip(&self.ring);
         for ((f, ring), dst) in levels.zip(&self.rec_io.features) {
-            let bytes = (f.frame_len() * 4) as u64;
+            let bytes = (f.frame_len() * self.elem_bytes) as u64;
             let dst = self.pinned(&self.rec, dst.t)?;
             for t in 0..m {
                 let slot = ((oldest + t) % m) as u64;
