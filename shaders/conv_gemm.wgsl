@@ -38,6 +38,7 @@
 //! include precision.wgsl
 //! include conv_params.wgsl
 //! include math.wgsl
+//! include gemm_common.wgsl
 
 override WM: u32 = 32u;
 override WN: u32 = 8u;
@@ -85,24 +86,6 @@ fn mma_strided(tm: u32, tn: u32) {
         let r = kk * WM + tm / 4u;
         let a = vec4<f32>(f32(a_s[r][c]), f32(a_s[r + q][c]), f32(a_s[r + 2u * q][c]), f32(a_s[r + 3u * q][c]));
         mma_cols(a, kk * (WN * TN + 1u) + tn);
-    }
-}
-
-// acc[j] += a x B(k, tn + j WN) for the TN columns; `b` indexes B(k, tn).
-fn mma_cols(a: vec4<f32>, b: u32) {
-    acc[0] += a * b_s[b];
-    if (TN > 1u) {
-        acc[1] += a * b_s[b + WN];
-    }
-    if (TN > 2u) {
-        acc[2] += a * b_s[b + 2u * WN];
-        acc[3] += a * b_s[b + 3u * WN];
-    }
-    if (TN > 4u) {
-        acc[4] += a * b_s[b + 4u * WN];
-        acc[5] += a * b_s[b + 5u * WN];
-        acc[6] += a * b_s[b + 6u * WN];
-        acc[7] += a * b_s[b + 7u * WN];
     }
 }
 

@@ -21,6 +21,7 @@
 //! include precision.wgsl
 //! include conv_params.wgsl
 //! include math.wgsl
+//! include gemm_common.wgsl
 
 override WM: u32 = 32u;
 override WN: u32 = 8u;
@@ -74,21 +75,7 @@ fn rows_taps(pb: u32, kk: u32, tn: u32) {
 
 // One K value (tap kk of the chunk) for the 4 pixels `a`.
 fn rows_tap(a: vec4<f32>, kk: u32, tn: u32) {
-    let b = kk * (WN * TN + 1u) + tn;
-    acc[0] += a * b_s[b];
-    if (TN > 1u) {
-        acc[1] += a * b_s[b + WN];
-    }
-    if (TN > 2u) {
-        acc[2] += a * b_s[b + 2u * WN];
-        acc[3] += a * b_s[b + 3u * WN];
-    }
-    if (TN > 4u) {
-        acc[4] += a * b_s[b + 4u * WN];
-        acc[5] += a * b_s[b + 5u * WN];
-        acc[6] += a * b_s[b + 6u * WN];
-        acc[7] += a * b_s[b + 7u * WN];
-    }
+    mma_cols(a, kk * (WN * TN + 1u) + tn);
 }
 
 // Channel co of output pixels (oy, ox .. ox + 3) of frame f, those inside the image.

@@ -73,6 +73,7 @@ pub const ALL: &[(&str, &str)] = registry![
     "conv_params.wgsl",
     "lstm_common.wgsl",
     "row_common.wgsl",
+    "gemm_common.wgsl",
     "precision.wgsl",
     "precision_f16.wgsl",
     "chamfer_grid.wgsl",
