@@ -457,7 +457,7 @@ fn decoder2d(
         };
         let mut next = None;
         for (f0, nf) in frame_groups(bn, group) {
-            let z = up_block(g, model, j, up, at(x, 0, 0), dec_out, (f0, nf), (h, w));
+            let z = up_block(g, model, j, up, x, dec_out, (f0, nf), (h, w));
             if j == last {
                 let c0 = arch.channels[0];
                 let o = at(heads.0, f0 * hw0, hw0);
@@ -489,7 +489,7 @@ fn up_block(
     model: &Model,
     j: usize,
     up: &UpW,
-    x: Slice,
+    x: TensorId,
     dec_out: &[TensorId],
     (f0, nf): (usize, usize),
     (h, w): (usize, usize),
@@ -498,7 +498,7 @@ fn up_block(
     let ch = &arch.channels;
     let i = arch.n_down() - 1 - j;
     let (c, hw) = (ch[i + 1], h * w);
-    let mut x = at(x.t, f0 * c * hw, c * hw);
+    let mut x = at(x, f0 * c * hw, c * hw);
     if let Some(sw) = &up.skip {
         let s = arch
             .levels
