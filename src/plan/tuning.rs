@@ -70,10 +70,11 @@ impl Tuning {
     }
 
     /// The choices for an adapter of this type. CPU adapters (lavapipe, llvmpipe) get
-    /// 4 pixels per LSTM invocation: there a uniform read costs an 8-lane gather, and
-    /// sharing it across 4 pixels ran the KITTI cells 1.25-2.1x faster
-    /// (`benches/kernels.rs`); GPUs keep 1, which has 4x the threads for the same cell
-    /// (unmeasured on hardware: no GPU was available to this project).
+    /// the CPU forms, 4 pixels per invocation: there a uniform read costs an 8-lane
+    /// gather, and sharing it across 4 pixels ran the KITTI cells 1.25-2.1x faster
+    /// (`benches/kernels.rs`), and the GEMM forms' 256-invocation tiles and barriers ran
+    /// KITTI 10x slower than the CPU forms on lavapipe. Every other device type gets the
+    /// GPU forms ([`Tuning::gpu`]; unmeasured on hardware: no GPU was lent).
     pub fn for_device_type(t: wgpu::DeviceType) -> Self {
         match t {
             wgpu::DeviceType::Cpu => Self {
