@@ -51,7 +51,7 @@ pub struct SessionOptions {
     pub tuning: Option<Tuning>,
     /// Activation precision (default f32). [`Precision::F16`] needs a device with
     /// `SHADER_F16` and runs the GPU forms whatever `tuning` says (the CPU forms are f32
-    /// only); see README "Precision" for its measured tolerance.
+    /// only); README "Command line" gives its measured tolerance.
     pub precision: Precision,
 }
 
@@ -117,23 +117,18 @@ impl Session {
         }
         let cap = opts.max_chunk.unwrap_or(batch).min(batch);
         let max_binding = ctx.limits().max_storage_buffer_binding_size;
-        let mut tuning = opts.tuning.unwrap_or_else(|| Tuning::for_context(ctx));
-        if opts.precision == Precision::F16 {
-            if !ctx.has_f16() {
-                return Err(Error::Input(format!(
-                    "precision f16 needs SHADER_F16, which the device `{}` lacks",
-                    ctx.info().name
-                )));
-            }
-            tuning.gemm = true;
-        }
+        let tuning = Tuning::for_plan(ctx, opts.tuning, opts.precision)?;
+        let build = network::BuildOptions {
+            tuning,
+            precision: opts.precision,
+            frame_group_bytes: network::FRAME_GROUP_BYTES,
+        };
         // Fewest chunks whose (equal, rounded-up) size fits; a chunk of 1 that still
         // does not fit is left to Plan::new, which names the tensor in its error.
         let mut n = batch.div_ceil(cap);
         let (chunk, graph, io) = loop {
             let c = batch.div_ceil(n);
-            let (g, io) =
-                network::build_with(model, c, channels, height, width, tuning, opts.precision);
+            let (g, io) = network::build_opts(model, c, channels, height, width, &build);
             if c == 1 || graph::largest_tensor_bytes(&g) <= max_binding {
                 break (c, g, io);
             }

@@ -110,7 +110,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     let (model, sensor) = bench_model(a)?;
     let ctx = a.gpu.context()?;
     let opts = a.kernel.session_options(&ctx);
-    let tuning = sess_tuning(&opts);
+    let tuning = crate::Tuning::for_plan(&ctx, opts.tuning, opts.precision)?;
     let mut sess =
         Session::with_options(&ctx, &model, a.batch, sensor.height, sensor.width, &opts)?;
     if a.stream {
@@ -129,13 +129,6 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         print_forward_table(a, &ctx, &sess, &fwd, &kernels);
     }
     Ok(())
-}
-
-/// The tuning a session made with `opts` plans with (f16 forces the GPU forms).
-fn sess_tuning(opts: &crate::SessionOptions) -> crate::Tuning {
-    let mut t = opts.tuning.unwrap_or_default();
-    t.gemm |= opts.precision == crate::Precision::F16;
-    t
 }
 
 /// The preset's sensor (with overrides) and the checkpoint, or random KITTI weights.

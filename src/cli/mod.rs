@@ -127,7 +127,7 @@ pub struct KernelArgs {
     #[arg(long, value_enum, default_value_t = TuningArg::Auto)]
     pub tuning: TuningArg,
     /// Activation precision: f32, or f16 (needs SHADER_F16; runs the GPU forms, whose
-    /// tolerance against the f64 reference README "Precision" states).
+    /// tolerance against the f64 reference README "Command line" states).
     #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
     pub precision: PrecisionArg,
 }

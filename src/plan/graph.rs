@@ -219,11 +219,11 @@ pub fn assign_buffers(g: &Graph) -> Layout {
     for t in order {
         let info = &g.tensors[t];
         let bytes = info.bytes().div_ceil(TENSOR_ALIGN) * TENSOR_ALIGN;
-        let fits = |p: &Vec<(usize, usize, usize, usize)>| lowest_gap(p, bytes, info);
         let spot = placed
             .iter()
             .enumerate()
-            .find_map(|(a, p)| fits(p).filter(|o| o + bytes <= ARENA_BYTES).map(|o| (a, o)));
+            .map(|(a, p)| (a, lowest_gap(p, bytes, info)))
+            .find(|(_, o)| o + bytes <= ARENA_BYTES);
         let (a, off) = spot.unwrap_or_else(|| {
             placed.push(Vec::new());
             (placed.len() - 1, 0)
@@ -240,11 +240,7 @@ pub fn assign_buffers(g: &Graph) -> Layout {
 
 /// The lowest offset in an arena holding `placed` where `bytes` fit beside every
 /// tensor whose lifetime overlaps `info`'s.
-fn lowest_gap(
-    placed: &[(usize, usize, usize, usize)],
-    bytes: usize,
-    info: &TensorInfo,
-) -> Option<usize> {
+fn lowest_gap(placed: &[(usize, usize, usize, usize)], bytes: usize, info: &TensorInfo) -> usize {
     let mut busy: Vec<(usize, usize)> = placed
         .iter()
         .filter(|p| p.2 <= info.last && info.first <= p.3)
@@ -254,9 +250,9 @@ fn lowest_gap(
     let mut at = 0;
     for (s, e) in busy {
         if s >= at + bytes {
-            return Some(at);
+            return at;
         }
         at = at.max(e);
     }
-    Some(at)
+    at
 }

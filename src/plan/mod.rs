@@ -386,10 +386,8 @@ impl Plan {
         let mut outs = Vec::new();
         let mut start = 0usize;
         for &(_, len, eb) in &self.outputs {
-            let n = len as usize / eb;
             outs.push(element_values(&bytes[start..start + len as usize], eb));
             start += (len as usize).div_ceil(4) * 4;
-            debug_assert_eq!(outs.last().map(Vec::len), Some(n));
         }
         let mut times = StageTimes::default();
         if let Some((_, _, read)) = &self.timestamps {

@@ -115,31 +115,9 @@ pub fn build_tuned(
     width: usize,
     tuning: Tuning,
 ) -> (Graph, Io) {
-    build_with(
-        model,
-        batch,
-        channels,
-        height,
-        width,
-        tuning,
-        Precision::F32,
-    )
-}
-
-/// [`build_tuned`] with activations at `precision` ([`Precision::F16`] needs the GPU
-/// forms, `tuning.gemm`: the CPU forms are f32 only).
-pub fn build_with(
-    model: &Model,
-    batch: usize,
-    channels: usize,
-    height: usize,
-    width: usize,
-    tuning: Tuning,
-    precision: Precision,
-) -> (Graph, Io) {
     let opts = BuildOptions {
         tuning,
-        precision,
+        precision: Precision::F32,
         frame_group_bytes: FRAME_GROUP_BYTES,
     };
     build_opts(model, batch, channels, height, width, &opts)
@@ -157,7 +135,7 @@ pub struct BuildOptions {
     pub frame_group_bytes: usize,
 }
 
-/// [`build_with`] with every option.
+/// [`build_tuned`] with every option (precision, frame-group budget).
 pub fn build_opts(
     model: &Model,
     batch: usize,

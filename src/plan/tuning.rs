@@ -1,7 +1,8 @@
 //! The planner's kernel policy per adapter: which kernel forms suit the device
 //! ([`Tuning`]); [`super::kernels::choose`] applies it op by op.
 
-use crate::gpu::Context;
+use crate::error::{Error, Result};
+use crate::gpu::{Context, Precision};
 
 /// Adapter-dependent kernel choices the planner makes; they change speed, not results.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -107,5 +108,22 @@ impl Tuning {
     /// runtime only reports what the device is and can do.
     pub fn for_context(ctx: &Context) -> Self {
         Self::for_device(ctx.info().device_type, ctx.features(), ctx.info())
+    }
+
+    /// The tuning a plan at `precision` runs on `ctx`: `tuning` (default:
+    /// [`Tuning::for_context`]) with the GPU forms forced at f16, as the CPU forms are
+    /// f32 only. f16 needs `SHADER_F16`: its absence is an error naming the device.
+    pub fn for_plan(ctx: &Context, tuning: Option<Tuning>, precision: Precision) -> Result<Self> {
+        let mut t = tuning.unwrap_or_else(|| Self::for_context(ctx));
+        if precision == Precision::F16 {
+            if !ctx.has_f16() {
+                return Err(Error::Input(format!(
+                    "precision f16 needs SHADER_F16, which the device `{}` lacks",
+                    ctx.info().name
+                )));
+            }
+            t.gemm = true;
+        }
+        Ok(t)
     }
 }

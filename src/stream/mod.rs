@@ -203,17 +203,8 @@ impl StreamPredictor {
         let channels = opts.channels.unwrap_or(model.arch().in_channels);
         let (h, w, m) = (sensor.height, sensor.width, model.n_past());
         model.check_shape(1, m, channels, h, w)?;
-        let mut tuning = opts.tuning.unwrap_or_else(|| Tuning::for_context(ctx));
         let precision = opts.precision;
-        if precision == Precision::F16 {
-            if !ctx.has_f16() {
-                return Err(Error::Input(format!(
-                    "precision f16 needs SHADER_F16, which the device `{}` lacks",
-                    ctx.info().name
-                )));
-            }
-            tuning.gemm = true;
-        }
+        let tuning = Tuning::for_plan(ctx, opts.tuning, precision)?;
         let weights = &model.params().data;
         let eb = precision.bytes();
         let (eg, enc_io) = network::build_encoder(model, 1, channels, h, w, (tuning, precision));
