@@ -12,13 +12,24 @@
 
 use std::time::{Duration, Instant};
 
-use atppnet::sim::{Scenario, SensorModel, SimConfig, Simulator};
-use atppnet::{Context, Model, ScanInput, StreamPredictor};
+use atppnet::sim::{Scenario, SimConfig, Simulator};
+use atppnet::{Context, Model, ScanInput, SensorPreset, StreamPredictor};
 
 struct Args {
     nuscenes: bool,
     frames: usize,
     weights: Option<String>,
+}
+
+impl Args {
+    /// The simulated sensor (its model and its rate).
+    fn preset(&self) -> SensorPreset {
+        if self.nuscenes {
+            SensorPreset::NuScenes
+        } else {
+            SensorPreset::Kitti
+        }
+    }
 }
 
 fn args() -> Result<Args, String> {
@@ -68,11 +79,7 @@ fn drive(a: &Args) -> Result<Vec<Vec<f32>>, Box<dyn std::error::Error>> {
         // The car needs a few seconds to get going.
         frames: 30 + a.frames,
         scenario: Scenario::City,
-        sensor: if a.nuscenes {
-            SensorModel::nuscenes()
-        } else {
-            SensorModel::kitti()
-        },
+        sensor: a.preset().sim_model(),
         threads: 0,
     })?;
     (30..30 + a.frames)
@@ -108,7 +115,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let model = Model::load(&weights)?;
     let mut stream = StreamPredictor::new(&ctx, &model, model.sensor())?;
     let scans = drive(&a)?;
-    let period = Duration::from_millis(if a.nuscenes { 50 } else { 100 });
+    let period = Duration::from_micros(a.preset().period_us());
     println!(
         "{} scans at {:.0} Hz through {}x{} on {}",
         scans.len(),

@@ -2,6 +2,7 @@
 //! as stored in a checkpoint's safetensors metadata entry `config`, with KITTI defaults.
 
 use crate::error::{Error, Result};
+use crate::formats::SensorPreset;
 
 /// Range-image geometry and the output range/mask parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -23,41 +24,21 @@ pub struct SensorConfig {
 }
 
 impl SensorConfig {
-    /// KITTI (Velodyne HDL-64): 64 x 2048, FOV +3 / -25 deg, range 1..85 m.
+    /// KITTI (Velodyne HDL-64): 64 x 2048, FOV +3 / -25 deg, range 1..85 m
+    /// ([`SensorPreset::Kitti`]).
     pub fn kitti() -> Self {
-        Self {
-            height: 64,
-            width: 2048,
-            fov_up: 3.0,
-            fov_down: -25.0,
-            min_range: 1.0,
-            max_range: 85.0,
-            mask_threshold: 0.5,
-        }
+        SensorPreset::Kitti.config()
     }
 
-    /// nuScenes (HDL-32E): 32 x 1024, FOV +10 / -30 deg, range 1..70 m.
+    /// nuScenes (HDL-32E): 32 x 1024, FOV +10 / -30 deg, range 1..70 m
+    /// ([`SensorPreset::NuScenes`]).
     pub fn nuscenes() -> Self {
-        Self {
-            height: 32,
-            width: 1024,
-            fov_up: 10.0,
-            fov_down: -30.0,
-            min_range: 1.0,
-            max_range: 70.0,
-            mask_threshold: 0.5,
-        }
+        SensorPreset::NuScenes.config()
     }
 
-    /// A preset by name: `kitti` or `nuscenes`.
+    /// A preset by name: `kitti` or `nuscenes` ([`SensorPreset::from_name`]).
     pub fn preset(name: &str) -> Result<Self> {
-        match name.to_ascii_lowercase().as_str() {
-            "kitti" => Ok(Self::kitti()),
-            "nuscenes" => Ok(Self::nuscenes()),
-            other => Err(Error::Config(format!(
-                "unknown sensor `{other}` (expected kitti or nuscenes)"
-            ))),
-        }
+        SensorPreset::from_name(name).map(SensorPreset::config)
     }
 
     /// Total vertical field of view in radians (`|fov_up| + |fov_down|`).

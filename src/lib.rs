@@ -10,6 +10,7 @@ pub mod data;
 pub mod demo;
 pub mod error;
 pub mod eval;
+pub mod formats;
 pub mod gpu;
 pub mod metrics;
 pub mod model;
@@ -24,6 +25,7 @@ pub mod viz;
 
 pub use config::SensorConfig;
 pub use error::{Error, Result};
+pub use formats::{open_scans, ScanFormat, ScanSource, SensorPreset};
 pub use gpu::{Context, LimitsChoice, Precision};
 pub use model::{Model, ModelOptions};
 pub use plan::tuning::Tuning;

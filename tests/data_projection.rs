@@ -11,8 +11,8 @@
 use std::path::{Path, PathBuf};
 
 use atppnet::data::{
-    nuscenes_to_reference_axes, project, project_with, read_kitti_bin, read_npy_f32,
-    read_nuscenes_bin, read_scan, write_npy_f32, Precision, ScanFormat, Sequence,
+    project, read_kitti_bin, read_npy_f32, read_nuscenes_bin, read_scan, write_npy_f32, ScanFormat,
+    Sequence,
 };
 use atppnet::{Error, SensorConfig};
 
@@ -70,10 +70,10 @@ fn kitti_projection_matches_numpy() {
 
 #[test]
 fn nuscenes_projection_matches_numpy() {
-    let mut scan = read_nuscenes_bin(&fixture("scan_nuscenes.pcd.bin")).unwrap();
+    let scan = read_nuscenes_bin(&fixture("scan_nuscenes.pcd.bin")).unwrap();
     assert_eq!(scan.len(), 2500);
-    nuscenes_to_reference_axes(&mut scan);
-    let img = project_with(&scan.points, &cfg(16, 128, false), Precision::F64);
+    // The format's own rule (the reference's x/y swap, float64) against numpy's.
+    let img = ScanFormat::NuScenes.project(&scan.points, &cfg(16, 128, false));
     let range = read_npy_f32(&fixture("nuscenes_16x128_range.npy")).unwrap();
     let xyz = read_npy_f32(&fixture("nuscenes_16x128_xyz.npy")).unwrap();
     assert!(agreement(&img.range, &range.data, "nuscenes range") >= 0.999);

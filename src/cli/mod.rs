@@ -79,24 +79,8 @@ impl GpuArgs {
     }
 }
 
-/// A sensor preset by name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum SensorPreset {
-    /// Velodyne HDL-64 (KITTI): 64 x 2048, +3..-25 deg, 1..85 m.
-    Kitti,
-    /// Velodyne HDL-32E (nuScenes): 32 x 1024, +10..-30 deg, 1..70 m.
-    Nuscenes,
-}
-
-impl SensorPreset {
-    /// The preset's configuration.
-    pub fn config(self) -> SensorConfig {
-        match self {
-            SensorPreset::Kitti => SensorConfig::kitti(),
-            SensorPreset::Nuscenes => SensorConfig::nuscenes(),
-        }
-    }
-}
+/// `--sensor` values: the library's presets (clap's `ValueEnum` is derived there).
+pub use crate::formats::SensorPreset;
 
 /// `--precision` values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ValueEnum)]

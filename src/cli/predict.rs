@@ -8,9 +8,10 @@ use clap::Args;
 
 use super::{GpuArgs, KernelArgs, SensorArgs};
 use crate::error::{Error, Result};
+use crate::formats::{open_scans, ScanOptions};
 use crate::model::{Model, ModelOptions};
 use crate::session::Session;
-use crate::stream::{predict_folder, CloudFormat, ScanFolder, StreamPredictor};
+use crate::stream::{predict_folder, CloudFormat, StreamPredictor};
 use crate::tensors::{write_f32, TensorFile};
 
 /// Flags of `atppnet predict`.
@@ -94,18 +95,21 @@ pub fn run(a: &PredictArgs) -> Result<()> {
 /// `--scans DIR --out DIR`: the streaming predictor over a scan folder.
 fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result<()> {
     let format = CloudFormat::parse(&a.format)?;
-    let mut folder = ScanFolder::open(scans)?;
-    if let Some(list) = &a.scenes {
-        folder = folder.with_scene_list(list)?;
-    }
+    let source = open_scans(
+        scans,
+        &ScanOptions {
+            scene_list: a.scenes.clone(),
+            ..Default::default()
+        },
+    )?;
     let m = model.n_past();
-    let windows = folder.windows(m).len();
+    let windows = source.windows(m).len();
     if windows == 0 {
         return Err(Error::Input(format!(
             "{}: {} scans in {} scene(s) are too few for one window of {m}",
             scans.display(),
-            folder.len(),
-            folder.scene_count()
+            source.len(),
+            source.scene_count()
         )));
     }
     let ctx = a.gpu.context()?;
@@ -122,7 +126,7 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let summary = predict_folder(&mut stream, &folder, out, format, |k| {
+    let summary = predict_folder(&mut stream, &source, out, format, |k| {
         bar.set_position(k as u64)
     });
     bar.finish_and_clear();

@@ -1,39 +1,31 @@
 //! `atppnet preprocess`: raw scans -> the reference's `range/`, `xyz/`, `intensity/`
 //! `.npy` files, numbered in sorted input order.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use super::{SensorArgs, SensorPreset};
-use crate::data::{
-    nuscenes_to_reference_axes, project_with, read_scan, write_npy_f32, Precision, ScanFormat,
-};
+use crate::data::write_npy_f32;
 use crate::error::{Error, Result};
+use crate::formats::{open_scans, ScanOptions, ScanSource};
 
 /// Arguments of `atppnet preprocess`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct PreprocessArgs {
-    /// Folder of raw scans (`*.bin` for KITTI, `*.pcd.bin` for nuScenes), or a KITTI
-    /// sequence folder with a `velodyne/` subfolder.
+    /// Folder of raw scans (`*.bin` for KITTI, `*.pcd.bin` for nuScenes; the format is
+    /// told by the file names), or a KITTI sequence folder with a `velodyne/` subfolder.
     #[arg(long)]
     pub scans: PathBuf,
     /// Output folder; `range/`, `xyz/` and `intensity/` are created in it (pass
     /// `SEQ/processed` to get the reference's tree).
     #[arg(long)]
     pub out: PathBuf,
-    /// Sensor geometry; `--sensor` (default kitti) also picks the file format.
+    /// Sensor geometry (default: the preset of the scans' format, kitti for `*.bin`,
+    /// nuscenes for `*.pcd.bin`).
     #[command(flatten)]
     pub sensor: SensorArgs,
     /// Print no progress bar and no summary (errors only).
     #[arg(long, short)]
     pub quiet: bool,
-}
-
-/// How a scan format is named in messages.
-fn format_name(f: ScanFormat) -> &'static str {
-    match f {
-        ScanFormat::Kitti => "KITTI .bin",
-        ScanFormat::NuScenes => "nuScenes .pcd.bin",
-    }
 }
 
 /// A progress bar over `n` scans, hidden with `--quiet` (indicatif hides it by itself
@@ -54,42 +46,25 @@ fn progress(n: usize, quiet: bool) -> indicatif::ProgressBar {
 
 /// Runs `atppnet preprocess`.
 pub fn run(a: &PreprocessArgs) -> Result<()> {
-    let preset = a.sensor.sensor.unwrap_or(SensorPreset::Kitti);
-    let cfg = a.sensor.apply(&preset.config())?;
-    let format = match preset {
-        SensorPreset::Nuscenes => ScanFormat::NuScenes,
-        SensorPreset::Kitti => ScanFormat::Kitti,
-    };
     super::paths::check_output_dir("--out", &a.out)?;
-    let dir = if a.scans.join("velodyne").is_dir() {
-        a.scans.join("velodyne")
-    } else {
-        a.scans.clone()
-    };
-    let rd = std::fs::read_dir(&dir).map_err(|e| Error::io(&dir, e))?;
-    let mut files = Vec::new();
-    for e in rd {
-        let e = e.map_err(|err| Error::io(&dir, err))?;
-        let name = e.file_name().to_string_lossy().into_owned();
-        let wanted = match format {
-            ScanFormat::Kitti => name.ends_with(".bin"),
-            ScanFormat::NuScenes => name.ends_with(".pcd.bin"),
-        };
-        if wanted && !name.starts_with('.') && e.path().is_file() {
-            files.push(e.path());
-        }
-    }
-    files.sort();
-    if files.is_empty() {
-        return Err(Error::format(
-            &dir,
-            format!("no {} scans in this folder", format_name(format)),
-        ));
+    let source = open_scans(&a.scans, &ScanOptions::default())?;
+    let native = source.native_sensor();
+    let preset = a.sensor.sensor.or(native).unwrap_or(SensorPreset::Kitti);
+    let cfg = a.sensor.apply(&preset.config())?;
+    if let Some(n) = native.filter(|&n| n != preset && !a.quiet) {
+        eprintln!(
+            "warning: {} holds {} (the {} format) but --sensor is {}; projecting with the {} geometry",
+            a.scans.display(),
+            source.describe(),
+            n.name(),
+            preset.name(),
+            preset.name()
+        );
     }
     // Built in a temporary folder and moved into place at the end, so an interrupted
     // run never leaves a half-filled range/ that looks complete.
     let tmp = crate::data::temp_dir_beside(&a.out)?;
-    let result = write_all(&files, format, &cfg, &tmp, a.quiet)
+    let result = write_all(&source, &cfg, &tmp, a.quiet)
         .and_then(|stats| crate::data::install_dirs(&tmp, &a.out, &SUBDIRS).map(|()| stats));
     if result.is_err() {
         let _ = std::fs::remove_dir_all(&tmp);
@@ -101,9 +76,9 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
     let (h, w) = (cfg.height, cfg.width);
     eprintln!(
         "preprocessed {} scans into {} ({h}x{w}, {:.1}% pixels filled on average{})",
-        files.len(),
+        source.len(),
         a.out.display(),
-        100.0 * pixels as f64 / (files.len() * h * w) as f64,
+        100.0 * pixels as f64 / (source.len() * h * w) as f64,
         if dropped > 0 {
             format!(", {dropped} non-finite points dropped")
         } else {
@@ -118,10 +93,9 @@ const SUBDIRS: [&str; 3] = ["range", "xyz", "intensity"];
 /// Writes every scan's images under `out`; returns (non-finite points dropped, filled
 /// pixels).
 fn write_all(
-    files: &[PathBuf],
-    format: ScanFormat,
+    source: &ScanSource,
     cfg: &crate::SensorConfig,
-    out: &std::path::Path,
+    out: &Path,
     quiet: bool,
 ) -> Result<(usize, usize)> {
     for sub in SUBDIRS {
@@ -131,19 +105,13 @@ fn write_all(
     let (h, w) = (cfg.height, cfg.width);
     let mut dropped = 0usize;
     let mut pixels = 0usize;
-    let bar = progress(files.len(), quiet);
-    for (i, f) in files.iter().enumerate() {
+    let bar = progress(source.len(), quiet);
+    let projection = source.projection();
+    for i in 0..source.len() {
         bar.inc(1);
-        let mut scan = read_scan(f, format)?;
+        let scan = source.read(i)?;
         dropped += scan.non_finite();
-        let precision = match format {
-            ScanFormat::Kitti => Precision::F32,
-            ScanFormat::NuScenes => {
-                nuscenes_to_reference_axes(&mut scan);
-                Precision::F64
-            }
-        };
-        let img = project_with(&scan.points, cfg, precision);
+        let img = projection.project(&scan.points, cfg);
         pixels += img.valid_pixels();
         let name = format!("{i:06}.npy");
         write_npy_f32(&out.join("range").join(&name), &[h, w], &img.range)?;

@@ -5,7 +5,8 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use crate::sim::{write_sequence_with, Scenario, SensorModel, SimConfig, WriteOptions};
+use crate::formats::SensorPreset;
+use crate::sim::{write_sequence_with, Scenario, SimConfig, WriteOptions};
 
 /// The kind of street to drive through.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -28,15 +29,6 @@ impl From<ScenarioArg> for Scenario {
     }
 }
 
-/// The simulated sensor.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum SensorArg {
-    /// Velodyne HDL-64E on the KITTI car: 64 x 2048, +3..-25 deg, 10 Hz.
-    Kitti,
-    /// Velodyne HDL-32E on the nuScenes car: 32 x 1024, +10..-30 deg, 20 Hz.
-    Nuscenes,
-}
-
 /// Arguments of `atppnet simulate`.
 #[derive(Clone, Debug, clap::Args)]
 pub struct SimulateArgs {
@@ -54,8 +46,8 @@ pub struct SimulateArgs {
     #[arg(long, value_enum, default_value_t = ScenarioArg::City)]
     pub scenario: ScenarioArg,
     /// Sensor model.
-    #[arg(long, value_enum, default_value_t = SensorArg::Kitti)]
-    pub sensor: SensorArg,
+    #[arg(long, value_enum, default_value_t = SensorPreset::Kitti)]
+    pub sensor: SensorPreset,
     /// Threads per scan (0: all cores). The output does not depend on it.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -74,10 +66,7 @@ impl SimulateArgs {
             seed: self.seed,
             frames: self.frames,
             scenario: self.scenario.into(),
-            sensor: match self.sensor {
-                SensorArg::Kitti => SensorModel::kitti(),
-                SensorArg::Nuscenes => SensorModel::nuscenes(),
-            },
+            sensor: self.sensor.sim_model(),
             threads: self.threads,
         }
     }

@@ -1,4 +1,4 @@
-//! The data side of evaluation: reading LiDAR scans and the reference's preprocessed
+//! The data side of evaluation: scans in memory, the reference's preprocessed
 //! range images, projecting scans into range images exactly like the reference
 //! preprocessing, re-projecting predicted range images into points, and walking a
 //! sequence into (past, future) windows like the reference dataset.
@@ -21,8 +21,11 @@ pub use npy::{read_npy_f32, write_npy_f32, NpyArray};
 pub use projection::{
     masked_range, project, project_with, reproject, target_points, Precision, RangeImage,
 };
-pub(crate) use scan::MAX_SCAN_BYTES;
-pub use scan::{
-    nuscenes_to_reference_axes, read_kitti_bin, read_nuscenes_bin, read_scan, Scan, ScanFormat,
-};
+pub use scan::Scan;
+pub(crate) use sequence::processed_dir;
 pub use sequence::{Frame, Sequence, SequenceLayout, Window};
+// The scan formats and their one reader live in `crate::formats`; these names stay here
+// for callers of the data API.
+pub use crate::formats::kitti::read as read_kitti_bin;
+pub use crate::formats::nuscenes::read as read_nuscenes_bin;
+pub use crate::formats::{read_scan, ScanFormat, MAX_SCAN_BYTES};

@@ -6,10 +6,10 @@
 use std::path::{Path, PathBuf};
 
 use super::npy::read_npy_f32;
-use super::projection::{project_with, Precision, RangeImage};
-use super::scan::{nuscenes_to_reference_axes, read_scan, ScanFormat};
+use super::projection::RangeImage;
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
+use crate::formats::{find_scans, sorted_files, ScanFormat};
 
 /// What a sequence folder holds.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -67,23 +67,18 @@ pub struct Sequence {
     pub xyz_files: Vec<PathBuf>,
 }
 
-fn sorted_files(dir: &Path, pred: impl Fn(&str) -> bool) -> Result<Vec<PathBuf>> {
-    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
-    let mut out = Vec::new();
-    for entry in rd {
-        let entry = entry.map_err(|e| Error::io(dir, e))?;
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if entry.path().is_file() && !name.starts_with('.') && pred(&name) {
-            out.push(entry.path());
-        }
-    }
-    out.sort();
-    Ok(out)
+/// The folder of `root` holding the reference's processed layout (`range/` beside
+/// `xyz/`): `root/processed` or `root` itself, whichever has a `range/` folder.
+pub(crate) fn processed_dir(root: &Path) -> Option<PathBuf> {
+    [root.join("processed"), root.to_path_buf()]
+        .into_iter()
+        .find(|p| p.join("range").is_dir())
 }
 
 impl Sequence {
-    /// Detects the layout of `root`: `velodyne/*.bin`, `*.pcd.bin`, `*.bin`,
-    /// `processed/range/*.npy` or `range/*.npy`.
+    /// Detects the layout of `root`: `processed/range/*.npy` or `range/*.npy`, else raw
+    /// scans as [`crate::formats::find_scans`] finds them (`velodyne/*.bin`, `*.pcd.bin`,
+    /// `*.bin`).
     pub fn open(root: &Path) -> Result<Self> {
         if !root.is_dir() {
             return Err(Error::io(
@@ -91,53 +86,37 @@ impl Sequence {
                 std::io::Error::new(std::io::ErrorKind::NotFound, "not a directory"),
             ));
         }
-        for processed in [root.join("processed"), root.to_path_buf()] {
-            let range_dir = processed.join("range");
-            if range_dir.is_dir() {
-                let files = sorted_files(&range_dir, |n| n.ends_with(".npy"))?;
-                let xyz_files = sorted_files(&processed.join("xyz"), |n| n.ends_with(".npy"))
-                    .map_err(|_| {
-                        Error::format(&processed, "has range/ but no readable xyz/ folder")
-                    })?;
-                if xyz_files.len() != files.len() {
-                    return Err(Error::format(
-                        &processed,
-                        format!(
-                            "range/ has {} files but xyz/ has {}",
-                            files.len(),
-                            xyz_files.len()
-                        ),
-                    ));
-                }
-                return Ok(Self {
-                    root: root.to_path_buf(),
-                    layout: SequenceLayout::Processed,
-                    files,
-                    xyz_files,
-                });
+        if let Some(processed) = processed_dir(root) {
+            let npy = |n: &str| n.ends_with(".npy");
+            let files = sorted_files(&processed.join("range"), npy)?;
+            let xyz_files = sorted_files(&processed.join("xyz"), npy)
+                .map_err(|_| Error::format(&processed, "has range/ but no readable xyz/ folder"))?;
+            if xyz_files.len() != files.len() {
+                return Err(Error::format(
+                    &processed,
+                    format!(
+                        "range/ has {} files but xyz/ has {}",
+                        files.len(),
+                        xyz_files.len()
+                    ),
+                ));
             }
+            return Ok(Self {
+                root: root.to_path_buf(),
+                layout: SequenceLayout::Processed,
+                files,
+                xyz_files,
+            });
         }
-        let velodyne = root.join("velodyne");
-        let scan_dir = if velodyne.is_dir() {
-            velodyne
-        } else {
-            root.to_path_buf()
-        };
-        let nus = sorted_files(&scan_dir, |n| n.ends_with(".pcd.bin"))?;
-        let (files, format) = if !nus.is_empty() {
-            (nus, ScanFormat::NuScenes)
-        } else {
-            (
-                sorted_files(&scan_dir, |n| n.ends_with(".bin"))?,
-                ScanFormat::Kitti,
-            )
-        };
-        if files.is_empty() {
+        let Some((format, files)) = find_scans(root)? else {
             return Err(Error::format(
                 root,
-                "no scans found (expected velodyne/*.bin, *.pcd.bin, *.bin, range/*.npy or processed/range/*.npy)",
+                format!(
+                    "no scans found (expected {}, in this folder or its velodyne/ subfolder, or range/*.npy or processed/range/*.npy)",
+                    crate::formats::expected_scans()
+                ),
             ));
-        }
+        };
         Ok(Self {
             root: root.to_path_buf(),
             layout: SequenceLayout::Raw(format),
@@ -161,8 +140,8 @@ impl Sequence {
         windows(self.len(), m, n)
     }
 
-    /// Loads frame `i`: projects a raw scan with `cfg` (nuScenes scans get the
-    /// reference's axis swap and float64 arithmetic), or reads the processed images and
+    /// Loads frame `i`: projects a raw scan with `cfg` as its format's reference
+    /// preprocessing does ([`ScanFormat::project`]), or reads the processed images and
     /// checks they are `cfg.height x cfg.width`.
     pub fn frame(&self, i: usize, cfg: &SensorConfig) -> Result<Frame> {
         let path = self.files.get(i).ok_or_else(|| {
@@ -170,19 +149,12 @@ impl Sequence {
         })?;
         match &self.layout {
             SequenceLayout::Raw(format) => {
-                let mut scan = read_scan(path, *format)?;
+                let scan = format.read(path)?;
                 if scan.is_empty() {
                     // An empty scan would make every Chamfer term of its windows inf.
                     return Err(Error::format(path, "is an empty scan (0 points)"));
                 }
-                let precision = match format {
-                    ScanFormat::Kitti => Precision::F32,
-                    ScanFormat::NuScenes => {
-                        nuscenes_to_reference_axes(&mut scan);
-                        Precision::F64
-                    }
-                };
-                Ok(Frame::from(&project_with(&scan.points, cfg, precision)))
+                Ok(Frame::from(&format.project(&scan.points, cfg)))
             }
             SequenceLayout::Processed => {
                 let (h, w) = (cfg.height, cfg.width);

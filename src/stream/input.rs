@@ -1,45 +1,31 @@
 //! What a streaming predictor takes per scan, and turning it into one network frame.
 
 use crate::config::SensorConfig;
-use crate::data::{project_with, Precision, RangeImage};
+use crate::data::RangeImage;
 use crate::error::{Error, Result};
+use crate::formats::{Projection, ScanFormat};
 
 /// One scan handed to [`super::StreamPredictor::push`].
+///
+/// Raw points are projected as their format's reference preprocessing does
+/// ([`ScanFormat::project`]: the format owns its axes and precision).
 #[derive(Clone, Copy, Debug)]
 pub enum ScanInput<'a> {
-    /// KITTI velodyne points, `[n, 4]` flattened: `x, y, z, intensity` per point.
-    /// Projected like the reference's KITTI preprocessing (float32).
+    /// KITTI velodyne points, `[n, 4]` flattened: `x, y, z, intensity` per point
+    /// ([`ScanFormat::Kitti`]: float32 projection).
     Kitti(&'a [f32]),
     /// nuScenes points, `[n, 5]` flattened: `x, y, z, intensity, ring`, axes as stored
-    /// in the `.pcd.bin`. Projected like the reference's nuScenes preprocessing (its x/y
-    /// swap, float64 arithmetic); the ring index is not used.
+    /// in the `.pcd.bin` ([`ScanFormat::NuScenes`]: the reference's x/y swap, float64
+    /// projection); the ring index is not used.
     NuScenes(&'a [f32]),
+    /// Decoded points `(x, y, z, intensity)` as their source stores them, with the
+    /// projection of their format ([`crate::formats::ScanSource::projection`]).
+    Points(&'a [[f32; 4]], Projection),
     /// A range image the caller projected itself; the network reads its first C
     /// channels of `range, x, y, z` (C = [`super::StreamPredictor::channels`]).
     Image(&'a RangeImage),
     /// A ready network frame `[C, H, W]`, row-major.
     Frame(&'a [f32]),
-}
-
-/// Points of a flattened `[n, k]` array as `(x, y, z, intensity)`, optionally with x and
-/// y swapped; a length that is not a multiple of `k` is a shape error.
-fn points(data: &[f32], k: usize, swap_xy: bool, what: &str) -> Result<Vec<[f32; 4]>> {
-    if data.len() % k != 0 {
-        return Err(Error::Shape(format!(
-            "{what} scan has {} floats, not a whole number of {k}-float points",
-            data.len()
-        )));
-    }
-    Ok(data
-        .chunks_exact(k)
-        .map(|p| {
-            if swap_xy {
-                [p[1], p[0], p[2], p[3]]
-            } else {
-                [p[0], p[1], p[2], p[3]]
-            }
-        })
-        .collect())
 }
 
 /// The first `channels` planes of `img`'s `[4, H, W]` loader frame.
@@ -60,6 +46,17 @@ fn image_frame(img: &RangeImage, channels: usize, sensor: &SensorConfig) -> Resu
     Ok(v)
 }
 
+/// The frame of a flattened `[n, k]` array of `format`.
+fn raw_frame(
+    format: ScanFormat,
+    data: &[f32],
+    channels: usize,
+    sensor: &SensorConfig,
+) -> Result<Vec<f32>> {
+    let img = format.project(&format.decode_floats(data)?, sensor);
+    image_frame(&img, channels, sensor)
+}
+
 /// Projects (if raw) and checks one scan, giving the `[C, H, W]` frame the encoder reads.
 pub(super) fn to_frame(
     input: ScanInput<'_>,
@@ -67,13 +64,10 @@ pub(super) fn to_frame(
     sensor: &SensorConfig,
 ) -> Result<Vec<f32>> {
     let frame = match input {
-        ScanInput::Kitti(d) => {
-            let img = project_with(&points(d, 4, false, "KITTI")?, sensor, Precision::F32);
-            image_frame(&img, channels, sensor)?
-        }
-        ScanInput::NuScenes(d) => {
-            let img = project_with(&points(d, 5, true, "nuScenes")?, sensor, Precision::F64);
-            image_frame(&img, channels, sensor)?
+        ScanInput::Kitti(d) => raw_frame(ScanFormat::Kitti, d, channels, sensor)?,
+        ScanInput::NuScenes(d) => raw_frame(ScanFormat::NuScenes, d, channels, sensor)?,
+        ScanInput::Points(p, projection) => {
+            image_frame(&projection.project(p, sensor), channels, sensor)?
         }
         ScanInput::Image(img) => image_frame(img, channels, sensor)?,
         ScanInput::Frame(f) => {
@@ -103,7 +97,7 @@ pub(super) fn to_frame(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::{nuscenes_to_reference_axes, Scan};
+    use crate::data::{project_with, Precision};
 
     #[test]
     fn raw_scans_project_like_the_reference_loaders() {
@@ -126,12 +120,15 @@ mod tests {
             .iter()
             .flat_map(|p| [p[0], p[1], p[2], p[3], 9.0])
             .collect();
-        let mut scan = Scan {
-            points: pts.clone(),
-        };
-        nuscenes_to_reference_axes(&mut scan);
-        let want = project_with(&scan.points, &cfg, Precision::F64).channels();
+        // The reference's nuScenes rule written out: x and y swapped, float64.
+        let swapped: Vec<[f32; 4]> = pts.iter().map(|p| [p[1], p[0], p[2], p[3]]).collect();
+        let want = project_with(&swapped, &cfg, Precision::F64).channels();
         assert_eq!(to_frame(ScanInput::NuScenes(&five), 4, &cfg).unwrap(), want);
+        let nus = ScanFormat::NuScenes.projection();
+        assert_eq!(
+            to_frame(ScanInput::Points(&pts, nus), 4, &cfg).unwrap(),
+            want
+        );
         let four: Vec<f32> = pts.iter().flatten().copied().collect();
         let want = project_with(&pts, &cfg, Precision::F32).channels();
         assert_eq!(

@@ -1,7 +1,7 @@
 //! Scans in, clouds out: a streaming predictor for a robot that gets one scan at a time.
 //!
-//! [`StreamPredictor::push`] takes one scan (raw KITTI / nuScenes points, a range image
-//! or a ready frame). Its 2D-encoder features are computed once, on arrival, into slot
+//! [`StreamPredictor::push`] takes one scan (raw KITTI / nuScenes points, points with
+//! their format's [`crate::formats::Projection`], a range image or a ready frame). Its 2D-encoder features are computed once, on arrival, into slot
 //! `k % M` of a ring on the GPU and kept for the next M-1 predictions; once M scans are
 //! in, every push runs only the recurrent part (3D branch, Conv-LSTM levels with
 //! attention, 2D decoder) on the window and returns, per future step, the range image,
@@ -18,12 +18,13 @@
 //! caller's to notice: call [`StreamPredictor::reset`] and the next M scans refill the
 //! window. After a GPU error the stream resets itself (the ring may be half written).
 
-mod folder;
 mod input;
 mod passes;
 mod write;
 
-pub use folder::{
+// Scan folders and their scenes live in `crate::formats`; these names stay here for
+// callers of the stream API.
+pub use crate::formats::{
     scene_breaks_from_gaps, scenes_from_list, timestamp_us, ScanFolder, ScanWindow,
     NUSCENES_SWEEP_US,
 };

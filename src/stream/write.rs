@@ -1,11 +1,11 @@
-//! Streaming a scan folder to predicted clouds on disk, and summarising per-scan costs.
+//! Streaming a scan source to predicted clouds on disk, and summarising per-scan costs.
 
 use std::path::{Path, PathBuf};
 
-use super::{ScanCost, ScanFolder, ScanInput, StreamPredictor};
+use super::{ScanCost, ScanInput, StreamPredictor};
 use crate::cloud::{write_kitti_bin, write_ply};
-use crate::data::ScanFormat;
 use crate::error::{Error, Result};
+use crate::formats::ScanSource;
 use crate::metrics::quantile_linear;
 
 /// How predicted clouds are written.
@@ -92,7 +92,7 @@ pub fn summarize_costs(costs: &[ScanCost]) -> CostSummary {
 pub struct FolderSummary {
     /// Scans read.
     pub scans: usize,
-    /// Scenes the folder was split into.
+    /// Scenes the source was split into.
     pub scenes: usize,
     /// Windows predicted (each gives N clouds).
     pub windows: usize,
@@ -108,13 +108,13 @@ pub struct FolderSummary {
     pub cost: CostSummary,
 }
 
-/// Streams every scan of `folder` through `stream` (reset at each scene start) and
+/// Streams every scan of `source` through `stream` (reset at each scene start) and
 /// writes each window's N clouds as `out/<frame>/<frame+k>.<ext>`, `frame` being the
-/// 6-digit index (in sorted order) of the window's newest scan. `progress` is called
+/// 6-digit index (in the source's order) of the window's newest scan. `progress` is called
 /// after each window with the number done so far. Each file is written atomically.
 pub fn predict_folder(
     stream: &mut StreamPredictor,
-    folder: &ScanFolder,
+    source: &ScanSource,
     out: &Path,
     format: CloudFormat,
     mut progress: impl FnMut(usize),
@@ -122,17 +122,14 @@ pub fn predict_folder(
     let mut costs = Vec::new();
     let (mut clouds, mut points) = (0, 0);
     stream.reset();
-    for i in 0..folder.len() {
-        if i > 0 && folder.scenes[i] != folder.scenes[i - 1] {
+    let (scenes, projection) = (source.scenes(), source.projection());
+    for i in 0..source.len() {
+        if i > 0 && scenes[i] != scenes[i - 1] {
             stream.reset();
         }
-        let raw = folder.read(i)?;
-        let scan = match folder.format {
-            ScanFormat::Kitti => ScanInput::Kitti(&raw),
-            ScanFormat::NuScenes => ScanInput::NuScenes(&raw),
-        };
-        // `read` checked the size, so a push error here is the GPU's.
-        let Some(pred) = stream.push(scan, i as u64)? else {
+        let scan = source.read(i)?;
+        // `read` decoded the points, so a push error here is the GPU's.
+        let Some(pred) = stream.push(ScanInput::Points(&scan.points, projection), i as u64)? else {
             continue;
         };
         let dir = out.join(format!("{i:06}"));
@@ -150,8 +147,8 @@ pub fn predict_folder(
         progress(costs.len());
     }
     Ok(FolderSummary {
-        scans: folder.len(),
-        scenes: folder.scene_count(),
+        scans: source.len(),
+        scenes: source.scene_count(),
         windows: costs.len(),
         clouds,
         points,

@@ -14,6 +14,7 @@ use std::f64::consts::PI;
 use super::scene::{Prim, Shape};
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
+use crate::formats::SensorPreset;
 use crate::rng::{hash3, normal_from_bits, unit_f64};
 
 /// Geometry and return model of a spinning multi-beam LiDAR.
@@ -43,35 +44,16 @@ pub struct SensorModel {
 
 impl SensorModel {
     /// Velodyne HDL-64E as mounted on the KITTI car: 64 beams over +3..-25 deg, 2048
-    /// columns, 10 Hz, 1.73 m above the ground, 120 m reach, 2 cm noise.
+    /// columns, 10 Hz, 1.73 m above the ground, 120 m reach, 2 cm noise
+    /// ([`SensorPreset::sim_model`]).
     pub fn kitti() -> Self {
-        Self {
-            beams: 64,
-            columns: 2048,
-            fov_up_deg: 3.0,
-            fov_down_deg: -25.0,
-            mount_height: 1.73,
-            rate_hz: 10.0,
-            max_range: 120.0,
-            min_range: 0.9,
-            range_noise: 0.02,
-            dropout: 0.005,
-        }
+        SensorPreset::Kitti.sim_model()
     }
 
     /// Velodyne HDL-32E as on the nuScenes car: 32 beams over +10..-30 deg, 1024
-    /// columns, 20 Hz, 1.84 m above the ground, 100 m reach.
+    /// columns, 20 Hz, 1.84 m above the ground, 100 m reach ([`SensorPreset::sim_model`]).
     pub fn nuscenes() -> Self {
-        Self {
-            beams: 32,
-            columns: 1024,
-            fov_up_deg: 10.0,
-            fov_down_deg: -30.0,
-            mount_height: 1.84,
-            rate_hz: 20.0,
-            max_range: 100.0,
-            ..Self::kitti()
-        }
+        SensorPreset::NuScenes.sim_model()
     }
 
     /// The range-image geometry of `cfg` (rows, columns, field of view) with KITTI's

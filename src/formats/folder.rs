@@ -1,22 +1,61 @@
-//! A folder of raw scans walked as a stream: sorted scans, split into scenes so that no
-//! window of M consecutive scans crosses a scene boundary.
+//! Folders of raw scans: which files are scans and of which format ([`find_scans`]),
+//! and a folder walked as a stream, split into scenes so that no window of M
+//! consecutive scans crosses a scene boundary ([`ScanFolder`]).
 //!
 //! Scenes come from, in this order of preference:
 //! - a scene list file ([`scenes_from_list`]): one line per scan, either the scene name
 //!   alone (lines in the scans' sorted order) or `<scan file name> <scene name>` (any
 //!   order); the scene names are the nuScenes devkit's (`scene-0061`, ...);
-//! - time gaps ([`scene_breaks_from_gaps`]): nuScenes file names end in the sweep's
-//!   timestamp in microseconds (`..._LIDAR_TOP__1533151603547590.pcd.bin`); a gap of
-//!   more than 3 sweep periods (20 Hz: 150 ms) starts a new scene;
+//! - the format's stamps ([`ScanFormat::scenes`]): nuScenes file names end in the
+//!   sweep's timestamp, and a gap of more than 3 sweep periods starts a new scene;
 //! - otherwise the folder is one scene (KITTI sequences).
 
 use std::path::{Path, PathBuf};
 
-use crate::data::{ScanFormat, Sequence, SequenceLayout};
+use super::ScanFormat;
+use crate::data::Scan;
 use crate::error::{Error, Result};
 
-/// nuScenes' LiDAR sweep period (20 Hz), microseconds.
-pub const NUSCENES_SWEEP_US: u64 = 50_000;
+/// The non-hidden files of `dir` whose name passes `pred`, sorted.
+pub(crate) fn sorted_files(dir: &Path, pred: impl Fn(&str) -> bool) -> Result<Vec<PathBuf>> {
+    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut out = Vec::new();
+    for entry in rd {
+        let entry = entry.map_err(|e| Error::io(dir, e))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if entry.path().is_file() && !name.starts_with('.') && pred(&name) {
+            out.push(entry.path());
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// The scans of a folder and their format: the files of `root/velodyne/` if that is a
+/// folder (a KITTI sequence), else of `root`, named like the first format of
+/// [`ScanFormat::ALL`] that has any, sorted by name. `None` when no file is a scan.
+pub fn find_scans(root: &Path) -> Result<Option<(ScanFormat, Vec<PathBuf>)>> {
+    let velodyne = root.join("velodyne");
+    let dir = if velodyne.is_dir() { &velodyne } else { root };
+    for format in ScanFormat::ALL {
+        let files = sorted_files(dir, |n| format.matches(n))?;
+        if !files.is_empty() {
+            return Ok(Some((format, files)));
+        }
+    }
+    Ok(None)
+}
+
+/// What [`find_scans`] looks for, for messages: `KITTI .bin scans (*.bin) or ...`.
+pub(crate) fn expected_scans() -> String {
+    let mut kinds: Vec<String> = ScanFormat::ALL
+        .iter()
+        .map(|f| format!("{} scans (*{})", f.describe(), f.spec().suffix))
+        .collect();
+    // Most common first in messages (detection order is most specific first).
+    kinds.reverse();
+    kinds.join(" or ")
+}
 
 /// Sorted raw scans of one folder and the scene of each.
 #[derive(Clone, Debug)]
@@ -32,39 +71,60 @@ pub struct ScanFolder {
 /// M consecutive scans of one scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ScanWindow {
-    /// Index (in [`ScanFolder::files`]) of the oldest scan.
+    /// Index (in the source's scan order) of the oldest scan.
     pub first: usize,
     /// Index of the newest scan: the frame the prediction is made from.
     pub last: usize,
 }
 
+/// Every window of `m` consecutive scans inside one scene, in order, for scans with
+/// these (non-decreasing) scene numbers.
+pub fn windows_in_scenes(scenes: &[usize], m: usize) -> Vec<ScanWindow> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 0..scenes.len() {
+        if scenes[i] != scenes[start] {
+            start = i;
+        }
+        if m > 0 && i + 1 >= start + m {
+            out.push(ScanWindow {
+                first: i + 1 - m,
+                last: i,
+            });
+        }
+    }
+    out
+}
+
 impl ScanFolder {
-    /// Lists `velodyne/*.bin`, `*.pcd.bin` or `*.bin` in `dir` (like
-    /// [`Sequence::open`]); a nuScenes folder is split at time gaps, a KITTI one is a
-    /// single scene. A folder of processed `.npy` images is an error naming it.
+    /// Lists the scans of `dir` ([`find_scans`]) and splits them into scenes by their
+    /// format's stamps. A folder without raw scans is an error naming it (and saying so
+    /// when it holds processed `.npy` images instead; beside raw scans they are ignored).
     pub fn open(dir: &Path) -> Result<Self> {
-        let seq = Sequence::open(dir)?;
-        let format = match seq.layout {
-            SequenceLayout::Raw(f) => f,
-            SequenceLayout::Processed => {
+        if !dir.is_dir() {
+            return Err(Error::io(
+                dir,
+                std::io::Error::new(std::io::ErrorKind::NotFound, "not a directory"),
+            ));
+        }
+        let Some((format, files)) = find_scans(dir)? else {
+            if crate::data::processed_dir(dir).is_some() {
                 return Err(Error::format(
                     dir,
                     "holds processed range/*.npy images; --scans takes raw scans (velodyne/*.bin or *.pcd.bin)",
-                ))
+                ));
             }
+            return Err(Error::format(
+                dir,
+                format!(
+                    "no {} in this folder or its velodyne/ subfolder",
+                    expected_scans()
+                ),
+            ));
         };
-        let scenes = match format {
-            ScanFormat::NuScenes => {
-                let stamps: Option<Vec<u64>> = seq.files.iter().map(|p| timestamp_us(p)).collect();
-                stamps.map_or_else(
-                    || vec![0; seq.files.len()],
-                    |s| scene_breaks_from_gaps(&s, NUSCENES_SWEEP_US),
-                )
-            }
-            ScanFormat::Kitti => vec![0; seq.files.len()],
-        };
+        let scenes = format.scenes(&files);
         Ok(Self {
-            files: seq.files,
+            files,
             format,
             scenes,
         })
@@ -93,74 +153,16 @@ impl ScanFolder {
 
     /// Every window of `m` consecutive scans inside one scene, in order.
     pub fn windows(&self, m: usize) -> Vec<ScanWindow> {
-        let mut out = Vec::new();
-        let mut start = 0;
-        for i in 0..self.files.len() {
-            if self.scenes[i] != self.scenes[start] {
-                start = i;
-            }
-            if m > 0 && i + 1 >= start + m {
-                out.push(ScanWindow {
-                    first: i + 1 - m,
-                    last: i,
-                });
-            }
-        }
-        out
+        windows_in_scenes(&self.scenes, m)
     }
 
-    /// The raw floats of scan `i` (`[n, 4]` KITTI or `[n, 5]` nuScenes, flattened).
-    pub fn read(&self, i: usize) -> Result<Vec<f32>> {
+    /// Reads scan `i` ([`ScanFormat::read`]: axes as stored).
+    pub fn read(&self, i: usize) -> Result<Scan> {
         let path = self.files.get(i).ok_or_else(|| {
             Error::Input(format!("scan {i} is past the end ({} scans)", self.len()))
         })?;
-        // The same size cap as every scan reader (`data::read_scan`): a huge or endless
-        // file is refused before it is read into memory.
-        let bytes = crate::data::read_capped(path, crate::data::MAX_SCAN_BYTES, "a scan")?;
-        let k = 4 * self.format.floats_per_point();
-        if bytes.len() % k != 0 {
-            return Err(Error::format(
-                path,
-                format!(
-                    "{} bytes is not a whole number of {k}-byte points; is this a {:?} scan?",
-                    bytes.len(),
-                    self.format
-                ),
-            ));
-        }
-        Ok(bytes
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect())
+        self.format.read(path)
     }
-}
-
-/// The microsecond timestamp a nuScenes sweep's file name ends with
-/// (`..._LIDAR_TOP__<us>.pcd.bin`), if it has one.
-pub fn timestamp_us(path: &Path) -> Option<u64> {
-    let name = path.file_name()?.to_str()?;
-    let stem = name.strip_suffix(".pcd.bin").unwrap_or(name);
-    let digits = stem.rsplit("__").next()?;
-    (!digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()))
-        .then(|| digits.parse().ok())
-        .flatten()
-}
-
-/// Scene numbers for scans with these timestamps (sorted order): a new scene starts
-/// where the time to the previous scan is more than 3 `period`s (or runs backwards).
-pub fn scene_breaks_from_gaps(stamps: &[u64], period: u64) -> Vec<usize> {
-    let mut scene = 0;
-    let mut out = Vec::with_capacity(stamps.len());
-    for (i, &t) in stamps.iter().enumerate() {
-        if i > 0 {
-            let prev = stamps[i - 1];
-            if t < prev || t - prev > 3 * period {
-                scene += 1;
-            }
-        }
-        out.push(scene);
-    }
-    out
 }
 
 /// Reads a scene list for `files` (see the module docs): scene numbers, one per file.

@@ -1,0 +1,145 @@
+//! A `--scans` path opened as a sequence of scans, whatever holds them: [`open_scans`]
+//! is the one rule every command that takes `--scans` uses.
+//!
+//! Robot logs plug in here as one more [`ScanSource`] variant (`crate::robotlog`): an
+//! `.mcap` file or a rosbag2 folder (`metadata.yaml`) is recognised first in
+//! [`open_scans`] and becomes `ScanSource::Log(RobotLog::open(path, opts.topic)?)`;
+//! each method below gets its `Log` arm (label: the topic and stamp, stamp: the
+//! header's, scenes: from stamp gaps, projection: [`Projection::SENSOR_F32`]).
+
+use std::path::{Path, PathBuf};
+
+use super::{Projection, ScanFolder, ScanWindow, SensorPreset};
+use crate::config::SensorConfig;
+use crate::data::{RangeImage, Scan};
+use crate::error::{Error, Result};
+
+/// How [`open_scans`] opens a path.
+#[derive(Clone, Debug, Default)]
+pub struct ScanOptions {
+    /// A scene list file (`predict --scenes`, see [`super::scenes_from_list`]) replacing
+    /// the source's own scenes.
+    pub scene_list: Option<PathBuf>,
+    /// The point-cloud topic of a robot log (`--topic`); an error for a folder.
+    pub topic: Option<String>,
+}
+
+/// Scans in order, each with its points, a label, an optional stamp and a scene.
+#[derive(Clone, Debug)]
+pub enum ScanSource {
+    /// A folder of raw scan files.
+    Folder(ScanFolder),
+    // Log(RobotLog): a robot log (see the module docs).
+}
+
+/// Opens the scans at `path`: today a folder of raw scans ([`ScanFolder::open`]: the
+/// format from the file names, scenes from the format's stamps), then `opts` applied.
+/// Errors name the path.
+pub fn open_scans(path: &Path, opts: &ScanOptions) -> Result<ScanSource> {
+    // Robot logs are recognised here, before the folders (see the module docs).
+    let folder = ScanFolder::open(path)?;
+    if let Some(topic) = &opts.topic {
+        return Err(Error::Input(format!(
+            "--topic {topic}: {} is a folder of {} scans; a topic names the point clouds of a robot log",
+            path.display(),
+            folder.format.describe()
+        )));
+    }
+    let folder = match &opts.scene_list {
+        Some(list) => folder.with_scene_list(list)?,
+        None => folder,
+    };
+    Ok(ScanSource::Folder(folder))
+}
+
+impl ScanSource {
+    /// Number of scans.
+    pub fn len(&self) -> usize {
+        match self {
+            ScanSource::Folder(f) => f.len(),
+        }
+    }
+
+    /// Whether there are no scans.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// What the scans are, for messages (`KITTI .bin scans`).
+    pub fn describe(&self) -> String {
+        match self {
+            ScanSource::Folder(f) => format!("{} scans", f.format.describe()),
+        }
+    }
+
+    /// Scan `i` in messages and output names: its file name.
+    pub fn label(&self, i: usize) -> String {
+        match self {
+            ScanSource::Folder(f) => f.files.get(i).map_or_else(
+                || format!("scan {i}"),
+                |p| {
+                    p.file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .into_owned()
+                },
+            ),
+        }
+    }
+
+    /// The time scan `i` was taken, nanoseconds, where the source has stamps
+    /// (nuScenes file names; KITTI folders have none).
+    pub fn stamp_ns(&self, i: usize) -> Option<u64> {
+        match self {
+            ScanSource::Folder(f) => f
+                .files
+                .get(i)
+                .and_then(|p| f.format.stamp_us(p))
+                .and_then(|us| us.checked_mul(1000)),
+        }
+    }
+
+    /// Scene number of each scan (non-decreasing, from 0).
+    pub fn scenes(&self) -> &[usize] {
+        match self {
+            ScanSource::Folder(f) => &f.scenes,
+        }
+    }
+
+    /// Number of scenes.
+    pub fn scene_count(&self) -> usize {
+        self.scenes().last().map_or(0, |s| s + 1)
+    }
+
+    /// Every window of `m` consecutive scans inside one scene, in order.
+    pub fn windows(&self, m: usize) -> Vec<ScanWindow> {
+        super::windows_in_scenes(self.scenes(), m)
+    }
+
+    /// The points of scan `i`, axes as the source stores them (see
+    /// [`ScanSource::projection`]).
+    pub fn read(&self, i: usize) -> Result<Scan> {
+        match self {
+            ScanSource::Folder(f) => f.read(i),
+        }
+    }
+
+    /// How this source's points are projected (its format's axes and precision).
+    pub fn projection(&self) -> Projection {
+        match self {
+            ScanSource::Folder(f) => f.format.projection(),
+        }
+    }
+
+    /// Reads scan `i` and projects it as its format's reference preprocessing does.
+    pub fn project(&self, i: usize, cfg: &SensorConfig) -> Result<RangeImage> {
+        Ok(self.projection().project(&self.read(i)?.points, cfg))
+    }
+
+    /// The sensor preset the source's format implies, if any (a folder's format does).
+    pub fn native_sensor(&self) -> Option<SensorPreset> {
+        match self {
+            ScanSource::Folder(f) => Some(f.format.sensor()),
+        }
+    }
+}
