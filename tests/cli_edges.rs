@@ -301,3 +301,53 @@ fn demo_finds_its_weights_from_any_directory() {
     assert_mentions(&err, &["no-such-adapter-xyz"]);
     assert!(!err.contains("weights not found"), "{err}");
 }
+
+/// A VLP-16-like scan (16 rings at +15..-15 deg, 360 azimuths, 10 m) as KITTI records.
+fn vlp16_scan() -> Vec<f32> {
+    let mut v = Vec::new();
+    for k in 0..16 {
+        let e = (15.0f32 - 2.0 * k as f32).to_radians();
+        for c in 0..360 {
+            let az = (c as f32).to_radians();
+            v.extend([
+                10.0 * e.cos() * az.cos(),
+                10.0 * e.cos() * az.sin(),
+                10.0 * e.sin(),
+                0.0,
+            ]);
+        }
+    }
+    v
+}
+
+#[test]
+fn a_folder_whose_sensor_does_not_fit_is_warned_about_and_forced() {
+    // The refusal itself (robot logs) and its thresholds: `formats::fit`'s unit tests.
+    let d = tmpdir("fit");
+    let scans = d.join("velodyne");
+    std::fs::create_dir_all(&scans).unwrap();
+    std::fs::write(scans.join("000000.bin"), bytemuck_bytes(&vlp16_scan())).unwrap();
+    let s = scans.display().to_string();
+    let out = d.join("out").display().to_string();
+    let args = [
+        "preprocess",
+        "--scans",
+        &s,
+        "--out",
+        &out,
+        "--height",
+        "64",
+        "--width",
+        "256",
+    ];
+    let (code, _, err) = atppnet(&args);
+    assert_eq!(code, 0, "a folder is only warned about: {err}");
+    assert_mentions(
+        &err,
+        &["warning", "+15.0", "+3.0", "16 beams", "--force-sensor"],
+    );
+    let (code, _, err) = atppnet(&[&args[..], &["--force-sensor"]].concat());
+    assert_eq!(code, 0, "{err}");
+    assert!(!err.contains("warning"), "{err}");
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -29,6 +29,8 @@ fn atppnet(args: &[&str]) -> String {
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "atppnet {args:?} failed: {stderr}");
+    // Simulated KITTI scans fit the demo model's sensor: no misfit warning.
+    assert!(!stderr.contains("warning"), "atppnet {args:?}: {stderr}");
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 

@@ -48,6 +48,10 @@ pub struct PredictArgs {
     /// split where the sweeps' timestamps jump by more than 3 sweeps.
     #[arg(long, requires = "scans")]
     pub scenes: Option<PathBuf>,
+    /// Project `--scans` even when their field of view or beam count does not fit the
+    /// model's range image (a folder is then only warned about).
+    #[arg(long, requires = "scans")]
+    pub force_sensor: bool,
     /// Print a JSON summary of `--scans` on stdout.
     #[arg(long)]
     pub json: bool,
@@ -111,6 +115,9 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
             source.len(),
             source.scene_count()
         )));
+    }
+    if let Some(w) = source.check_sensor(model.sensor(), a.force_sensor)? {
+        eprintln!("warning: {w}");
     }
     let ctx = a.gpu.context()?;
     let opts = crate::StreamOptions {

@@ -23,6 +23,10 @@ pub struct PreprocessArgs {
     /// nuscenes for `*.pcd.bin`).
     #[command(flatten)]
     pub sensor: SensorArgs,
+    /// Project the scans even when their field of view or beam count does not fit the
+    /// sensor configuration (without it, a misfit is warned about).
+    #[arg(long)]
+    pub force_sensor: bool,
     /// Print no progress bar and no summary (errors only).
     #[arg(long, short)]
     pub quiet: bool,
@@ -60,6 +64,12 @@ pub fn run(a: &PreprocessArgs) -> Result<()> {
             preset.name(),
             preset.name()
         );
+    }
+    if let Some(w) = source
+        .check_sensor(&cfg, a.force_sensor)?
+        .filter(|_| !a.quiet)
+    {
+        eprintln!("warning: {w}");
     }
     // Built in a temporary folder and moved into place at the end, so an interrupted
     // run never leaves a half-filled range/ that looks complete.

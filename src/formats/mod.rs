@@ -10,6 +10,8 @@
 //!   [`ScanFolder`] a folder of them split into scenes, and [`open_scans`] the one rule
 //!   that opens a `--scans` path as a [`ScanSource`] (`predict --scans`, `preprocess`;
 //!   `data::Sequence::open` uses [`find_scans`]).
+//! - [`SensorEstimate`] / [`check_sensor_fit`] tell whether a source's scans fit the
+//!   sensor configuration in force (field of view, beams; `--force-sensor` skips it).
 //! - [`SensorPreset`] owns a sensor preset: its `SensorConfig`, its simulator model, its
 //!   period and its native format.
 //!
@@ -20,12 +22,14 @@
 pub mod kitti;
 pub mod nuscenes;
 
+mod fit;
 mod folder;
 mod sensor;
 mod source;
 
 use std::path::{Path, PathBuf};
 
+pub use fit::{check_sensor_fit, SensorEstimate, BIN_DEG, FIT_CLOUDS, FOV_TOLERANCE_DEG};
 pub(crate) use folder::{expected_scans, sorted_files};
 pub use folder::{find_scans, scenes_from_list, windows_in_scenes, ScanFolder, ScanWindow};
 pub use nuscenes::timestamp_us;

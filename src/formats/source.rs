@@ -136,6 +136,33 @@ impl ScanSource {
         Ok(self.projection().project(&self.read(i)?.points, cfg))
     }
 
+    /// Whether the scans' sensor fits `cfg` ([`super::check_sensor_fit`] over the first
+    /// [`super::FIT_CLOUDS`] scans): `Ok(None)` when it does or when `force`
+    /// (`--force-sensor`), else a warning for a folder (what worked before keeps
+    /// working); a robot log's arm refuses with the same words.
+    pub fn check_sensor(&self, cfg: &SensorConfig, force: bool) -> Result<Option<String>> {
+        if force {
+            return Ok(None);
+        }
+        let scans = (0..self.len().min(super::FIT_CLOUDS))
+            .map(|i| self.read(i))
+            .collect::<Result<Vec<_>>>()?;
+        let clouds = scans.iter().map(|s| s.points.as_slice());
+        let Some(est) = super::SensorEstimate::from_clouds(clouds, cfg.max_range) else {
+            return Ok(None);
+        };
+        let (what, strict) = match self {
+            ScanSource::Folder(f) => (
+                f.files
+                    .first()
+                    .and_then(|p| p.parent())
+                    .map_or_else(String::new, |d| d.display().to_string()),
+                false,
+            ),
+        };
+        super::check_sensor_fit(&what, &est, cfg, strict)
+    }
+
     /// The sensor preset the source's format implies, if any (a folder's format does).
     pub fn native_sensor(&self) -> Option<SensorPreset> {
         match self {
