@@ -8,7 +8,8 @@ use std::time::Instant;
 use crate::config::SensorConfig;
 use crate::data::project;
 use crate::error::{Error, Result};
-use crate::eval::{copy_last, ArtifactWriter, SampleImages};
+use crate::eval::{copy_last, image_pose_errors, summarize_pose, ArtifactWriter, SampleImages};
+use crate::odometry::{OdometryConfig, Pose};
 use crate::gpu::Context;
 use crate::metrics::{evaluate_batch, summarize, ChamferOptions, Dims, SampleMetrics, Summary};
 use crate::model::Model;
@@ -126,6 +127,8 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
     let mut model_samples: Vec<SampleMetrics> = Vec::new();
     let mut base_samples: Vec<SampleMetrics> = Vec::new();
     let mut predict_seconds = 0.0;
+    let odometry = OdometryConfig::for_sensor(&sensor);
+    let mut poses = Vec::with_capacity(opts.windows);
     for k in 0..opts.windows {
         let t0 = start + k * stride;
         let mut images = Vec::with_capacity(m + n);
@@ -152,15 +155,27 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
         base_samples.extend(evaluate_batch(
             ctx, &b_rv, &b_ml, &future, dims, &sensor, &cd, k,
         )?);
+        let images = SampleImages {
+            rv: &pred.rv,
+            mask_logits: &pred.mask_logits,
+            future: &future,
+            steps: n,
+            height: h,
+            width: w,
+        };
+        let truth: Vec<Pose> = (t0 + m - 1..t0 + m + n)
+            .map(|f| sim.pose(f).map(|p| Pose::from_rows(&p)))
+            .collect::<Result<_>>()?;
+        poses.push(image_pose_errors(
+            &odometry,
+            &past,
+            m,
+            &images,
+            false,
+            &sensor,
+            Some((truth[0], &truth[1..])),
+        )?);
         if let Some(wr) = &writer {
-            let images = SampleImages {
-                rv: &pred.rv,
-                mask_logits: &pred.mask_logits,
-                future: &future,
-                steps: n,
-                height: h,
-                width: w,
-            };
             // The reference names a prediction after its last past frame.
             wr.write(&opts.seed.to_string(), t0 + m - 1, &images, &sensor)?;
         }
@@ -170,7 +185,10 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
         windows: opts.windows,
         height: h,
         width: w,
-        model: summarize(&model_samples, None)?,
+        model: Summary {
+            pose: summarize_pose(&poses.iter().collect::<Vec<_>>()),
+            ..summarize(&model_samples, None)?
+        },
         baseline_copy_last: summarize(&base_samples, None)?,
         adapter: format!("{} ({:?})", ctx.info().name, ctx.info().backend),
         predict_seconds,

@@ -76,6 +76,10 @@ pub enum Error {
         /// Which tensor or dispatch needs it.
         what: String,
     },
+    /// The odometry could not register a scan (no points left, no convergence, a
+    /// degenerate scene).
+    #[error("odometry: {0}")]
+    Odometry(String),
     /// wgpu reported an error at run time (validation, out of memory, lost device, map failure).
     #[error("GPU: {0}")]
     Gpu(String),

@@ -13,6 +13,7 @@ pub mod eval;
 pub mod gpu;
 pub mod metrics;
 pub mod model;
+pub mod odometry;
 pub mod plan;
 pub mod rng;
 pub mod session;

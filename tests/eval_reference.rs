@@ -31,6 +31,7 @@ fn samples_of(text: &str) -> Vec<SampleResult> {
                 predicted_points: vec![0; cd.len()],
                 target_points: vec![0; cd.len()],
             },
+            pose: None,
         })
         .collect()
 }

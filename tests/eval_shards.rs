@@ -364,3 +364,52 @@ fn cli_shards_of_the_baseline_merge_into_one_run() {
     assert!(!ok && err.contains("3/3"), "{err}");
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn odometry_shards_merged_equal_one_run() {
+    // Copy-last alone (`--baseline`): the pose error needs no weights, only odometry.
+    let d = dataset("odometry");
+    let data = d.to_str().unwrap();
+    let base = |stats: &Path| -> Vec<String> {
+        [
+            "eval", "--data-root", data, "--sequences", "8", "9", "--baseline", "last-frame",
+            "--height", "16", "--width", "128", "--odometry", "--json", "-q", "--stats-dir",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([stats.to_string_lossy().into_owned()])
+        .collect()
+    };
+    let run = |args: &[String]| {
+        let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        let (ok, out, err) = atppnet(&a, &[]);
+        assert!(ok, "{err}");
+        out
+    };
+    let one: serde_json::Value = serde_json::from_str(&run(&base(&d.join("one")))).unwrap();
+    let lp = one["pose_error"].as_array().unwrap();
+    assert_eq!(lp.len(), 5);
+    assert_eq!(one["pose_error_of"], "copy-last");
+    assert_eq!(one["pose_error"], one["pose_error_copy_last"]);
+    // The drive moves 0.4 m per frame: copy-last's error grows with the step.
+    assert!(lp[4].as_f64().unwrap() > lp[0].as_f64().unwrap(), "{one}");
+    let mut files = Vec::new();
+    for k in 0..3 {
+        let dir = d.join(format!("shard{k}"));
+        let mut a = base(&dir);
+        a.extend(["--shard".into(), format!("{k}/3")]);
+        run(&a);
+        files.push(only_file(&dir).to_string_lossy().into_owned());
+    }
+    let merged = d.join("merged");
+    let mut m = vec!["merge-stats".to_string(), "--json".into(), "--stats-dir".into()];
+    m.push(merged.to_string_lossy().into_owned());
+    m.extend(files);
+    let k: serde_json::Value = serde_json::from_str(&run(&m)).unwrap();
+    assert_eq!(one, k, "merged JSON differs from one run's");
+    let text = |p: PathBuf| std::fs::read_to_string(p).unwrap();
+    let one_text = text(only_file(&d.join("one")));
+    assert!(one_text.contains("pose_error_copy_last:"), "{one_text}");
+    assert_eq!(one_text, text(only_file(&merged)));
+    std::fs::remove_dir_all(&d).unwrap();
+}

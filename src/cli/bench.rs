@@ -60,6 +60,24 @@ pub struct BenchArgs {
     /// interleaved with the plain forward: per-scan latency and stage medians.
     #[arg(long)]
     pub stream: bool,
+    /// Benchmark the odometry instead (frames per second over whole drives; see
+    /// --scans, --frames, --kiss-icp).
+    #[arg(long)]
+    pub odometry: bool,
+    /// With --odometry: the scans (a folder of velodyne/*.bin, e.g. `atppnet simulate`
+    /// output); default: a simulated 64x2048 city drive.
+    #[arg(long, requires = "odometry")]
+    pub scans: Option<PathBuf>,
+    /// With --odometry: scans per round (the first of --scans).
+    #[arg(long, default_value_t = 50)]
+    pub frames: usize,
+    /// With --odometry: worker threads (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    pub odometry_threads: usize,
+    /// With --odometry --scans: this Python (with tools/reference/requirements-odometry.txt)
+    /// runs KISS-ICP on the same scans after each round (run from the repository root).
+    #[arg(long, requires = "scans")]
+    pub kiss_icp: Option<PathBuf>,
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -98,6 +116,9 @@ fn run_chamfer(a: &BenchArgs) -> Result<()> {
 pub fn run(a: &BenchArgs) -> Result<()> {
     if a.chamfer {
         return run_chamfer(a);
+    }
+    if a.odometry {
+        return super::bench_odometry::run(a);
     }
     if a.iters == 0 {
         return Err(Error::Config("--iters must be at least 1".into()));

@@ -125,6 +125,10 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         "{}",
         row("range L1 (m) copy-last", &r.baseline_copy_last.range_l1)
     );
+    if let Some(p) = &r.model.pose {
+        println!("{}", row("pose L_P (m^2) model", &p.pose_error));
+        println!("{}", row("pose L_P (m^2) copy-last", &p.pose_error_copy_last));
+    }
     println!(
         "\nmean Chamfer: model {:.3}, copy-last {:.3} m^2; network {:.1} s, total {:.1} s on {}",
         r.model.mean_chamfer_distance,

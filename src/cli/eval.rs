@@ -81,6 +81,14 @@ pub struct EvalArgs {
     /// pred/<frame>/<frame+s>.ply) and range images (DIR/range/<seq>/<frame>.png).
     #[arg(long)]
     pub save: Option<PathBuf>,
+    /// Also the paper's pose error L_P per step (README "Odometry"): per window the
+    /// odometry over the past true clouds, branched into the true, the predicted and the
+    /// copy-last future clouds. Not with --data.
+    #[arg(long, conflicts_with = "data")]
+    pub odometry: bool,
+    /// The odometry's voxel size in metres (default: the sensor's MAX_RANGE / 100).
+    #[arg(long, requires = "odometry")]
+    pub odometry_voxel: Option<f64>,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -233,11 +241,22 @@ fn eval_sequences(
         (None, _) => SensorConfig::kitti(),
     };
     let cfg = a.sensor.apply(&base)?;
+    let odometry = a
+        .odometry
+        .then(|| {
+            let mut o = crate::odometry::OdometryConfig::for_sensor(&cfg);
+            if let Some(v) = a.odometry_voxel {
+                o.voxel_size = v;
+            }
+            o.validate().map(|_| o)
+        })
+        .transpose()?;
     let opts = EvalOptions {
         chamfer,
         limit: a.limit,
         shard: a.shard,
         save,
+        odometry,
     };
     let (mut samples, total) = select_samples(&set, pred.n_past(), pred.n_future(), &opts)?;
     let mut skipped = Vec::new();
@@ -311,5 +330,37 @@ fn table(s: &Summary) -> String {
         "{:>5} {:>12.4} {:>10} {:>10} {:>10} {:>10} {:>12.4} {:>10.4}",
         "mean", s.mean_chamfer_distance, "", "", "", "", s.range_l1_mean, s.mask_bce
     );
+    if let Some(p) = &s.pose {
+        t.push_str(&pose_table(p));
+    }
+    t
+}
+
+/// The pose-error rows (`--odometry`): L_P per step and its mean.
+pub(super) fn pose_table(p: &crate::eval::PoseSummary) -> String {
+    use std::fmt::Write;
+    let mut t = String::from("pose error L_P [m^2] (README \"Odometry\")\n");
+    let row = |t: &mut String, name: &str, v: &[f64], m: f64| {
+        let _ = write!(t, "{name:>12}");
+        for x in v {
+            let _ = write!(t, " {x:>9.4}");
+        }
+        let _ = writeln!(t, " {m:>9.4}");
+    };
+    let _ = write!(t, "{:>12}", "step");
+    for k in 1..=p.pose_error.len() {
+        let _ = write!(t, " {:>9}", format!("t+{k}"));
+    }
+    let _ = writeln!(t, " {:>9}", "mean");
+    if p.pose_error_of == "model" {
+        row(&mut t, "prediction", &p.pose_error, p.pose_error_mean);
+    }
+    row(&mut t, "copy-last", &p.pose_error_copy_last, p.pose_error_copy_last_mean);
+    if let Some(a) = p.odometry_ape_m {
+        let _ = writeln!(t, "odometry's own error (true clouds vs the data's poses): APE {a:.4} m");
+    }
+    if p.pose_coasted > 0 {
+        let _ = writeln!(t, "{} scans could not be registered (kept the constant-velocity guess)", p.pose_coasted);
+    }
     t
 }

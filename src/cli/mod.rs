@@ -3,11 +3,13 @@
 //! and `main` prints them and exits non-zero.
 
 mod bench;
+mod bench_odometry;
 mod demo;
 mod device_json;
 mod eval;
 mod info;
 mod merge_stats;
+mod odometry;
 pub mod paths;
 mod predict;
 mod preprocess;
@@ -224,6 +226,9 @@ pub enum Command {
     Eval(Box<EvalArgs>),
     /// Pool the stats files of `eval --shard K/N` runs into the statistics of one run.
     MergeStats(merge_stats::MergeStatsArgs),
+    /// LiDAR odometry (KISS-ICP's method) over a folder of scans: KITTI poses, and
+    /// APE / RPE against ground truth.
+    Odometry(odometry::OdometryArgs),
 }
 
 /// Sensor overrides shared by several subcommands (applied over the checkpoint's config).
@@ -334,6 +339,7 @@ pub fn execute(cli: &Cli) -> Result<()> {
         Some(Command::Preprocess(a)) => preprocess::run(a),
         Some(Command::Eval(a)) => eval::run(a),
         Some(Command::MergeStats(a)) => merge_stats::run(a),
+        Some(Command::Odometry(a)) => odometry::run(a),
         None => {
             // No subcommand: the demo with its defaults (what `cargo run --release` does).
             demo::run(&demo::DemoArgs::parse_defaults())

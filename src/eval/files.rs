@@ -101,7 +101,8 @@ pub fn evaluate_files(
             sequence: name.clone(),
             frame: i,
             metrics: m,
-        });
+                pose: None,
+            });
     }
     Ok(out)
 }

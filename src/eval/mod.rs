@@ -25,6 +25,7 @@ mod artifacts;
 mod config;
 mod dataset;
 mod files;
+pub mod pose_error;
 mod predictor;
 mod run;
 mod stats_file;
@@ -34,6 +35,10 @@ pub use artifacts::{ArtifactWriter, SampleImages};
 pub use config::RunConfig;
 pub use dataset::{data_root, EvalSample, EvalSequence, EvalSet, Shard, DATA_ROOT_ENV};
 pub use files::{evaluate_files, FilePredictions};
+pub use pose_error::{
+    image_pose_errors, summarize_pose, window_pose_errors, PoseSummary, WindowClouds,
+    WindowPoseErrors,
+};
 pub use predictor::{copy_last, Predictor, COPY_LAST_LOGIT};
 pub use run::{drop_invalid, evaluate_samples, select_samples, EvalOptions, SampleResult};
 pub use stats_file::{
@@ -49,5 +54,15 @@ pub fn summarize_results(results: &[SampleResult], cd_samples: Option<usize>) ->
     let mut sorted: Vec<&SampleResult> = results.iter().collect();
     sorted.sort_by_key(|r| r.index);
     let metrics: Vec<_> = sorted.iter().map(|r| r.metrics.clone()).collect();
-    summarize(&metrics, cd_samples)
+    let mut summary = summarize(&metrics, cd_samples)?;
+    let poses: Vec<&WindowPoseErrors> = sorted.iter().filter_map(|r| r.pose.as_ref()).collect();
+    if !poses.is_empty() && poses.len() != sorted.len() {
+        return Err(crate::Error::Input(format!(
+            "{} of {} samples have pose errors: mixing runs with and without --odometry",
+            poses.len(),
+            sorted.len()
+        )));
+    }
+    summary.pose = summarize_pose(&poses);
+    Ok(summary)
 }

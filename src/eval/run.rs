@@ -8,7 +8,9 @@ use crate::metrics::{evaluate_batch, ChamferOptions, Dims, SampleMetrics, Skippe
 
 use super::artifacts::{ArtifactWriter, SampleImages};
 use super::dataset::{EvalSample, EvalSet, FrameCache, Shard};
+use super::pose_error::{image_pose_errors, WindowPoseErrors};
 use super::predictor::Predictor;
+use crate::odometry::{poses_beside_scans, OdometryConfig, Pose};
 
 /// How to run an evaluation over an [`EvalSet`].
 #[derive(Clone, Debug, Default)]
@@ -21,6 +23,8 @@ pub struct EvalOptions {
     pub shard: Option<Shard>,
     /// Write each sample's clouds and picture here.
     pub save: Option<ArtifactWriter>,
+    /// Also the pose error of each window ([`super::pose_error`]) with this odometry.
+    pub odometry: Option<OdometryConfig>,
 }
 
 /// The metrics of one evaluated sample, with where it came from.
@@ -35,6 +39,9 @@ pub struct SampleResult {
     /// Its metrics per step (fields inline in JSON and shard files).
     #[serde(flatten)]
     pub metrics: SampleMetrics,
+    /// Its pose errors (`eval --odometry`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<WindowPoseErrors>,
 }
 
 /// The samples an evaluation of `set` visits: every window of the predictor's `M` past
@@ -113,6 +120,14 @@ pub fn evaluate_samples(
     let hw = h * w;
     let batch = predictor.batch();
     let mut cache = FrameCache::default();
+    let truth_poses: Vec<Option<Vec<Pose>>> = match opts.odometry {
+        Some(_) => set
+            .sequences
+            .iter()
+            .map(|s| poses_beside_scans(&s.sequence.root).map(|p| p.map(|(p, _)| p)))
+            .collect::<Result<_>>()?,
+        None => Vec::new(),
+    };
     let mut out: Vec<SampleResult> = Vec::with_capacity(samples.len());
     for (ci, chunk) in samples.chunks(batch).enumerate() {
         let mut past = Vec::with_capacity(chunk.len() * m * 4 * hw);
@@ -154,6 +169,15 @@ pub fn evaluate_samples(
             let Some(met) = met.pop() else {
                 return Err(Error::Shape("no metrics for a sample".into()));
             };
+            let pose = match &opts.odometry {
+                None => None,
+                Some(oc) => {
+                    let truth = truth_poses.get(s.sequence).and_then(|p| p.as_deref());
+                    let past_frames = &past[b * m * 4 * hw..(b + 1) * m * 4 * hw];
+                    let baseline = matches!(predictor, Predictor::CopyLast { .. });
+                    Some(sample_pose_errors(oc, s, &images, past_frames, m, truth, baseline, cfg)?)
+                }
+            };
             if let Some(wr) = &opts.save {
                 wr.write(&set.sequences[s.sequence].name, s.frame(), &images, cfg)?;
             }
@@ -162,9 +186,31 @@ pub fn evaluate_samples(
                 sequence: set.sequences[s.sequence].name.clone(),
                 frame: s.frame(),
                 metrics: met,
+                pose,
             });
         }
         progress(&out);
     }
     Ok(out)
+}
+
+/// The pose errors of one sample (see [`super::pose_error`]).
+#[allow(clippy::too_many_arguments)]
+fn sample_pose_errors(
+    oc: &OdometryConfig,
+    s: &EvalSample,
+    images: &SampleImages,
+    past: &[f32],
+    m: usize,
+    truth: Option<&[Pose]>,
+    baseline: bool,
+    cfg: &SensorConfig,
+) -> Result<WindowPoseErrors> {
+    let truth = truth.and_then(|g| {
+        let t = *g.get(s.frame())?;
+        let fut: Option<Vec<Pose>> = s.window.future.iter().map(|&i| g.get(i).copied()).collect();
+        Some((t, fut?))
+    });
+    let truth = truth.as_ref().map(|(t, f)| (*t, f.as_slice()));
+    image_pose_errors(oc, past, m, images, baseline, cfg, truth)
 }

@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use crate::metrics::{mean, quantile_linear, std_sample};
 
 use super::dataset::Shard;
+use super::pose_error::{summarize_pose, WindowPoseErrors};
 use super::run::SampleResult;
 use super::yaml_out::Yaml;
 
@@ -90,7 +91,7 @@ impl ShardResults {
             .iter()
             .map(|r| {
                 let s = &r.metrics;
-                Yaml::Map(vec![
+                let mut m = vec![
                     ("index".into(), Yaml::Int(r.index as i64)),
                     ("sequence".into(), Yaml::Str(r.sequence.clone())),
                     ("frame".into(), Yaml::Int(r.frame as i64)),
@@ -99,7 +100,11 @@ impl ShardResults {
                     ("mask_bce".into(), Yaml::floats(&s.mask_bce)),
                     ("predicted_points".into(), ints(&s.predicted_points)),
                     ("target_points".into(), ints(&s.target_points)),
-                ])
+                ];
+                if let Some(p) = &r.pose {
+                    m.push(("pose".into(), pose_yaml(p)));
+                }
+                Yaml::Map(m)
             })
             .collect();
         let shard = Yaml::Map(vec![
@@ -118,6 +123,43 @@ impl ShardResults {
             ("samples".into(), Yaml::Seq(samples)),
         ])
     }
+}
+
+/// A window's pose errors in a shard file (read back by serde as [`WindowPoseErrors`]).
+fn pose_yaml(p: &WindowPoseErrors) -> Yaml {
+    let mut m = Vec::new();
+    if let Some(v) = &p.model {
+        m.push(("model".into(), Yaml::floats(v)));
+    }
+    m.push(("copy_last".into(), Yaml::floats(&p.copy_last)));
+    if let Some(v) = &p.odometry_sq {
+        m.push(("odometry_sq".into(), Yaml::floats(v)));
+    }
+    m.push(("coasted".into(), Yaml::Int(p.coasted as i64)));
+    Yaml::Map(m)
+}
+
+/// The pose-error keys of a run (`eval --odometry`), after the reference's four.
+fn pose_entries(samples: &[SampleResult]) -> Vec<(String, Yaml)> {
+    let mut sorted: Vec<&SampleResult> = samples.iter().collect();
+    sorted.sort_by_key(|r| r.index);
+    let windows: Vec<&WindowPoseErrors> = sorted.iter().filter_map(|r| r.pose.as_ref()).collect();
+    let Some(p) = summarize_pose(&windows) else {
+        return Vec::new();
+    };
+    let mut e = vec![
+        ("pose_error".into(), Yaml::floats(&p.pose_error)),
+        ("pose_error_mean".into(), Yaml::Float(p.pose_error_mean)),
+        ("pose_error_copy_last".into(), Yaml::floats(&p.pose_error_copy_last)),
+        (
+            "pose_error_copy_last_mean".into(),
+            Yaml::Float(p.pose_error_copy_last_mean),
+        ),
+    ];
+    if let Some(a) = p.odometry_ape_m {
+        e.push(("odometry_ape_m".into(), Yaml::Float(a)));
+    }
+    e
 }
 
 /// `stats_<YYYYmmdd_HHMMSS>.yml` (UTC), with `_shard<K>of<N>` for a shard so shards
@@ -143,6 +185,7 @@ pub fn write_stats(
         .map_or(0, |d| d.as_secs());
     let path = dir.join(stats_file_name(now, shard.map(|s| s.shard)));
     let mut entries = RunStats::from_samples(samples).entries();
+    entries.extend(pose_entries(samples));
     if let Some(s) = shard {
         entries.push(("atppnet".into(), s.to_yaml()));
     }

@@ -244,6 +244,9 @@ pub struct Summary {
     /// Windows left out because a frame could not be used (`eval --skip-invalid`),
     /// each with the reason; empty otherwise.
     pub skipped: Vec<SkippedWindow>,
+    /// `eval --odometry`'s pose errors (keys `pose_error`, ... at the top level).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<crate::eval::PoseSummary>,
 }
 
 /// A window `eval --skip-invalid` left out.
@@ -298,5 +301,6 @@ pub fn summarize(samples: &[SampleMetrics], cd_samples: Option<usize>) -> Result
         target_points: map(&tgt, mean),
         cd_samples,
         skipped: Vec::new(),
+        pose: None,
     })
 }
