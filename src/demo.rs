@@ -9,10 +9,10 @@ use crate::config::SensorConfig;
 use crate::data::project;
 use crate::error::{Error, Result};
 use crate::eval::{copy_last, image_pose_errors, summarize_pose, ArtifactWriter, SampleImages};
-use crate::odometry::{OdometryConfig, Pose};
 use crate::gpu::Context;
 use crate::metrics::{evaluate_batch, summarize, ChamferOptions, Dims, SampleMetrics, Summary};
 use crate::model::Model;
+use crate::odometry::{OdometryConfig, Pose};
 use crate::session::Session;
 use crate::sim::{Scenario, SensorModel, SimConfig, Simulator};
 
@@ -174,6 +174,7 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
             false,
             &sensor,
             Some((truth[0], &truth[1..])),
+            None,
         )?);
         if let Some(wr) = &writer {
             // The reference names a prediction after its last past frame.

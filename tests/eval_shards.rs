@@ -372,8 +372,22 @@ fn odometry_shards_merged_equal_one_run() {
     let data = d.to_str().unwrap();
     let base = |stats: &Path| -> Vec<String> {
         [
-            "eval", "--data-root", data, "--sequences", "8", "9", "--baseline", "last-frame",
-            "--height", "16", "--width", "128", "--odometry", "--json", "-q", "--stats-dir",
+            "eval",
+            "--data-root",
+            data,
+            "--sequences",
+            "8",
+            "9",
+            "--baseline",
+            "last-frame",
+            "--height",
+            "16",
+            "--width",
+            "128",
+            "--odometry",
+            "--json",
+            "-q",
+            "--stats-dir",
         ]
         .iter()
         .map(|s| s.to_string())
@@ -402,7 +416,11 @@ fn odometry_shards_merged_equal_one_run() {
         files.push(only_file(&dir).to_string_lossy().into_owned());
     }
     let merged = d.join("merged");
-    let mut m = vec!["merge-stats".to_string(), "--json".into(), "--stats-dir".into()];
+    let mut m = vec![
+        "merge-stats".to_string(),
+        "--json".into(),
+        "--stats-dir".into(),
+    ];
     m.push(merged.to_string_lossy().into_owned());
     m.extend(files);
     let k: serde_json::Value = serde_json::from_str(&run(&m)).unwrap();

@@ -5,9 +5,7 @@
 //! protocol's two anchors (the truth as prediction gives 0, copy-last the true motion).
 
 use atppnet::eval::{window_pose_errors, WindowClouds};
-use atppnet::odometry::{
-    pose_error_xy, trajectory_errors, Odometry, OdometryConfig, Pose,
-};
+use atppnet::odometry::{pose_error_xy, trajectory_errors, Odometry, OdometryConfig, Pose};
 use atppnet::rng::SplitMix64;
 
 /// A box: centre, half sizes, yaw.
@@ -59,12 +57,19 @@ fn scan(boxes: &[Cuboid], k: usize, pose: &Pose, ground: bool) -> Vec<[f32; 3]> 
             l[ax] = s;
             let (x, y, z) = (l[0] * b.h[0], l[1] * b.h[1], l[2] * b.h[2]);
             let (sn, cs) = b.yaw.sin_cos();
-            world_pts.push([b.c[0] + cs * x - sn * y, b.c[1] + sn * x + cs * y, b.c[2] + z]);
+            world_pts.push([
+                b.c[0] + cs * x - sn * y,
+                b.c[1] + sn * x + cs * y,
+                b.c[2] + z,
+            ]);
         }
     }
     if ground {
         for _ in 0..1500 {
-            let (x, y) = (pose.t[0] + r.range(-40.0, 40.0), pose.t[1] + r.range(-40.0, 40.0));
+            let (x, y) = (
+                pose.t[0] + r.range(-40.0, 40.0),
+                pose.t[1] + r.range(-40.0, 40.0),
+            );
             world_pts.push([x, y, -1.7 + 0.02 * (x * 0.7).sin() * (y * 1.3).cos()]);
         }
     }
@@ -83,7 +88,11 @@ fn cfg() -> OdometryConfig {
 fn drive(frames: usize) -> (Vec<Vec<[f32; 3]>>, Vec<Pose>) {
     let boxes = world(7);
     let gt: Vec<Pose> = (0..frames).map(true_pose).collect();
-    let clouds = gt.iter().enumerate().map(|(k, p)| scan(&boxes, k, p, true)).collect();
+    let clouds = gt
+        .iter()
+        .enumerate()
+        .map(|(k, p)| scan(&boxes, k, p, true))
+        .collect();
     (clouds, gt)
 }
 
@@ -127,7 +136,10 @@ fn a_flat_floor_is_refused_not_posed() {
     let floor = scan(&[], 0, &true_pose(0), true);
     let mut odo = Odometry::new(cfg()).unwrap();
     let err = odo.register(&floor).unwrap_err().to_string();
-    assert!(err.contains("did not converge") && err.contains("scan 0") && err.contains("one plane"), "{err}");
+    assert!(
+        err.contains("did not converge") && err.contains("scan 0") && err.contains("one plane"),
+        "{err}"
+    );
     // One box on it is structure enough.
     let (clouds, _) = drive(1);
     odo.register(&clouds[0]).unwrap();
@@ -154,7 +166,10 @@ struct EvoFixture {
 
 #[test]
 fn metrics_agree_with_evo() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/odometry/evo_pose_error.json");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/odometry/evo_pose_error.json"
+    );
     let f: EvoFixture = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let r: Vec<Pose> = f.reference.iter().map(Pose::from_row_major).collect();
     let e: Vec<Pose> = f.estimate.iter().map(Pose::from_row_major).collect();
@@ -193,7 +208,11 @@ fn protocol_anchors_truth_gives_zero_and_copy_last_the_true_motion() {
     let inv = gt[2].inverse();
     for (k, lp) in e.copy_last.iter().enumerate() {
         let truth = pose_error_xy(&Pose::IDENTITY, &inv.compose(&gt[3 + k]));
-        assert!((lp - truth).abs() <= 0.1 * truth, "step {}: {lp} vs {truth}", k + 1);
+        assert!(
+            (lp - truth).abs() <= 0.1 * truth,
+            "step {}: {lp} vs {truth}",
+            k + 1
+        );
     }
     // Branch A against the poses: the odometry's own error is small.
     let sq = e.odometry_sq.unwrap();
@@ -209,7 +228,8 @@ fn tmp(name: &str) -> std::path::PathBuf {
 
 fn write_drive(dir: &std::path::Path, clouds: &[Vec<[f32; 3]>], gt: &[Pose]) {
     for (k, c) in clouds.iter().enumerate() {
-        atppnet::cloud::write_kitti_bin(&dir.join(format!("velodyne/{k:06}.bin")), c, None).unwrap();
+        atppnet::cloud::write_kitti_bin(&dir.join(format!("velodyne/{k:06}.bin")), c, None)
+            .unwrap();
     }
     atppnet::odometry::write_kitti_poses(&dir.join("poses.txt"), gt).unwrap();
     std::fs::write(dir.join("calib.txt"), "Tr: 1 0 0 0 0 1 0 0 0 0 1 0\n").unwrap();
@@ -231,13 +251,30 @@ fn cli_writes_kitti_poses_and_scores_them_and_names_bad_input() {
     write_drive(&d, &clouds, &gt);
     let out = d.join("est.txt");
     let (o, dir) = (out.to_str().unwrap(), d.to_str().unwrap());
-    let (ok, stdout, err) = atppnet(&["odometry", "--scans", dir, "--output", o, "--json", "-q", "--max-range", "40"]);
+    let (ok, stdout, err) = atppnet(&[
+        "odometry",
+        "--scans",
+        dir,
+        "--output",
+        o,
+        "--json",
+        "-q",
+        "--max-range",
+        "40",
+    ]);
     assert!(ok, "{err}");
     let j: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(j["scans"], 6);
     // poses.txt beside velodyne/ was found and used.
     assert!(j["ape_rmse_m"].as_f64().unwrap() < 0.05, "{j}");
-    assert!(j["rpe_translation_m"]["median"].as_f64().is_some() && j["rpe_rotation_deg"]["mean"].as_f64().is_some());
+    assert!(
+        j["rpe_translation_m"]["median"].as_f64().is_some()
+            && j["rpe_rotation_deg"]["mean"].as_f64().is_some()
+    );
+    // The trajectory picture beside the poses (a PNG: its signature).
+    let png = std::fs::read(d.join("est.png")).unwrap();
+    assert_eq!(&png[..4], b"\x89PNG");
+    assert_eq!(j["plot"], serde_json::json!(d.join("est.png")));
     let est = atppnet::odometry::read_kitti_poses(&out).unwrap();
     assert_eq!(est.len(), 6);
     assert_eq!(est[0], Pose::IDENTITY);
@@ -245,17 +282,35 @@ fn cli_writes_kitti_poses_and_scores_them_and_names_bad_input() {
     // --gt with the wrong number of poses: an error naming that file.
     let short = d.join("short.txt");
     atppnet::odometry::write_kitti_poses(&short, &gt[..4]).unwrap();
-    let (ok, _, err) = atppnet(&["odometry", "--scans", dir, "--output", o, "--gt", short.to_str().unwrap(), "-q"]);
-    assert!(!ok && err.contains("short.txt") && err.contains("4 poses") && err.contains("6 scans"), "{err}");
+    let (ok, _, err) = atppnet(&[
+        "odometry",
+        "--scans",
+        dir,
+        "--output",
+        o,
+        "--gt",
+        short.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(
+        !ok && err.contains("short.txt") && err.contains("4 poses") && err.contains("6 scans"),
+        "{err}"
+    );
 
     // One empty scan, then one corrupt scan: each is named.
     let bad = d.join("velodyne/000003.bin");
     std::fs::write(&bad, b"").unwrap();
     let (ok, _, err) = atppnet(&["odometry", "--scans", dir, "--output", o, "-q"]);
-    assert!(!ok && err.contains("000003.bin") && err.contains("empty"), "{err}");
+    assert!(
+        !ok && err.contains("000003.bin") && err.contains("empty"),
+        "{err}"
+    );
     std::fs::write(&bad, [0u8; 10]).unwrap();
     let (ok, _, err) = atppnet(&["odometry", "--scans", dir, "--output", o, "-q"]);
-    assert!(!ok && err.contains("000003.bin") && err.contains("10 bytes"), "{err}");
+    assert!(
+        !ok && err.contains("000003.bin") && err.contains("10 bytes"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&d).unwrap();
 }
 
@@ -263,11 +318,25 @@ fn cli_writes_kitti_poses_and_scores_them_and_names_bad_input() {
 fn cli_refuses_a_flat_floor() {
     let d = tmp("floor");
     let gt: Vec<Pose> = (0..2).map(true_pose).collect();
-    let clouds: Vec<_> = gt.iter().enumerate().map(|(k, p)| scan(&[], k, p, true)).collect();
+    let clouds: Vec<_> = gt
+        .iter()
+        .enumerate()
+        .map(|(k, p)| scan(&[], k, p, true))
+        .collect();
     write_drive(&d, &clouds, &gt);
     let o = d.join("est.txt");
-    let (ok, _, err) = atppnet(&["odometry", "--scans", d.to_str().unwrap(), "--output", o.to_str().unwrap(), "-q"]);
-    assert!(!ok && err.contains("000000.bin") && err.contains("did not converge"), "{err}");
+    let (ok, _, err) = atppnet(&[
+        "odometry",
+        "--scans",
+        d.to_str().unwrap(),
+        "--output",
+        o.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(
+        !ok && err.contains("000000.bin") && err.contains("did not converge"),
+        "{err}"
+    );
     assert!(!o.exists(), "nothing written");
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -16,7 +16,10 @@ fn clouds(a: &BenchArgs) -> Result<(Vec<Vec<[f32; 3]>>, String)> {
     if let Some(dir) = &a.scans {
         let seq = Sequence::open(dir)?;
         let SequenceLayout::Raw(format) = seq.layout else {
-            return Err(Error::format(dir, "bench --odometry reads raw scans (velodyne/*.bin)"));
+            return Err(Error::format(
+                dir,
+                "bench --odometry reads raw scans (velodyne/*.bin)",
+            ));
         };
         let out: Result<Vec<_>> = seq
             .files
@@ -31,8 +34,13 @@ fn clouds(a: &BenchArgs) -> Result<(Vec<Vec<[f32; 3]>>, String)> {
         frames: a.frames,
         ..Default::default()
     })?;
-    let out: Result<Vec<_>> = (0..a.frames).map(|k| sim.scan(k).map(|s| xyz(&s))).collect();
-    Ok((out?, format!("simulated city drive (seed 20, {} frames)", a.frames)))
+    let out: Result<Vec<_>> = (0..a.frames)
+        .map(|k| sim.scan(k).map(|s| xyz(&s)))
+        .collect();
+    Ok((
+        out?,
+        format!("simulated city drive (seed 20, {} frames)", a.frames),
+    ))
 }
 
 /// One KISS-ICP run through the reference script: its frames per second.
@@ -40,7 +48,12 @@ fn kiss_fps(python: &Path, dir: &Path, frames: usize) -> Result<f64> {
     let script = Path::new("tools/reference/odometry_ref.py");
     let out = std::process::Command::new(python)
         .arg(script)
-        .args(["kiss", &dir.to_string_lossy(), "--frames", &frames.to_string()])
+        .args([
+            "kiss",
+            &dir.to_string_lossy(),
+            "--frames",
+            &frames.to_string(),
+        ])
         .output()
         .map_err(|e| Error::io(python, e))?;
     if !out.status.success() {
@@ -61,11 +74,15 @@ fn kiss_fps(python: &Path, dir: &Path, frames: usize) -> Result<f64> {
 /// Runs `bench --odometry`.
 pub fn run(a: &BenchArgs) -> Result<()> {
     if a.frames < 2 || a.iters == 0 {
-        return Err(Error::Config("--frames must be at least 2 and --iters at least 1".into()));
+        return Err(Error::Config(
+            "--frames must be at least 2 and --iters at least 1".into(),
+        ));
     }
     let kiss_dir: Option<PathBuf> = match (&a.kiss_icp, &a.scans) {
         (Some(_), None) => {
-            return Err(Error::Config("--kiss-icp needs --scans (the same clouds for both)".into()))
+            return Err(Error::Config(
+                "--kiss-icp needs --scans (the same clouds for both)".into(),
+            ))
         }
         (Some(_), Some(d)) => Some(d.clone()),
         _ => None,
@@ -106,8 +123,17 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         });
         println!("{j}");
     } else {
-        println!("odometry over {what}: {} frames, {points} points per cloud, voxel {} m", clouds.len(), cfg.voxel_size);
-        println!("atppnet   {:.2} frames/s (median of {} rounds: {:?})", mo.unwrap_or(f64::NAN), a.iters, ours);
+        println!(
+            "odometry over {what}: {} frames, {points} points per cloud, voxel {} m",
+            clouds.len(),
+            cfg.voxel_size
+        );
+        println!(
+            "atppnet   {:.2} frames/s (median of {} rounds: {:?})",
+            mo.unwrap_or(f64::NAN),
+            a.iters,
+            ours
+        );
         if let Some(t) = mt {
             println!("kiss-icp  {t:.2} frames/s (median, same clouds, interleaved: {theirs:?})");
         }

@@ -127,7 +127,10 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     );
     if let Some(p) = &r.model.pose {
         println!("{}", row("pose L_P (m^2) model", &p.pose_error));
-        println!("{}", row("pose L_P (m^2) copy-last", &p.pose_error_copy_last));
+        println!(
+            "{}",
+            row("pose L_P (m^2) copy-last", &p.pose_error_copy_last)
+        );
     }
     println!(
         "\nmean Chamfer: model {:.3}, copy-last {:.3} m^2; network {:.1} s, total {:.1} s on {}",

@@ -355,12 +355,24 @@ pub(super) fn pose_table(p: &crate::eval::PoseSummary) -> String {
     if p.pose_error_of == "model" {
         row(&mut t, "prediction", &p.pose_error, p.pose_error_mean);
     }
-    row(&mut t, "copy-last", &p.pose_error_copy_last, p.pose_error_copy_last_mean);
+    row(
+        &mut t,
+        "copy-last",
+        &p.pose_error_copy_last,
+        p.pose_error_copy_last_mean,
+    );
     if let Some(a) = p.odometry_ape_m {
-        let _ = writeln!(t, "odometry's own error (true clouds vs the data's poses): APE {a:.4} m");
+        let _ = writeln!(
+            t,
+            "odometry's own error (true clouds vs the data's poses): APE {a:.4} m"
+        );
     }
     if p.pose_coasted > 0 {
-        let _ = writeln!(t, "{} scans could not be registered (kept the constant-velocity guess)", p.pose_coasted);
+        let _ = writeln!(
+            t,
+            "{} scans could not be registered (kept the constant-velocity guess)",
+            p.pose_coasted
+        );
     }
     t
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use crate::error::{Error, Result};
 use crate::odometry::{
     odometry_over_folder, poses_beside_scans, read_lidar_poses, trajectory_errors,
-    write_kitti_poses, OdometryConfig, TrajectoryErrors,
+    write_kitti_poses, OdometryConfig, Pose, TrajectoryErrors,
 };
 
 /// Arguments of `atppnet odometry`.
@@ -66,8 +66,10 @@ pub fn run(a: &OdometryArgs) -> Result<()> {
     };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} scans [{elapsed_precise} < {eta}]")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} scans [{elapsed_precise} < {eta}]",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     if a.quiet {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
@@ -97,6 +99,10 @@ pub fn run(a: &OdometryArgs) -> Result<()> {
         None => None,
     };
     write_kitti_poses(&a.output, &run.poses)?;
+    let plot = match &gt {
+        Some((truth, _)) => Some(write_plot(&a.output, &run.poses, truth)?),
+        None => None,
+    };
     let n = run.poses.len();
     if a.json {
         let mut j = serde_json::json!({
@@ -113,8 +119,10 @@ pub fn run(a: &OdometryArgs) -> Result<()> {
             j["rpe_translation_m"] = serde_json::json!(e.rpe_translation_m);
             j["rpe_rotation_deg"] = serde_json::json!(e.rpe_rotation_deg);
             j["distance_m"] = serde_json::json!(e.distance_m);
+            j["plot"] = serde_json::json!(plot);
         }
-        let text = serde_json::to_string_pretty(&j).map_err(|e| Error::Input(format!("JSON: {e}")))?;
+        let text =
+            serde_json::to_string_pretty(&j).map_err(|e| Error::Input(format!("JSON: {e}")))?;
         println!("{text}");
     } else {
         println!(
@@ -126,12 +134,19 @@ pub fn run(a: &OdometryArgs) -> Result<()> {
         if let (Some(e), Some((_, p))) = (&errors, &gt) {
             print!("{}", error_text(e, &p.display().to_string()));
         }
+        if let Some(p) = &plot {
+            println!("wrote {} (top view, estimate vs truth)", p.display());
+        }
     }
     Ok(())
 }
 
 fn error_text(e: &TrajectoryErrors, gt: &str) -> String {
-    let pct = if e.distance_m > 0.0 { 100.0 * e.ape_rmse_m / e.distance_m } else { 0.0 };
+    let pct = if e.distance_m > 0.0 {
+        100.0 * e.ape_rmse_m / e.distance_m
+    } else {
+        0.0
+    };
     format!(
         "against {gt} ({:.1} m driven):\n  APE RMSE {:.4} m ({pct:.2}% of the distance)\n  \
          RPE per frame: translation median {:.4} m, mean {:.4} m; rotation median {:.4} deg, mean {:.4} deg\n",
@@ -142,4 +157,37 @@ fn error_text(e: &TrajectoryErrors, gt: &str) -> String {
         e.rpe_rotation_deg.median,
         e.rpe_rotation_deg.mean,
     )
+}
+
+/// `OUTPUT.png` beside the poses: the estimate and the truth from above, axes in metres.
+fn write_plot(output: &std::path::Path, est: &[Pose], truth: &[Pose]) -> Result<PathBuf> {
+    let mut path = output.with_extension("png");
+    if path == output {
+        path = PathBuf::from(format!("{}.png", output.display()));
+    }
+    let xy = |p: &[Pose]| -> Vec<[f64; 2]> {
+        let inv = p.first().map(|f| f.inverse()).unwrap_or_default();
+        p.iter()
+            .map(|x| inv.compose(x))
+            .map(|x| [x.t[0], x.t[1]])
+            .collect()
+    };
+    let (e, t) = (xy(est), xy(truth));
+    crate::viz::write_trajectory_png(
+        &path,
+        "LiDAR odometry: estimate vs truth (top view, first scan at the origin)",
+        &[
+            crate::viz::Track {
+                xy: &t,
+                color: [40, 40, 40],
+                label: "truth",
+            },
+            crate::viz::Track {
+                xy: &e,
+                color: [220, 60, 30],
+                label: "atppnet odometry",
+            },
+        ],
+    )?;
+    Ok(path)
 }

@@ -76,6 +76,14 @@ impl ArtifactWriter {
     }
 
     /// Path of the range comparison picture of a sample.
+    pub fn odometry_png_path(&self, seq: &str, frame: usize) -> PathBuf {
+        self.dir
+            .join("odometry")
+            .join(seq)
+            .join(format!("{frame:06}.png"))
+    }
+
+    /// `DIR/range/<seq>/<frame>.png`.
     pub fn png_path(&self, seq: &str, frame: usize) -> PathBuf {
         self.dir
             .join("range")

@@ -101,8 +101,8 @@ pub fn evaluate_files(
             sequence: name.clone(),
             frame: i,
             metrics: m,
-                pose: None,
-            });
+            pose: None,
+        });
     }
     Ok(out)
 }

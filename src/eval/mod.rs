@@ -36,8 +36,8 @@ pub use config::RunConfig;
 pub use dataset::{data_root, EvalSample, EvalSequence, EvalSet, Shard, DATA_ROOT_ENV};
 pub use files::{evaluate_files, FilePredictions};
 pub use pose_error::{
-    image_pose_errors, summarize_pose, window_pose_errors, PoseSummary, WindowClouds,
-    WindowPoseErrors,
+    image_pose_errors, pose_errors_of, summarize_pose, window_pose_errors, window_trajectories,
+    PoseSummary, WindowClouds, WindowPoseErrors, WindowTrajectories,
 };
 pub use predictor::{copy_last, Predictor, COPY_LAST_LOGIT};
 pub use run::{drop_invalid, evaluate_samples, select_samples, EvalOptions, SampleResult};

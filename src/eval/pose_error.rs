@@ -56,7 +56,8 @@ pub struct PoseSummary {
     pub pose_coasted: usize,
 }
 
-/// Pools windows' errors (in any order: each window weighs the same); `None` when
+/// Pools windows' errors, each window weighing the same (give them in pooled order:
+/// the sums are taken in that order, so shards merged give one run's bits); `None` when
 /// none has pose errors.
 pub fn summarize_pose(windows: &[&WindowPoseErrors]) -> Option<PoseSummary> {
     let first = windows.first()?;
@@ -66,7 +67,12 @@ pub fn summarize_pose(windows: &[&WindowPoseErrors]) -> Option<PoseSummary> {
         let rows = rows?;
         Some(
             (0..steps)
-                .map(|k| rows.iter().map(|r| r.get(k).copied().unwrap_or(f64::NAN)).sum::<f64>() / rows.len() as f64)
+                .map(|k| {
+                    rows.iter()
+                        .map(|r| r.get(k).copied().unwrap_or(f64::NAN))
+                        .sum::<f64>()
+                        / rows.len() as f64
+                })
                 .collect(),
         )
     };
@@ -74,7 +80,11 @@ pub fn summarize_pose(windows: &[&WindowPoseErrors]) -> Option<PoseSummary> {
     let copy = mean_by_step(&|w| Some(&w.copy_last))?;
     let model = mean_by_step(&|w| w.model.as_ref());
     let ape = mean_by_step(&|w| w.odometry_sq.as_ref()).map(|v| mean(&v).sqrt());
-    let pose_error_of = if model.is_some() { "model" } else { "copy-last" };
+    let pose_error_of = if model.is_some() {
+        "model"
+    } else {
+        "copy-last"
+    };
     let pose_error = model.unwrap_or_else(|| copy.clone());
     Some(PoseSummary {
         pose_error_of,
@@ -100,10 +110,21 @@ pub struct WindowClouds<'a> {
 }
 
 /// The true clouds of `[4, H, W]` frames (range, x, y, z), concatenated.
-pub fn frame_clouds(frames: &[f32], count: usize, height: usize, width: usize) -> Vec<Vec<[f32; 3]>> {
+pub fn frame_clouds(
+    frames: &[f32],
+    count: usize,
+    height: usize,
+    width: usize,
+) -> Vec<Vec<[f32; 3]>> {
     let hw = 4 * height * width;
     (0..count)
-        .map(|k| target_points(frames.get(k * hw..(k + 1) * hw).unwrap_or(&[]), height, width))
+        .map(|k| {
+            target_points(
+                frames.get(k * hw..(k + 1) * hw).unwrap_or(&[]),
+                height,
+                width,
+            )
+        })
         .collect()
 }
 
@@ -115,8 +136,21 @@ fn step(odo: &mut Odometry, cloud: &[[f32; 3]]) -> (Pose, bool) {
     }
 }
 
-/// Runs the protocol (module doc) over one window.
-pub fn window_pose_errors(cfg: &OdometryConfig, w: &WindowClouds) -> Result<WindowPoseErrors> {
+/// Each branch's poses of one window, `T_t^-1 T_tau` per future step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WindowTrajectories {
+    /// Branch A: the true future clouds.
+    pub truth: Vec<Pose>,
+    /// Branch B: the predicted clouds (`None` under `--baseline`).
+    pub predicted: Option<Vec<Pose>>,
+    /// Branch C: copy-last.
+    pub copy_last: Vec<Pose>,
+    /// Scans that could not be registered (kept the constant-velocity guess).
+    pub coasted: usize,
+}
+
+/// Runs the odometry part of the protocol (module doc) over one window.
+pub fn window_trajectories(cfg: &OdometryConfig, w: &WindowClouds) -> Result<WindowTrajectories> {
     let mut coasted = 0;
     let mut odo = Odometry::new(OdometryConfig {
         strict: false,
@@ -136,14 +170,36 @@ pub fn window_pose_errors(cfg: &OdometryConfig, w: &WindowClouds) -> Result<Wind
             })
             .collect()
     };
-    let a = branch(&mut w.future.iter().map(|c| c.as_slice()));
+    let truth = branch(&mut w.future.iter().map(|c| c.as_slice()));
     let last = w.past.last().map(|c| c.as_slice()).unwrap_or(&[]);
-    let c = branch(&mut std::iter::repeat_n(last, w.future.len()));
-    let model = w
+    let copy_last = branch(&mut std::iter::repeat_n(last, w.future.len()));
+    let predicted = w
         .predicted
         .map(|p| branch(&mut p.iter().map(|c| c.as_slice())));
-    let lp = |est: &[Pose]| -> Vec<f64> { est.iter().zip(&a).map(|(e, t)| pose_error_xy(e, t)).collect() };
-    let odometry_sq = w.truth.map(|(g_t, g)| {
+    Ok(WindowTrajectories {
+        truth,
+        predicted,
+        copy_last,
+        coasted,
+    })
+}
+
+/// Runs the protocol (module doc) over one window.
+pub fn window_pose_errors(cfg: &OdometryConfig, w: &WindowClouds) -> Result<WindowPoseErrors> {
+    Ok(pose_errors_of(&window_trajectories(cfg, w)?, w.truth))
+}
+
+/// The errors of a window's trajectories (`truth`: the data's poses, as in
+/// [`WindowClouds::truth`]).
+pub fn pose_errors_of(t: &WindowTrajectories, truth: Option<(Pose, &[Pose])>) -> WindowPoseErrors {
+    let a = &t.truth;
+    let lp = |est: &[Pose]| -> Vec<f64> {
+        est.iter()
+            .zip(a)
+            .map(|(e, t)| pose_error_xy(e, t))
+            .collect()
+    };
+    let odometry_sq = truth.map(|(g_t, g)| {
         let inv = g_t.inverse();
         a.iter()
             .zip(g)
@@ -153,16 +209,17 @@ pub fn window_pose_errors(cfg: &OdometryConfig, w: &WindowClouds) -> Result<Wind
             })
             .collect()
     });
-    Ok(WindowPoseErrors {
-        model: model.as_deref().map(lp),
-        copy_last: lp(&c),
+    WindowPoseErrors {
+        model: t.predicted.as_deref().map(lp),
+        copy_last: lp(&t.copy_last),
         odometry_sq,
-        coasted,
-    })
+        coasted: t.coasted,
+    }
 }
 
 /// [`window_pose_errors`] of one window given as images: `past` the M past frames
 /// `[M, 4, H, W]`, `images` the truth and the prediction; `baseline`: copy-last alone.
+#[allow(clippy::too_many_arguments)]
 pub fn image_pose_errors(
     oc: &OdometryConfig,
     past: &[f32],
@@ -171,6 +228,7 @@ pub fn image_pose_errors(
     baseline: bool,
     cfg: &SensorConfig,
     truth: Option<(Pose, &[Pose])>,
+    picture: Option<&std::path::Path>,
 ) -> Result<WindowPoseErrors> {
     let (h, w, n) = (images.height, images.width, images.steps);
     let hw = h * w;
@@ -185,13 +243,91 @@ pub fn image_pose_errors(
             })
             .collect()
     });
-    window_pose_errors(
-        oc,
-        &WindowClouds {
-            past: &past_clouds,
-            future: &future_clouds,
-            predicted: predicted.as_deref(),
-            truth,
-        },
+    let w = WindowClouds {
+        past: &past_clouds,
+        future: &future_clouds,
+        predicted: predicted.as_deref(),
+        truth,
+    };
+    let t = window_trajectories(oc, &w)?;
+    if let Some(path) = picture {
+        write_window_png(path, &w, &t)?;
+    }
+    Ok(pose_errors_of(&t, truth))
+}
+
+/// The window's bird's-eye picture: true and predicted clouds at t+1 and t+N (frame of
+/// t+1 and t+N each moved into the frame of t by branch A's poses) and both estimated
+/// trajectories (from t, branch A on the truth, branch B on the prediction).
+#[cfg(feature = "images")]
+fn write_window_png(
+    path: &std::path::Path,
+    w: &WindowClouds,
+    t: &WindowTrajectories,
+) -> Result<()> {
+    use crate::viz::{write_birds_eye_png, Layer, Track};
+    let n = w.future.len();
+    let moved = |c: &[[f32; 3]], p: &Pose| -> Vec<[f32; 3]> {
+        c.iter()
+            .map(|q| {
+                let r = p.apply([q[0] as f64, q[1] as f64, q[2] as f64]);
+                [r[0] as f32, r[1] as f32, r[2] as f32]
+            })
+            .collect()
+    };
+    let (Some(first), Some(last)) = (t.truth.first(), t.truth.last()) else {
+        return Ok(());
+    };
+    let empty = Vec::new();
+    let pred = w.predicted.unwrap_or(&[]);
+    let layers_pts = [
+        moved(w.future.first().unwrap_or(&empty), first),
+        moved(pred.first().unwrap_or(&empty), first),
+        moved(w.future.last().unwrap_or(&empty), last),
+        moved(pred.last().unwrap_or(&empty), last),
+    ];
+    let labels = [
+        "truth t+1".to_string(),
+        "prediction t+1".to_string(),
+        format!("truth t+{n}"),
+        format!("prediction t+{n}"),
+    ];
+    let colors = [[120, 120, 120], [230, 120, 40], [30, 30, 30], [200, 30, 30]];
+    let layers: Vec<Layer> = (0..4)
+        .map(|i| Layer {
+            points: &layers_pts[i],
+            color: colors[i],
+            label: &labels[i],
+        })
+        .collect();
+    let xy = |p: &[Pose]| -> Vec<[f64; 2]> {
+        std::iter::once([0.0, 0.0])
+            .chain(p.iter().map(|x| [x.t[0], x.t[1]]))
+            .collect()
+    };
+    let a = xy(&t.truth);
+    let b = xy(t.predicted.as_deref().unwrap_or(&[]));
+    let mut tracks = vec![Track {
+        xy: &a,
+        color: [20, 90, 220],
+        label: "odometry on the truth",
+    }];
+    if t.predicted.is_some() {
+        tracks.push(Track {
+            xy: &b,
+            color: [220, 40, 160],
+            label: "odometry on the prediction",
+        });
+    }
+    write_birds_eye_png(
+        path,
+        "clouds at t+1 and t+N in the frame of t, with both odometry tracks",
+        &layers,
+        &tracks,
     )
+}
+
+#[cfg(not(feature = "images"))]
+fn write_window_png(_: &std::path::Path, _: &WindowClouds, _: &WindowTrajectories) -> Result<()> {
+    Ok(())
 }

@@ -120,6 +120,8 @@ pub fn evaluate_samples(
     let hw = h * w;
     let batch = predictor.batch();
     let mut cache = FrameCache::default();
+    let t_all = std::time::Instant::now();
+    let mut odometry_s = 0.0;
     let truth_poses: Vec<Option<Vec<Pose>>> = match opts.odometry {
         Some(_) => set
             .sequences
@@ -169,15 +171,28 @@ pub fn evaluate_samples(
             let Some(met) = met.pop() else {
                 return Err(Error::Shape("no metrics for a sample".into()));
             };
+            let t_pose = std::time::Instant::now();
             let pose = match &opts.odometry {
                 None => None,
                 Some(oc) => {
                     let truth = truth_poses.get(s.sequence).and_then(|p| p.as_deref());
                     let past_frames = &past[b * m * 4 * hw..(b + 1) * m * 4 * hw];
                     let baseline = matches!(predictor, Predictor::CopyLast { .. });
-                    Some(sample_pose_errors(oc, s, &images, past_frames, m, truth, baseline, cfg)?)
+                    let png = opts
+                        .save
+                        .as_ref()
+                        .map(|wr| wr.odometry_png_path(&set.sequences[s.sequence].name, s.frame()));
+                    let ctx = PoseCtx {
+                        oc,
+                        m,
+                        baseline,
+                        cfg,
+                        png: png.as_deref(),
+                    };
+                    Some(sample_pose_errors(&ctx, s, &images, past_frames, truth)?)
                 }
             };
+            odometry_s += t_pose.elapsed().as_secs_f64();
             if let Some(wr) = &opts.save {
                 wr.write(&set.sequences[s.sequence].name, s.frame(), &images, cfg)?;
             }
@@ -191,20 +206,34 @@ pub fn evaluate_samples(
         }
         progress(&out);
     }
+    if opts.odometry.is_some() {
+        // `RUST_LOG=atppnet=info` shows what --odometry adds to an evaluation.
+        let all = t_all.elapsed().as_secs_f64();
+        log::info!(
+            "odometry: {odometry_s:.2} s of the evaluation's {all:.2} s ({:.1}% added to the {:.2} s without it)",
+            100.0 * odometry_s / (all - odometry_s).max(1e-9),
+            all - odometry_s
+        );
+    }
     Ok(out)
 }
 
+/// What every sample's pose errors share.
+struct PoseCtx<'a> {
+    oc: &'a OdometryConfig,
+    m: usize,
+    baseline: bool,
+    cfg: &'a SensorConfig,
+    png: Option<&'a std::path::Path>,
+}
+
 /// The pose errors of one sample (see [`super::pose_error`]).
-#[allow(clippy::too_many_arguments)]
 fn sample_pose_errors(
-    oc: &OdometryConfig,
+    c: &PoseCtx,
     s: &EvalSample,
     images: &SampleImages,
     past: &[f32],
-    m: usize,
     truth: Option<&[Pose]>,
-    baseline: bool,
-    cfg: &SensorConfig,
 ) -> Result<WindowPoseErrors> {
     let truth = truth.and_then(|g| {
         let t = *g.get(s.frame())?;
@@ -212,5 +241,8 @@ fn sample_pose_errors(
         Some((t, fut?))
     });
     let truth = truth.as_ref().map(|(t, f)| (*t, f.as_slice()));
-    image_pose_errors(oc, past, m, images, baseline, cfg, truth)
+    if let Some(p) = c.png.and_then(|p| p.parent()) {
+        std::fs::create_dir_all(p).map_err(|e| crate::Error::io(p, e))?;
+    }
+    image_pose_errors(c.oc, past, c.m, images, c.baseline, c.cfg, truth, c.png)
 }

@@ -150,7 +150,10 @@ fn pose_entries(samples: &[SampleResult]) -> Vec<(String, Yaml)> {
     let mut e = vec![
         ("pose_error".into(), Yaml::floats(&p.pose_error)),
         ("pose_error_mean".into(), Yaml::Float(p.pose_error_mean)),
-        ("pose_error_copy_last".into(), Yaml::floats(&p.pose_error_copy_last)),
+        (
+            "pose_error_copy_last".into(),
+            Yaml::floats(&p.pose_error_copy_last),
+        ),
         (
             "pose_error_copy_last_mean".into(),
             Yaml::Float(p.pose_error_copy_last_mean),

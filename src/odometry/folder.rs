@@ -39,7 +39,9 @@ pub fn odometry_over_folder(
             return Err(Error::format(f, "is an empty scan (no points)"));
         }
         let pts: Vec<[f32; 3]> = scan.points.iter().map(|p| [p[0], p[1], p[2]]).collect();
-        let pose = odo.register(&pts).map_err(|e| Error::format(f, e.to_string()))?;
+        let pose = odo
+            .register(&pts)
+            .map_err(|e| Error::format(f, e.to_string()))?;
         poses.push(pose);
         progress(i + 1, seq.files.len());
     }

@@ -26,7 +26,11 @@ impl MedianMean {
         let mut s = v.to_vec();
         s.sort_by(f64::total_cmp);
         let n = s.len();
-        let median = if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) };
+        let median = if n % 2 == 1 {
+            s[n / 2]
+        } else {
+            0.5 * (s[n / 2 - 1] + s[n / 2])
+        };
         MedianMean {
             median,
             mean: s.iter().sum::<f64>() / n as f64,
@@ -103,8 +107,12 @@ mod tests {
     #[test]
     fn errors_of_a_scaled_straight_line() {
         // Truth moves 1 m per frame, the estimate 0.9 m: APE grows linearly, RPE is 0.1 m.
-        let gt: Vec<Pose> = (0..5).map(|i| Pose::exp(&[i as f64, 0.0, 0.0, 0.0, 0.0, 0.0])).collect();
-        let est: Vec<Pose> = (0..5).map(|i| Pose::exp(&[0.9 * i as f64, 0.0, 0.0, 0.0, 0.0, 0.0])).collect();
+        let gt: Vec<Pose> = (0..5)
+            .map(|i| Pose::exp(&[i as f64, 0.0, 0.0, 0.0, 0.0, 0.0]))
+            .collect();
+        let est: Vec<Pose> = (0..5)
+            .map(|i| Pose::exp(&[0.9 * i as f64, 0.0, 0.0, 0.0, 0.0, 0.0]))
+            .collect();
         let e = trajectory_errors(&est, &gt).unwrap();
         let want = ((0.01 + 0.04 + 0.09 + 0.16) / 5.0f64).sqrt();
         assert!((e.ape_rmse_m - want).abs() < 1e-12);

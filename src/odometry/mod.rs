@@ -24,9 +24,9 @@ mod se3;
 pub mod threshold;
 pub mod voxel_map;
 
+pub use folder::{odometry_over_folder, FolderOdometry};
 pub use metrics::{pose_error_xy, trajectory_errors, MedianMean, TrajectoryErrors};
 pub use pipeline::{Odometry, OdometryConfig};
-pub use folder::{odometry_over_folder, FolderOdometry};
 pub use poses::{
     camera_to_lidar, poses_beside_scans, read_calib_tr, read_kitti_poses, read_lidar_poses,
     write_kitti_poses,

@@ -67,7 +67,9 @@ impl OdometryConfig {
             if v > 0.0 && v.is_finite() {
                 Ok(())
             } else {
-                Err(Error::Config(format!("odometry {name} must be a positive number, got {v}")))
+                Err(Error::Config(format!(
+                    "odometry {name} must be a positive number, got {v}"
+                )))
             }
         };
         pos("max_range", self.max_range)?;

@@ -31,7 +31,12 @@ fn parse_12(path: &Path, line_no: usize, fields: &[&str]) -> Result<Pose> {
             .parse()
             .ok()
             .filter(|x: &f64| x.is_finite())
-            .ok_or_else(|| Error::format(path, format!("line {line_no}: `{f}` is not a finite number")))?;
+            .ok_or_else(|| {
+                Error::format(
+                    path,
+                    format!("line {line_no}: `{f}` is not a finite number"),
+                )
+            })?;
     }
     Ok(Pose::from_row_major(&m))
 }
@@ -53,7 +58,11 @@ pub fn read_kitti_poses(path: &Path) -> Result<Vec<Pose>> {
 pub fn write_kitti_poses(path: &Path, poses: &[Pose]) -> Result<()> {
     atomic_write_with(path, |w: &mut dyn Write| {
         for p in poses {
-            let line: Vec<String> = p.to_row_major().iter().map(|v| format!("{v:.12e}")).collect();
+            let line: Vec<String> = p
+                .to_row_major()
+                .iter()
+                .map(|v| format!("{v:.12e}"))
+                .collect();
             writeln!(w, "{}", line.join(" "))?;
         }
         Ok(())
@@ -126,7 +135,10 @@ mod tests {
         }
         std::fs::write(&f, "1 0 0 0 0 1 0 0 0 0 1\n").unwrap();
         let e = read_kitti_poses(&f).unwrap_err().to_string();
-        assert!(e.contains("p.txt") && e.contains("line 1") && e.contains("11 numbers"), "{e}");
+        assert!(
+            e.contains("p.txt") && e.contains("line 1") && e.contains("11 numbers"),
+            "{e}"
+        );
         // Tr^-1 P Tr with Tr = a pure translation leaves rotation-free poses unchanged.
         let tr = Pose::exp(&[0.3, 0.0, 0.0, 0.0, 0.0, 0.0]);
         let p = Pose::exp(&[5.0, 0.0, 0.0, 0.0, 0.0, 0.0]);

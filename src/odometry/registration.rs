@@ -137,12 +137,20 @@ fn par_chunks<T: Send + Default + Clone>(
 }
 
 /// The linear system of `source` (already moved) against `map`.
-fn build_system(source: &[[f64; 3]], map: &VoxelMap, max_distance: f64, kernel: f64, threads: usize) -> System {
+fn build_system(
+    source: &[[f64; 3]],
+    map: &VoxelMap,
+    max_distance: f64,
+    kernel: f64,
+    threads: usize,
+) -> System {
     let k2 = kernel * kernel;
     let parts = par_chunks(source, threads, &|chunk| {
         let mut sys = System::default();
         for &s in chunk {
-            let Some((t, d)) = map.closest(s) else { continue };
+            let Some((t, d)) = map.closest(s) else {
+                continue;
+            };
             if d >= max_distance {
                 continue;
             }
@@ -304,7 +312,10 @@ fn jacobi<const N: usize>(mut a: [[f64; N]; N]) -> ([f64; N], [[f64; N]; N]) {
         row[i] = 1.0;
     }
     for _sweep in 0..50 {
-        let off: f64 = (0..N).flat_map(|i| (0..N).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| a[i][j] * a[i][j]).sum();
+        let off: f64 = (0..N)
+            .flat_map(|i| (0..N).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i][j] * a[i][j])
+            .sum();
         let diag: f64 = (0..N).map(|i| a[i][i] * a[i][i]).sum();
         if off <= 1e-30 * diag.max(f64::MIN_POSITIVE) {
             break;

@@ -32,8 +32,8 @@ impl AdaptiveThreshold {
 
     /// Adds one frame's model deviation `guess^-1 * estimate`.
     pub fn update(&mut self, deviation: &Pose) {
-        let err = deviation.translation_norm()
-            + 2.0 * self.max_range * (deviation.angle() / 2.0).sin();
+        let err =
+            deviation.translation_norm() + 2.0 * self.max_range * (deviation.angle() / 2.0).sin();
         if err > self.min_motion {
             self.sse += err * err;
             self.samples += 1;

@@ -56,7 +56,8 @@ pub fn voxel_of(p: [f64; 3], size: f64) -> Voxel {
 
 /// One point per voxel of edge `size`: the first of each voxel, in input order.
 pub fn downsample(points: &[[f64; 3]], size: f64) -> Vec<[f64; 3]> {
-    let mut seen: VoxelMapInner<()> = HashMap::with_capacity_and_hasher(points.len() / 2, Default::default());
+    let mut seen: VoxelMapInner<()> =
+        HashMap::with_capacity_and_hasher(points.len() / 2, Default::default());
     let mut out = Vec::new();
     for &p in points {
         if seen.insert(voxel_of(p, size), ()).is_none() {
@@ -182,7 +183,12 @@ mod tests {
 
     #[test]
     fn downsample_keeps_first_per_voxel_in_order() {
-        let pts = [[0.1, 0.1, 0.1], [0.2, 0.2, 0.2], [-0.1, 0.0, 0.0], [1.5, 0.0, 0.0]];
+        let pts = [
+            [0.1, 0.1, 0.1],
+            [0.2, 0.2, 0.2],
+            [-0.1, 0.0, 0.0],
+            [1.5, 0.0, 0.0],
+        ];
         // -0.1 floors to voxel -1: a voxel of its own (not truncated towards 0).
         assert_eq!(
             downsample(&pts, 1.0),
@@ -194,7 +200,12 @@ mod tests {
     fn map_caps_points_spacing_and_range() {
         let mut m = VoxelMap::new(1.0, 10.0, 4);
         // Spacing: 1/sqrt(4) = 0.5 m; 0.3 m from the first is refused.
-        let pts = [[0.1, 0.1, 0.1], [0.4, 0.1, 0.1], [0.9, 0.9, 0.1], [0.1, 0.9, 0.9]];
+        let pts = [
+            [0.1, 0.1, 0.1],
+            [0.4, 0.1, 0.1],
+            [0.9, 0.9, 0.1],
+            [0.1, 0.9, 0.9],
+        ];
         m.update(&pts, [0.0; 3]);
         assert_eq!(m.voxel_points(&[0, 0, 0]).len(), 3);
         m.update(&[[0.9, 0.1, 0.9], [0.9, 0.9, 0.9]], [0.0; 3]);
