@@ -14,6 +14,7 @@ pub mod formats;
 pub mod gpu;
 pub mod metrics;
 pub mod model;
+pub mod odometry;
 pub mod plan;
 pub mod rng;
 pub mod session;

@@ -8,7 +8,9 @@ use crate::metrics::{evaluate_batch, ChamferOptions, Dims, SampleMetrics, Skippe
 
 use super::artifacts::{ArtifactWriter, SampleImages};
 use super::dataset::{EvalSample, EvalSet, FrameCache, Shard};
+use super::pose_error::{image_pose_errors, WindowPoseErrors};
 use super::predictor::Predictor;
+use crate::odometry::{poses_beside_scans, OdometryConfig, Pose};
 
 /// How to run an evaluation over an [`EvalSet`].
 #[derive(Clone, Debug, Default)]
@@ -21,6 +23,8 @@ pub struct EvalOptions {
     pub shard: Option<Shard>,
     /// Write each sample's clouds and picture here.
     pub save: Option<ArtifactWriter>,
+    /// Also the pose error of each window ([`super::pose_error`]) with this odometry.
+    pub odometry: Option<OdometryConfig>,
 }
 
 /// The metrics of one evaluated sample, with where it came from.
@@ -35,6 +39,9 @@ pub struct SampleResult {
     /// Its metrics per step (fields inline in JSON and shard files).
     #[serde(flatten)]
     pub metrics: SampleMetrics,
+    /// Its pose errors (`eval --odometry`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<WindowPoseErrors>,
 }
 
 /// The samples an evaluation of `set` visits: every window of the predictor's `M` past
@@ -113,6 +120,16 @@ pub fn evaluate_samples(
     let hw = h * w;
     let batch = predictor.batch();
     let mut cache = FrameCache::default();
+    let t_all = std::time::Instant::now();
+    let mut odometry_s = 0.0;
+    let truth_poses: Vec<Option<Vec<Pose>>> = match opts.odometry {
+        Some(_) => set
+            .sequences
+            .iter()
+            .map(|s| poses_beside_scans(&s.sequence.root).map(|p| p.map(|(p, _)| p)))
+            .collect::<Result<_>>()?,
+        None => Vec::new(),
+    };
     let mut out: Vec<SampleResult> = Vec::with_capacity(samples.len());
     for (ci, chunk) in samples.chunks(batch).enumerate() {
         let mut past = Vec::with_capacity(chunk.len() * m * 4 * hw);
@@ -154,6 +171,28 @@ pub fn evaluate_samples(
             let Some(met) = met.pop() else {
                 return Err(Error::Shape("no metrics for a sample".into()));
             };
+            let t_pose = std::time::Instant::now();
+            let pose = match &opts.odometry {
+                None => None,
+                Some(oc) => {
+                    let truth = truth_poses.get(s.sequence).and_then(|p| p.as_deref());
+                    let past_frames = &past[b * m * 4 * hw..(b + 1) * m * 4 * hw];
+                    let baseline = matches!(predictor, Predictor::CopyLast { .. });
+                    let png = opts
+                        .save
+                        .as_ref()
+                        .map(|wr| wr.odometry_png_path(&set.sequences[s.sequence].name, s.frame()));
+                    let ctx = PoseCtx {
+                        oc,
+                        m,
+                        baseline,
+                        cfg,
+                        png: png.as_deref(),
+                    };
+                    Some(sample_pose_errors(&ctx, s, &images, past_frames, truth)?)
+                }
+            };
+            odometry_s += t_pose.elapsed().as_secs_f64();
             if let Some(wr) = &opts.save {
                 wr.write(&set.sequences[s.sequence].name, s.frame(), &images, cfg)?;
             }
@@ -162,9 +201,48 @@ pub fn evaluate_samples(
                 sequence: set.sequences[s.sequence].name.clone(),
                 frame: s.frame(),
                 metrics: met,
+                pose,
             });
         }
         progress(&out);
     }
+    if opts.odometry.is_some() {
+        // `RUST_LOG=atppnet=info` shows what --odometry adds to an evaluation.
+        let all = t_all.elapsed().as_secs_f64();
+        log::info!(
+            "odometry: {odometry_s:.2} s of the evaluation's {all:.2} s ({:.1}% added to the {:.2} s without it)",
+            100.0 * odometry_s / (all - odometry_s).max(1e-9),
+            all - odometry_s
+        );
+    }
     Ok(out)
+}
+
+/// What every sample's pose errors share.
+struct PoseCtx<'a> {
+    oc: &'a OdometryConfig,
+    m: usize,
+    baseline: bool,
+    cfg: &'a SensorConfig,
+    png: Option<&'a std::path::Path>,
+}
+
+/// The pose errors of one sample (see [`super::pose_error`]).
+fn sample_pose_errors(
+    c: &PoseCtx,
+    s: &EvalSample,
+    images: &SampleImages,
+    past: &[f32],
+    truth: Option<&[Pose]>,
+) -> Result<WindowPoseErrors> {
+    let truth = truth.and_then(|g| {
+        let t = *g.get(s.frame())?;
+        let fut: Option<Vec<Pose>> = s.window.future.iter().map(|&i| g.get(i).copied()).collect();
+        Some((t, fut?))
+    });
+    let truth = truth.as_ref().map(|(t, f)| (*t, f.as_slice()));
+    if let Some(p) = c.png.and_then(|p| p.parent()) {
+        std::fs::create_dir_all(p).map_err(|e| crate::Error::io(p, e))?;
+    }
+    image_pose_errors(c.oc, past, c.m, images, c.baseline, c.cfg, truth, c.png)
 }
