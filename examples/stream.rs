@@ -81,6 +81,8 @@ fn drive(a: &Args) -> Result<Vec<Vec<f32>>, Box<dyn std::error::Error>> {
         scenario: Scenario::City,
         sensor: a.preset().sim_model(),
         threads: 0,
+        // The model the demo weights were trained on.
+        realism: atppnet::sim::Realism::Ideal,
     })?;
     (30..30 + a.frames)
         .map(|f| {

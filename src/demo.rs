@@ -13,7 +13,7 @@ use crate::gpu::Context;
 use crate::metrics::{evaluate_batch, summarize, ChamferOptions, Dims, SampleMetrics, Summary};
 use crate::model::Model;
 use crate::session::Session;
-use crate::sim::{Scenario, SensorModel, SimConfig, Simulator};
+use crate::sim::{Realism, Scenario, SensorModel, SimConfig, Simulator};
 
 /// The weights `cargo run --release` uses when none are given.
 pub const DEFAULT_WEIGHTS: &str = "weights/atppnet_sim_16x512.safetensors";
@@ -27,6 +27,9 @@ pub struct DemoOptions {
     pub scenario: Scenario,
     /// Prediction windows along the drive (each M past + N future scans).
     pub windows: usize,
+    /// The simulator's model; the shipped weights were trained on [`Realism::Ideal`]
+    /// drives, so that is the default.
+    pub realism: Realism,
     /// Where pictures and clouds go (`None`: write nothing), in the layout of
     /// [`ArtifactWriter`] with the drive's seed as the sequence name.
     pub out: Option<PathBuf>,
@@ -38,6 +41,7 @@ impl Default for DemoOptions {
             seed: 9100,
             scenario: Scenario::City,
             windows: 3,
+            realism: Realism::Ideal,
             out: Some(PathBuf::from("out/demo")),
         }
     }
@@ -109,6 +113,7 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
         scenario: opts.scenario,
         sensor: SensorModel::kitti(),
         threads: 0,
+        realism: opts.realism,
     })?;
     let mut session = Session::with_channels(ctx, model, 1, 4, h, w)?;
     if let Some(dir) = &opts.out {

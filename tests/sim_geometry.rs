@@ -2,7 +2,7 @@
 //! layout under the reference projection.
 
 use atppnet::sim::{
-    cast_scan, LocalScene, Prim, Scenario, SensorModel, Shape, SimConfig, Simulator,
+    cast_scan, LocalScene, Prim, Realism, Scenario, SensorModel, Shape, SimConfig, Simulator,
 };
 
 /// Noise is 2 cm (1 sigma); 10 sigma leaves no room for flakiness.
@@ -34,15 +34,18 @@ fn scene(prims: Vec<Prim>) -> LocalScene {
     LocalScene {
         prims,
         ground_z: Some(-1.73),
+        terrain: None,
     }
 }
 
+/// The ideal model's ground (the realistic one is uneven on purpose: `sim_realism`).
 #[test]
 fn open_road_is_a_flat_ground_at_minus_mount_height() {
     let sim = Simulator::new(SimConfig {
         seed: 3,
         frames: 5,
         scenario: Scenario::Open,
+        realism: Realism::Ideal,
         ..SimConfig::default()
     })
     .unwrap();
@@ -196,6 +199,8 @@ fn cylinders_spheres_and_cones_return_their_surface() {
     }
 }
 
+/// One point per pixel holds on the ideal grid only: the realistic model's per-laser
+/// azimuth offsets, phase and jitter move points across column borders on purpose.
 #[test]
 fn points_fill_distinct_pixels_of_the_reference_projection() {
     let m = SensorModel::kitti();
@@ -203,6 +208,7 @@ fn points_fill_distinct_pixels_of_the_reference_projection() {
         seed: 8,
         frames: 2,
         scenario: Scenario::City,
+        realism: Realism::Ideal,
         ..SimConfig::default()
     })
     .unwrap();
@@ -252,6 +258,7 @@ fn the_sensor_sees_nothing_inside_a_solid_and_nothing_beyond_its_reach() {
     let none = LocalScene {
         prims: vec![far],
         ground_z: None,
+        terrain: None,
     };
     assert!(cast_scan(&m, &none, 2, 0, 1).is_empty());
 }

@@ -152,6 +152,8 @@ fn raw_scans_of_a_simulated_drive_give_the_reference_clouds() {
         scenario: Scenario::City,
         sensor: SensorModel::kitti(),
         threads: 0,
+        // The demo weights' model (either would do: this compares two paths).
+        realism: atppnet::sim::Realism::Ideal,
     })
     .unwrap();
     let ctx = common::ctx();

@@ -15,12 +15,15 @@
 # Environment: FRAMES (150), TRAIN_SEEDS ("1000 ... 1019"), TEST_SEEDS ("9000 ... 9004";
 #              set empty for none),
 #              ATPPNET_BIN (default: builds target/release/atppnet), FORCE=1 (regenerate).
+#              REALISM (ideal: the model the demo weights were trained on; real: the
+#              calibrated sensor on uneven ground, `atppnet simulate --realism`).
 # Size: about 2 MB per KITTI scan, so the default set is ~7.5 GB (6 GB train).
 set -euo pipefail
 
 root="$(cd "$(dirname "$0")/.." && pwd)"
 out="${1:-$root/out/sim}"
 frames="${FRAMES:-150}"
+realism="${REALISM:-ideal}"
 train_seeds="${TRAIN_SEEDS-$(seq -s ' ' 1000 1019)}"
 test_seeds="${TEST_SEEDS-$(seq -s ' ' 9000 9004)}"
 
@@ -41,12 +44,14 @@ generate() {
     dir="$out/$split/sequences/$seed"
     if [[ -z "${FORCE:-}" && -f "$dir/sim.json" ]] \
         && grep -q "\"frames\": $frames," "$dir/sim.json" \
-        && grep -q "\"scenario\": \"$scenario\"" "$dir/sim.json"; then
+        && grep -q "\"scenario\": \"$scenario\"" "$dir/sim.json" \
+        && grep -q "\"realism\": \"$realism\"" "$dir/sim.json"; then
         echo "$split/$seed: complete, skipped"
         return
     fi
     echo -n "$split/$seed ($scenario): "
-    "$bin" simulate --out "$dir" --seed "$seed" --frames "$frames" --scenario "$scenario" --force
+    "$bin" simulate --out "$dir" --seed "$seed" --frames "$frames" --scenario "$scenario" \
+        --realism "$realism" --force
 }
 
 mkdir -p "$out"

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::simulate::ScenarioArg;
+use super::simulate::{RealismArg, ScenarioArg};
 use super::GpuArgs;
 use crate::demo::{self, DemoOptions};
 use crate::error::Result;
@@ -20,6 +20,9 @@ pub struct DemoArgs {
     /// Kind of street.
     #[arg(long, value_enum, default_value_t = ScenarioArg::City)]
     pub scenario: ScenarioArg,
+    /// Simulator model: `ideal` (what the shipped weights were trained on) or `real`.
+    #[arg(long, value_enum, default_value_t = RealismArg::Ideal)]
+    pub realism: RealismArg,
     /// Prediction windows along the drive (at least 1).
     #[arg(long, default_value_t = 3, value_parser = super::at_least_one)]
     pub windows: usize,
@@ -85,6 +88,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         seed: a.seed,
         scenario,
         windows: a.windows,
+        realism: a.realism.into(),
         out: (!a.no_save).then(|| a.out.clone()),
     };
     let r = demo::run(&ctx, &model, &opts)?;

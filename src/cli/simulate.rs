@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use crate::formats::SensorPreset;
-use crate::sim::{write_sequence_with, Scenario, SimConfig, WriteOptions};
+use crate::sim::{write_sequence_with, Realism, Scenario, SimConfig, WriteOptions};
 
 /// The kind of street to drive through.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -25,6 +25,26 @@ impl From<ScenarioArg> for Scenario {
             ScenarioArg::City => Scenario::City,
             ScenarioArg::Highway => Scenario::Highway,
             ScenarioArg::Open => Scenario::Open,
+        }
+    }
+}
+
+/// How real the simulation is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum RealismArg {
+    /// Per-laser calibration, a new azimuth phase every revolution, uneven ground with a
+    /// road crown: what an odometry can track.
+    Real,
+    /// Same column azimuths every scan, beams at bin centres, flat ground (the model the
+    /// demo weights were trained on).
+    Ideal,
+}
+
+impl From<RealismArg> for Realism {
+    fn from(r: RealismArg) -> Self {
+        match r {
+            RealismArg::Real => Realism::Real,
+            RealismArg::Ideal => Realism::Ideal,
         }
     }
 }
@@ -48,6 +68,9 @@ pub struct SimulateArgs {
     /// Sensor model.
     #[arg(long, value_enum, default_value_t = SensorPreset::Kitti)]
     pub sensor: SensorPreset,
+    /// Sensor calibration and ground: `real` or `ideal`.
+    #[arg(long, value_enum, default_value_t = RealismArg::Real)]
+    pub realism: RealismArg,
     /// Threads per scan (0: all cores). The output does not depend on it.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -68,6 +91,7 @@ impl SimulateArgs {
             scenario: self.scenario.into(),
             sensor: self.sensor.sim_model(),
             threads: self.threads,
+            realism: self.realism.into(),
         }
     }
 }

@@ -31,13 +31,23 @@ use std::fmt;
 use std::str::FromStr;
 
 use rng::SplitMix64;
+pub use scene::Terrain;
 pub use scene::{Prim, Shape};
-pub use sensor::{cast_scan, LocalScene, SensorModel};
+pub use sensor::{
+    cast_scan, cast_scan_with, tilt_matrix, Firing, LocalScene, LocalTerrain, LocalWave,
+    SensorModel,
+};
 pub use writer::{write_sequence, write_sequence_with, SequenceInfo, WriteOptions};
 
 use crate::error::{Error, Result};
 use scene::{Layout, World};
 use trajectory::{EgoTrack, Road, RoadProfile};
+
+/// Standard deviation of the car's pitch vibration per scan, degrees (a car on a
+/// highway pitches by tenths of a degree on its suspension).
+pub const PITCH_VIBRATION_DEG: f64 = 0.15;
+/// Standard deviation of the car's roll vibration per scan, degrees.
+pub const ROLL_VIBRATION_DEG: f64 = 0.08;
 
 /// Longest sequence the simulator will generate (10 000 s at 10 Hz): bounds the memory
 /// the road and the street take.
@@ -105,6 +115,7 @@ impl Scenario {
                 ego_lateral: -5.25,
                 lanes: vec![(-1.75, 6.0, 12.0), (1.75, -13.0, -7.0), (5.25, -12.0, -6.0)],
                 clear: 7.0,
+                crown_half_width: 9.5,
             },
             // Lanes 3.75 m beside a 1.2 m median; ego in the middle lane.
             Scenario::Highway => Layout {
@@ -117,11 +128,13 @@ impl Scenario {
                     (9.975, -26.0, -20.0),
                 ],
                 clear: 12.85,
+                crown_half_width: 12.85,
             },
             Scenario::Open => Layout {
                 ego_lateral: 0.0,
                 lanes: Vec::new(),
                 clear: 0.0,
+                crown_half_width: 0.0,
             },
         }
     }
@@ -148,6 +161,47 @@ impl FromStr for Scenario {
     }
 }
 
+/// How far the simulation departs from an ideal grid and a flat world.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Realism {
+    /// The model the demo weights were trained on: every scan fires at the same column
+    /// azimuths, beams sit at the centres of equal elevation bins (one point per pixel of
+    /// the reference projection) and the ground is the plane `z = -mount_height`.
+    Ideal,
+    /// An HDL-64-like unit and a real road: per-laser elevation and azimuth offsets
+    /// (one calibration table for every drive, [`Firing::calibrated`]), each revolution
+    /// at another phase with per-firing jitter, and a ground with a grade, undulations,
+    /// roughness and a road crown ([`Terrain`]) on which the street and the car stand.
+    /// An odometry can track it (the ideal model's ground rings match best at zero
+    /// motion).
+    #[default]
+    Real,
+}
+
+impl Realism {
+    /// The name the CLI spells.
+    pub fn name(self) -> &'static str {
+        match self {
+            Realism::Ideal => "ideal",
+            Realism::Real => "real",
+        }
+    }
+}
+
+impl FromStr for Realism {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "ideal" => Ok(Realism::Ideal),
+            "real" => Ok(Realism::Real),
+            other => Err(Error::Config(format!(
+                "unknown realism `{other}` (expected ideal or real)"
+            ))),
+        }
+    }
+}
+
 /// Everything that determines a simulated sequence.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimConfig {
@@ -161,6 +215,8 @@ pub struct SimConfig {
     pub sensor: SensorModel,
     /// Worker threads per scan (0 = all available cores); does not change the output.
     pub threads: usize,
+    /// Ideal grid and flat ground, or a calibrated sensor on a real road.
+    pub realism: Realism,
 }
 
 impl Default for SimConfig {
@@ -171,6 +227,7 @@ impl Default for SimConfig {
             scenario: Scenario::City,
             sensor: SensorModel::kitti(),
             threads: 0,
+            realism: Realism::default(),
         }
     }
 }
@@ -213,14 +270,16 @@ impl Simulator {
         let mut rng = SplitMix64::stream(cfg.seed, "ego");
         let track = trajectory::drive(&mut rng, &profile, &road, cfg.frames, cfg.sensor.rate_hz);
         let s_end = track.s.last().copied().unwrap_or(0.0);
+        let terrain = (cfg.realism == Realism::Real)
+            .then(|| Terrain::generate(cfg.seed, layout.crown_half_width));
         let world = scene::build_world(
             cfg.seed,
             cfg.scenario,
             &road,
             &layout,
-            -reach,
-            s_end + reach,
+            (-reach, s_end + reach),
             duration,
+            terrain,
         );
         Ok(Self {
             cfg,
@@ -251,25 +310,72 @@ impl Simulator {
         Ok(())
     }
 
-    /// World pose of the sensor at `frame`: `(x, y, z, yaw)`.
+    /// World pose of the sensor at `frame`: `(x, y, z, yaw)`. On a real ground the car
+    /// rides its height and tilts with it ([`Simulator::tilt`]).
     fn world_pose(&self, frame: usize) -> (f64, f64, f64, f64) {
         let p = self
             .road
             .offset(self.track.s[frame], self.layout.ego_lateral);
-        (p.x, p.y, self.cfg.sensor.mount_height, p.heading)
+        let ground = self.world.ground_height(p.x, p.y, self.layout.ego_lateral);
+        (p.x, p.y, ground + self.cfg.sensor.mount_height, p.heading)
+    }
+
+    /// The sensor's `[pitch, roll]` at `frame` (radians, its frame `Ry(pitch) Rx(roll)`
+    /// of the level one): the car stands on the grade and the undulations (its wheelbase
+    /// rides over the roughness) and the crown, and vibrates (std [`PITCH_VIBRATION_DEG`]
+    /// in pitch, [`ROLL_VIBRATION_DEG`] in roll, independent per scan). `[0, 0]` on the ideal ground.
+    fn tilt(&self, frame: usize) -> [f64; 2] {
+        let Some(t) = &self.world.terrain else {
+            return [0.0, 0.0];
+        };
+        let lat = self.layout.ego_lateral;
+        let p = self.road.offset(self.track.s[frame], lat);
+        let g = t.attitude_gradient(p.x, p.y);
+        let (sn, cs) = p.heading.sin_cos();
+        let forward = g[0] * cs + g[1] * sn;
+        let left = -g[0] * sn + g[1] * cs + t.crown_slope(lat);
+        let h = rng::hash3(self.cfg.seed, 0x7669_6272_6174_65, frame as u64); // "vibrate"
+        let vib = |a: u64, std_deg: f64| {
+            std_deg.to_radians() * rng::normal_from_bits(rng::hash3(h, a, 0), rng::hash3(h, a, 1))
+        };
+        [
+            -forward.atan() + vib(1, PITCH_VIBRATION_DEG),
+            left.atan() + vib(2, ROLL_VIBRATION_DEG),
+        ]
     }
 
     /// The sensor pose at `frame` in the sensor frame of frame 0, as the 3x4 row-major
     /// `[R | t]` of a KITTI `poses.txt` line (it maps points of `frame` into frame 0).
     pub fn pose(&self, frame: usize) -> Result<[[f64; 4]; 3]> {
         self.check(frame)?;
-        let (x0, y0, _, yaw0) = self.world_pose(0);
-        let (x, y, _, yaw) = self.world_pose(frame);
+        let (x0, y0, z0, yaw0) = self.world_pose(0);
+        let (x, y, z, yaw) = self.world_pose(frame);
+        if self.world.terrain.is_some() {
+            if frame == 0 {
+                // Exactly the identity (R^T R rounds a bit off it).
+                return Ok([
+                    [1.0, 0.0, 0.0, 0.0],
+                    [0.0, 1.0, 0.0, 0.0],
+                    [0.0, 0.0, 1.0, 0.0],
+                ]);
+            }
+            let world = |yaw: f64, tilt: [f64; 2]| {
+                let (s, c) = yaw.sin_cos();
+                let rz = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+                mat_mul(&rz, &tilt_matrix(tilt))
+            };
+            let r0 = world(yaw0, self.tilt(0));
+            let r = world(yaw, self.tilt(frame));
+            let rel = mat_mul(&transpose(&r0), &r);
+            let d = [x - x0, y - y0, z - z0];
+            let t = [0, 1, 2].map(|i| r0[0][i] * d[0] + r0[1][i] * d[1] + r0[2][i] * d[2]);
+            return Ok([0, 1, 2].map(|i| [rel[i][0], rel[i][1], rel[i][2], t[i]]));
+        }
         let (s0, c0) = yaw0.sin_cos();
         let (dx, dy) = (x - x0, y - y0);
         let (tx, ty) = (c0 * dx + s0 * dy, -s0 * dx + c0 * dy);
         let (s, c) = (yaw - yaw0).sin_cos();
-        Ok([[c, -s, 0.0, tx], [s, c, 0.0, ty], [0.0, 0.0, 1.0, 0.0]])
+        Ok([[c, -s, 0.0, tx], [s, c, 0.0, ty], [0.0, 0.0, 1.0, z - z0]])
     }
 
     /// Ego speed at `frame` in m/s.
@@ -296,9 +402,26 @@ impl Simulator {
             .iter()
             .map(|p| Prim::new(p.shape.to_frame([x, y, z], yaw), p.albedo))
             .collect();
+        let terrain = self.world.terrain.as_ref().map(|t| {
+            let reach = self.cfg.sensor.max_range + 10.0;
+            scene::local_terrain(t, &self.road, self.track.s[frame], [x, y, z], yaw, reach)
+        });
         Ok(LocalScene {
             prims,
             ground_z: Some(-z),
+            terrain,
+        })
+    }
+
+    /// The lasers' angles and the revolution's phase at `frame`.
+    pub fn firing(&self, frame: usize) -> Result<Firing> {
+        self.check(frame)?;
+        Ok(match self.cfg.realism {
+            Realism::Ideal => Firing::ideal(&self.cfg.sensor),
+            Realism::Real => Firing {
+                tilt: self.tilt(frame),
+                ..Firing::calibrated(&self.cfg.sensor, self.cfg.seed, frame as u64)
+            },
         })
     }
 
@@ -308,12 +431,21 @@ impl Simulator {
         let scene = self.scene(frame)?;
         // "noise" in ASCII: keeps the noise stream apart from the scene streams.
         let noise_seed = rng::hash3(self.cfg.seed, 0x006e_6f69_7365, 0);
-        Ok(cast_scan(
+        Ok(cast_scan_with(
             &self.cfg.sensor,
+            &self.firing(frame)?,
             &scene,
             noise_seed,
             frame as u64,
             self.cfg.threads,
         ))
     }
+}
+
+fn mat_mul(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    [0, 1, 2].map(|i| [0, 1, 2].map(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
+}
+
+fn transpose(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    [0, 1, 2].map(|i| [0, 1, 2].map(|j| a[j][i]))
 }

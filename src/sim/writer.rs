@@ -161,6 +161,7 @@ fn fill(
         "seed": cfg.seed,
         "frames": cfg.frames,
         "scenario": cfg.scenario.name(),
+        "realism": cfg.realism.name(),
         "sensor": {
             "beams": s.beams, "columns": s.columns,
             "fov_up_deg": s.fov_up_deg, "fov_down_deg": s.fov_down_deg,

@@ -8,6 +8,7 @@
 
 use std::collections::HashMap;
 
+use super::sensor::{LocalTerrain, LocalWave};
 use super::trajectory::Road;
 
 /// An analytic solid. Coordinates are metres in whatever frame the owner uses (world for
@@ -247,21 +248,26 @@ pub(crate) struct Layout {
     pub lanes: Vec<(f64, f64, f64)>,
     /// Half-width of the paved area no static object may enter.
     pub clear: f64,
+    /// Half-width of the crowned carriageway (the realistic ground), 0 for none.
+    pub crown_half_width: f64,
 }
 
-/// The generated world: static primitives (indexed by a coarse spatial hash) and agents.
+/// The generated world: static primitives (indexed by a coarse spatial hash), agents and,
+/// in the realistic model, the ground they stand on.
 #[derive(Clone, Debug)]
 pub(crate) struct World {
     pub statics: Vec<Prim>,
     pub agents: Vec<Agent>,
     hash: HashMap<(i32, i32), Vec<u32>>,
+    /// The ground (`None`: the plane z = 0).
+    pub terrain: Option<Terrain>,
 }
 
 /// Cell size of the static-object hash; a query covers the LiDAR's reach in a few cells.
 const WORLD_CELL: f64 = 32.0;
 
 impl World {
-    fn index(statics: Vec<Prim>, agents: Vec<Agent>) -> Self {
+    fn index(statics: Vec<Prim>, agents: Vec<Agent>, terrain: Option<Terrain>) -> Self {
         let mut hash: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
         for (i, p) in statics.iter().enumerate() {
             let b = p.shape.bounds_xy();
@@ -275,7 +281,15 @@ impl World {
             statics,
             agents,
             hash,
+            terrain,
         }
+    }
+
+    /// Ground height at world `(x, y)`, `lateral` metres from the centreline.
+    pub fn ground_height(&self, x: f64, y: f64, lateral: f64) -> f64 {
+        self.terrain
+            .as_ref()
+            .map_or(0.0, |t| t.waves_at(x, y) + t.crown(lateral))
     }
 
     /// Every primitive within `reach` of `(x, y)` at time `t`, in world coordinates.
@@ -313,18 +327,104 @@ impl World {
             } else {
                 p.heading
             };
+            let z = self.ground_height(p.x, p.y, a.lateral);
             for part in &a.parts {
-                out.push(Prim::new(
-                    part.shape.from_frame([p.x, p.y, 0.0], yaw),
-                    part.albedo,
-                ));
+                let shape = part.shape.from_frame([p.x, p.y, z], yaw);
+                out.push(Prim::new(sink(shape, z, AGENT_SINK), part.albedo));
             }
         }
     }
 }
 
+/// How far below its ground a ground-standing agent part reaches (wheels on bumps).
+const AGENT_SINK: f64 = 0.3;
+/// How far below its ground a ground-standing static solid reaches: more than the
+/// ground can fall under a long facade, so no ray passes under a building.
+const STATIC_SINK: f64 = 1.5;
+
+/// `shape` standing on ground of height `ground` (its bottom was at `ground`): its
+/// bottom lowered by `depth`, so uneven ground never shows a gap under it.
+fn sink(shape: Shape, ground: f64, depth: f64) -> Shape {
+    match shape {
+        Shape::Box {
+            center,
+            yaw,
+            half,
+            z,
+        } if z[0] <= ground + 1e-9 => Shape::Box {
+            center,
+            yaw,
+            half,
+            z: [z[0] - depth, z[1]],
+        },
+        Shape::Cylinder { center, radius, z } if z[0] <= ground + 1e-9 => Shape::Cylinder {
+            center,
+            radius,
+            z: [z[0] - depth, z[1]],
+        },
+        other => other,
+    }
+}
+
+/// Puts the statics (built on the plane z = 0) on `terrain`: each solid is raised by the
+/// ground height at its footprint centre, and ground-standing ones reach below it.
+fn stand_on(statics: &mut [Prim], terrain: &Terrain, road: &Road) {
+    for p in statics.iter_mut() {
+        let b = p.shape.bounds_xy();
+        let (cx, cy) = ((b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0);
+        let lateral = road.distance(cx, cy, terrain.crown_half_width + 1.0);
+        let z = terrain.waves_at(cx, cy) + terrain.crown(lateral);
+        p.shape = sink(p.shape.from_frame([0.0, 0.0, z], 0.0), z, STATIC_SINK);
+    }
+}
+
+/// `terrain` in the sensor frame of a sensor at world `origin` with heading `yaw`, the
+/// ego at arc length `s`: the waves turned into the frame, the centreline sampled every
+/// 2 m over `reach` both ways.
+pub(crate) fn local_terrain(
+    terrain: &Terrain,
+    road: &Road,
+    s: f64,
+    origin: [f64; 3],
+    yaw: f64,
+    reach: f64,
+) -> LocalTerrain {
+    let (sn, cs) = yaw.sin_cos();
+    let waves = terrain
+        .waves
+        .iter()
+        .map(|w| LocalWave {
+            k: [w.k[0] * cs + w.k[1] * sn, -w.k[0] * sn + w.k[1] * cs],
+            phase: w.phase + w.k[0] * origin[0] + w.k[1] * origin[1],
+            amp: w.amp,
+        })
+        .collect();
+    let (mut centreline, mut centre_index) = (Vec::new(), 0);
+    if terrain.crown_half_width > 0.0 {
+        let n = (reach / 2.0).ceil() as i64;
+        centre_index = n as usize;
+        centreline = (-n..=n)
+            .map(|i| {
+                let p = road.at(s + 2.0 * i as f64);
+                let (dx, dy) = (p.x - origin[0], p.y - origin[1]);
+                [cs * dx + sn * dy, -sn * dx + cs * dy]
+            })
+            .collect();
+    }
+    LocalTerrain {
+        base: -origin[2],
+        waves,
+        grade_waves: terrain.grade_waves,
+        centreline,
+        centre_index,
+        crown_half_width: terrain.crown_half_width,
+    }
+}
+
 mod street;
+mod terrain;
 pub(crate) use street::build_world;
+pub use terrain::{crown, Terrain, CROWN_SLOPE};
 
 #[cfg(test)]
 mod tests {

@@ -2,7 +2,7 @@
 //! poles, trees, parked cars) and the moving agents, built from the primitives of
 //! [`super`].
 
-use super::{Agent, Layout, Prim, Shape, World};
+use super::{stand_on, Agent, Layout, Prim, Shape, Terrain, World};
 use crate::rng::SplitMix64;
 use crate::sim::trajectory::Road;
 use crate::sim::Scenario;
@@ -216,33 +216,49 @@ fn strip(
 
 /// Builds the street around `road` for arc lengths `[s0, s1]` (time-0 positions for
 /// agents; agents are spread so that traffic is present for `duration` seconds).
+/// With a `terrain`, everything stands on it and road-following strips come in 2 m
+/// pieces (their seams step by at most a few centimetres on the grade).
 pub(crate) fn build_world(
     seed: u64,
     scenario: Scenario,
     road: &Road,
     layout: &Layout,
-    s0: f64,
-    s1: f64,
+    (s0, s1): (f64, f64),
     duration: f64,
+    terrain: Option<Terrain>,
 ) -> World {
     let mut statics = Vec::new();
     let mut agents = Vec::new();
+    let piece = if terrain.is_some() { Some(2.0) } else { None };
     match scenario {
         Scenario::Open => {}
         Scenario::City => {
-            city_statics(seed, road, layout, s0, s1, &mut statics);
+            city_statics(seed, road, layout, s0, s1, piece, &mut statics);
             traffic(seed, layout, s0, s1, duration, false, &mut agents);
             pedestrians(seed, s0, s1, &mut agents);
         }
         Scenario::Highway => {
-            highway_statics(seed, road, layout, s0, s1, &mut statics);
+            highway_statics(seed, road, layout, s0, s1, piece, &mut statics);
             traffic(seed, layout, s0, s1, duration, true, &mut agents);
         }
     }
-    World::index(statics, agents)
+    if let Some(t) = &terrain {
+        stand_on(&mut statics, t, road);
+    }
+    World::index(statics, agents, terrain)
 }
 
-fn city_statics(seed: u64, road: &Road, layout: &Layout, s0: f64, s1: f64, out: &mut Vec<Prim>) {
+/// `piece`: strip piece length when set (the realistic ground), else the ideal model's.
+#[allow(clippy::too_many_arguments)]
+fn city_statics(
+    seed: u64,
+    road: &Road,
+    layout: &Layout,
+    s0: f64,
+    s1: f64,
+    piece: Option<f64>,
+    out: &mut Vec<Prim>,
+) {
     // Curbs / sidewalks: a 12 cm step from the parking strip edge to the facades.
     for side in [-1.0, 1.0] {
         strip(
@@ -250,7 +266,7 @@ fn city_statics(seed: u64, road: &Road, layout: &Layout, s0: f64, s1: f64, out: 
             road,
             s0,
             s1,
-            6.0,
+            piece.unwrap_or(6.0),
             side * 11.25,
             1.75,
             [0.0, 0.12],
@@ -325,11 +341,40 @@ fn city_statics(seed: u64, road: &Road, layout: &Layout, s0: f64, s1: f64, out: 
     out.extend(placer.out);
 }
 
-fn highway_statics(seed: u64, road: &Road, layout: &Layout, s0: f64, s1: f64, out: &mut Vec<Prim>) {
+#[allow(clippy::too_many_arguments)]
+fn highway_statics(
+    seed: u64,
+    road: &Road,
+    layout: &Layout,
+    s0: f64,
+    s1: f64,
+    piece: Option<f64>,
+    out: &mut Vec<Prim>,
+) {
     // Median barrier and the guard rails on both edges.
-    strip(out, road, s0, s1, 8.0, 0.0, 0.3, [0.0, 0.9], 0.45);
+    strip(
+        out,
+        road,
+        s0,
+        s1,
+        piece.unwrap_or(8.0),
+        0.0,
+        0.3,
+        [0.0, 0.9],
+        0.45,
+    );
     for side in [-1.0, 1.0] {
-        strip(out, road, s0, s1, 8.0, side * 13.2, 0.05, [0.45, 0.8], 0.8);
+        strip(
+            out,
+            road,
+            s0,
+            s1,
+            piece.unwrap_or(8.0),
+            side * 13.2,
+            0.05,
+            [0.45, 0.8],
+            0.8,
+        );
     }
     let mut placer = Placer {
         road,
@@ -361,7 +406,7 @@ fn highway_statics(seed: u64, road: &Road, layout: &Layout, s0: f64, s1: f64, ou
                 road,
                 s,
                 (s + len).min(s1),
-                8.0,
+                piece.unwrap_or(8.0),
                 side * 16.0,
                 0.15,
                 [0.0, rng.range(3.0, 5.0)],

@@ -3,12 +3,26 @@
 
 use super::*;
 
-/// Casts one scan of `model` into `scene` and returns the points `[x, y, z, intensity]`
-/// in the sensor frame, ordered by column (the sensor's rotation) then beam top-down.
-/// Noise and drop-outs are a pure function of `(seed, frame, ray)`, so the result is
-/// the same for every `threads` (0 = all available cores).
+/// Casts one scan of `model` into `scene` on the ideal grid ([`Firing::ideal`]) and
+/// returns the points `[x, y, z, intensity]` in the sensor frame, ordered by column (the
+/// sensor's rotation) then beam top-down. Noise and drop-outs are a pure function of
+/// `(seed, frame, ray)`, so the result is the same for every `threads` (0 = all
+/// available cores).
 pub fn cast_scan(
     model: &SensorModel,
+    scene: &LocalScene,
+    seed: u64,
+    frame: u64,
+    threads: usize,
+) -> Vec<[f32; 4]> {
+    cast_scan_with(model, &Firing::ideal(model), scene, seed, frame, threads)
+}
+
+/// [`cast_scan`] with the lasers' angles and the scan's phase given by `firing` (one
+/// elevation and azimuth offset per beam of `model`).
+pub fn cast_scan_with(
+    model: &SensorModel,
+    firing: &Firing,
     scene: &LocalScene,
     seed: u64,
     frame: u64,
@@ -17,7 +31,11 @@ pub fn cast_scan(
     let grid = Grid::build(&scene.prims, model.max_range + CELL);
     let beams: Vec<Beam> = (0..model.beams)
         .map(|k| {
-            let e = model.elevation(k);
+            let e = firing
+                .elevation
+                .get(k)
+                .copied()
+                .unwrap_or_else(|| model.elevation(k));
             Beam {
                 tan: e.tan(),
                 cos: e.cos(),
@@ -32,8 +50,20 @@ pub fn cast_scan(
     }
     // More workers than cores only costs spawns; the cap keeps absurd requests harmless.
     .clamp(1, model.columns.min(MAX_THREADS));
+    let mut groups = firing.groups();
+    if firing.azimuth_offset.len() != model.beams {
+        groups = vec![(0.0, (0..model.beams).collect())];
+    }
+    // Within a group, nearest ground hits first (bottom beams): the crown's centreline
+    // search then moves outward a little per beam.
+    for (_, ks) in &mut groups {
+        ks.sort_by(|&a, &b| beams[a].tan.total_cmp(&beams[b].tan));
+    }
     let ctx = Ctx {
         model,
+        to_sensor: (firing.tilt != [0.0, 0.0]).then(|| firing.tilt_matrix()),
+        firing,
+        groups: &groups,
         scene,
         grid: &grid,
         beams: &beams,
@@ -69,6 +99,11 @@ pub fn cast_scan(
 
 struct Ctx<'a> {
     model: &'a SensorModel,
+    /// The tilt matrix (sensor to level) when the sensor is tilted; points are turned
+    /// back by its transpose.
+    to_sensor: Option<[[f64; 3]; 3]>,
+    firing: &'a Firing,
+    groups: &'a [(f64, Vec<usize>)],
     scene: &'a LocalScene,
     grid: &'a Grid,
     beams: &'a [Beam],
@@ -83,19 +118,60 @@ impl Ctx<'_> {
         let mut out = Vec::with_capacity((b - a) * m.beams);
         let mut stamp = vec![u32::MAX; self.scene.prims.len()];
         let mut cands: Vec<Candidate> = Vec::new();
-        let top_tan = self.beams.first().map_or(0.0, |b| b.tan);
+        let [pitch, roll] = self.firing.tilt;
+        let tilted = pitch != 0.0 || roll != 0.0;
+        let top = self
+            .firing
+            .elevation
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        let top_tan = if tilted {
+            (top + pitch.abs() + roll.abs()).tan()
+        } else {
+            self.beams
+                .iter()
+                .map(|b| b.tan)
+                .fold(f64::NEG_INFINITY, f64::max)
+        };
+        let mut column: Vec<Option<[f32; 4]>> = vec![None; m.beams];
+        let centre = self.scene.terrain.as_ref().map_or(0, |t| t.centre_index);
         for j in a..b {
-            let az = m.azimuth(j);
-            let (uy, ux) = az.sin_cos();
-            self.collect(j as u32, ux, uy, top_tan, &mut stamp, &mut cands);
-            for (k, beam) in self.beams.iter().enumerate() {
-                let ray = (j * m.beams + k) as u64;
-                if let Some(p) = self.trace(beam, ux, uy, &cands, ray) {
-                    out.push(p);
+            let az = self.firing.firing_azimuth(m, j);
+            for (g, (offset, lasers)) in self.groups.iter().enumerate() {
+                let (uy, ux) = (az + offset).sin_cos();
+                // A tilted sensor's beams reach the level frame higher or lower with the
+                // azimuth (first order in the tilt; the points go back exactly).
+                let de = roll * uy - pitch * ux;
+                let tag = (j * self.groups.len() + g) as u32;
+                self.collect(tag, ux, uy, top_tan, &mut stamp, &mut cands);
+                let mut hint = centre;
+                for &k in lasers {
+                    let ray = (j * m.beams + k) as u64;
+                    let beam = if tilted {
+                        let e = self.firing.elevation[k] + de;
+                        Beam {
+                            tan: e.tan(),
+                            cos: e.cos(),
+                            sin: e.sin(),
+                        }
+                    } else {
+                        self.beams[k]
+                    };
+                    column[k] = self.trace(&beam, ux, uy, &cands, ray, &mut hint);
                 }
             }
+            out.extend(column.iter_mut().filter_map(Option::take));
         }
         out
+    }
+
+    /// The lowest the ground can be at horizontal distance `rho` along `(ux, uy)`.
+    fn ground_floor(&self, rho: f64, ux: f64, uy: f64) -> Option<f64> {
+        match &self.scene.terrain {
+            Some(t) => Some(t.height_floor(rho * ux, rho * uy)),
+            None => self.scene.ground_z,
+        }
     }
 
     /// Walks the grid along the column's horizontal ray and gathers the crossed solids,
@@ -152,7 +228,8 @@ impl Ctx<'_> {
                     if rho_out < 0.0 || rho_in > rho_max {
                         continue;
                     }
-                    if blocks_all(shape, rho_in, self.scene.ground_z, top_tan) {
+                    let ground = |r: f64| self.ground_floor(r, ux, uy);
+                    if blocks_all(shape, rho_in, ground, top_tan) {
                         rho_block = rho_block.min(rho_in);
                     }
                     cands.push(Candidate {
@@ -178,10 +255,22 @@ impl Ctx<'_> {
     }
 
     /// Resolves one beam against the column's candidates and applies the return model.
-    fn trace(&self, b: &Beam, ux: f64, uy: f64, cands: &[Candidate], ray: u64) -> Option<[f32; 4]> {
+    fn trace(
+        &self,
+        b: &Beam,
+        ux: f64,
+        uy: f64,
+        cands: &[Candidate],
+        ray: u64,
+        hint: &mut usize,
+    ) -> Option<[f32; 4]> {
         let m = self.model;
         let (mut best, mut normal, mut albedo) = (f64::INFINITY, [0.0, 0.0, 1.0], GROUND_ALBEDO);
-        if let Some(g) = self.scene.ground_z {
+        if let Some(t) = &self.scene.terrain {
+            if let Some((rho, n)) = t.intersect(b.tan, ux, uy, hint) {
+                (best, normal) = (rho, n);
+            }
+        } else if let Some(g) = self.scene.ground_z {
             if b.tan < 0.0 && g < 0.0 {
                 best = g / b.tan;
             }
@@ -233,11 +322,10 @@ impl Ctx<'_> {
         let inten = albedo * (0.2 + 0.8 * cos_inc) + 0.02 * (unit_f64(hash3(h0, 3, 0)) - 0.5);
         // KITTI stores reflectance in steps of 0.01.
         let inten = (inten.clamp(0.0, 0.99) * 100.0).round() / 100.0;
-        Some([
-            (noisy * d[0]) as f32,
-            (noisy * d[1]) as f32,
-            (noisy * d[2]) as f32,
-            inten as f32,
-        ])
+        let mut p = [noisy * d[0], noisy * d[1], noisy * d[2]];
+        if let Some(r) = &self.to_sensor {
+            p = [0, 1, 2].map(|i| r[0][i] * p[0] + r[1][i] * p[1] + r[2][i] * p[2]);
+        }
+        Some([p[0] as f32, p[1] as f32, p[2] as f32, inten as f32])
     }
 }

@@ -126,13 +126,15 @@ impl Default for SensorModel {
 }
 
 /// Solids in the sensor frame (x forward, y left, z up, origin at the optical centre) and
-/// the optional ground plane `z = ground_z`.
+/// the ground: a height field `terrain` when set, else the optional plane `z = ground_z`.
 #[derive(Clone, Debug, Default)]
 pub struct LocalScene {
     /// The solids.
     pub prims: Vec<Prim>,
     /// Height of the flat ground in the sensor frame (`-mount_height`), or `None`.
     pub ground_z: Option<f64>,
+    /// A ground that is not a plane (the realistic model); it replaces `ground_z`.
+    pub terrain: Option<LocalTerrain>,
 }
 
 /// Ground reflectivity (asphalt).
@@ -223,6 +225,7 @@ struct Candidate {
 }
 
 /// Per-beam constants.
+#[derive(Clone, Copy)]
 struct Beam {
     tan: f64,
     cos: f64,
@@ -292,13 +295,21 @@ fn footprint(shape: &Shape, ux: f64, uy: f64) -> Option<(f64, f64, [f64; 2])> {
 }
 
 /// Whether a solid stops every beam of a column at or before `rho_in`: it stands on the
-/// ground and is taller than the top beam at that distance.
-fn blocks_all(shape: &Shape, rho_in: f64, ground_z: Option<f64>, top_tan: f64) -> bool {
+/// ground (its bottom at or below `ground(rho_in)`, the lowest the ground can be there)
+/// and is taller than the top beam at that distance.
+fn blocks_all(
+    shape: &Shape,
+    rho_in: f64,
+    ground: impl Fn(f64) -> Option<f64>,
+    top_tan: f64,
+) -> bool {
     let (Shape::Box { z, .. } | Shape::Cylinder { z, .. }) = *shape else {
         return false;
     };
-    let Some(g) = ground_z else { return false };
-    rho_in >= 0.0 && z[0] <= g + 1e-6 && z[1] >= rho_in * top_tan
+    if rho_in < 0.0 || z[1] < rho_in * top_tan {
+        return false;
+    }
+    ground(rho_in).is_some_and(|g| z[0] <= g + 1e-6)
 }
 
 /// The first hit of beam `b` on candidate `c`: `(rho, normal)`.
@@ -428,4 +439,8 @@ fn hit_cone(
 }
 
 mod cast;
-pub use cast::cast_scan;
+mod firing;
+mod ground;
+pub use cast::{cast_scan, cast_scan_with};
+pub use firing::{tilt_matrix, Firing};
+pub use ground::{LocalTerrain, LocalWave};
