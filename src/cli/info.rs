@@ -74,14 +74,13 @@ pub fn run(a: &InfoArgs) -> Result<()> {
     let s = model.sensor();
     println!("checkpoint      {}", a.weights.display());
     println!("channels        {:?}", arch.channels);
-    let lv: Vec<String> = (0..arch.levels.len())
-        .map(|i| format!("{} ch", arch.level_channels(i)))
+    let lv: Vec<String> = arch
+        .level_channel_list()
+        .iter()
+        .map(|c| format!("{c} ch"))
         .collect();
     println!("levels          {}", lv.join(", "));
-    let d3: Vec<usize> = std::iter::once(arch.d3_first)
-        .chain(arch.blocks3d.iter().map(|b| b.cout))
-        .collect();
-    println!("3D channels     {d3:?}");
+    println!("3D channels     {:?}", arch.channels_3d());
     println!(
         "frames          M = {} past, N = {} future",
         arch.n_past, arch.n_future

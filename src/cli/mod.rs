@@ -158,39 +158,35 @@ pub enum TuningArg {
 }
 
 impl TuningArg {
+    /// The library's choice this flag value names.
+    pub fn choice(self) -> crate::plan::tuning::TuningChoice {
+        use crate::plan::tuning::TuningChoice as C;
+        match self {
+            TuningArg::Auto => C::Auto,
+            TuningArg::Gpu => C::Gpu,
+            TuningArg::Cpu => C::Cpu,
+            TuningArg::CpuNosg => C::CpuNosg,
+        }
+    }
+
     /// The flag value as typed (`cpu-nosg`).
     pub fn name(self) -> String {
-        self.to_possible_value()
-            .map(|v| v.get_name().to_string())
-            .unwrap_or_default()
+        self.choice().name().to_string()
     }
 
     /// Whether the choice depends on the adapter (so naming it needs one).
     pub fn needs_adapter(self) -> bool {
-        matches!(self, TuningArg::Auto | TuningArg::Cpu)
+        self.choice().needs_adapter()
     }
 
-    /// The tuning of a choice that needs no adapter (`gpu`, `cpu-nosg`); the others
-    /// give their adapter-free part (`auto`: the GPU tuning, `cpu`: no subgroups).
+    /// See [`crate::plan::tuning::TuningChoice::resolve_offline`].
     pub fn resolve_offline(self) -> crate::Tuning {
-        match self {
-            TuningArg::Auto | TuningArg::Gpu => crate::Tuning::default(),
-            TuningArg::Cpu | TuningArg::CpuNosg => {
-                crate::Tuning::for_device_type(wgpu::DeviceType::Cpu)
-            }
-        }
+        self.choice().resolve_offline()
     }
 
     /// The tuning this choice means on `ctx`'s adapter.
     pub fn resolve(self, ctx: &Context) -> crate::Tuning {
-        match self {
-            TuningArg::Auto => crate::Tuning::for_context(ctx),
-            TuningArg::Gpu => crate::Tuning::default(),
-            TuningArg::Cpu => {
-                crate::Tuning::for_device(wgpu::DeviceType::Cpu, ctx.features(), ctx.info())
-            }
-            TuningArg::CpuNosg => crate::Tuning::for_device_type(wgpu::DeviceType::Cpu),
-        }
+        self.choice().resolve(ctx)
     }
 }
 
@@ -362,6 +358,36 @@ pub fn main() -> ExitCode {
         Err(e) => {
             eprintln!("error: {}", e.to_string().trim_end());
             ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The flag values clap derives are the names the library parses (the Python
+    /// package takes the library's), so `--tuning cpu-nosg` and `tuning="cpu-nosg"` agree.
+    #[test]
+    fn flag_values_are_the_library_names() {
+        let clap_name = |v: Option<clap::builder::PossibleValue>| {
+            v.map(|v| v.get_name().to_string()).unwrap_or_default()
+        };
+        for t in TuningArg::value_variants() {
+            let name = clap_name(t.to_possible_value());
+            assert_eq!(name, t.choice().name());
+            assert_eq!(
+                crate::plan::tuning::TuningChoice::parse(&name).ok(),
+                Some(t.choice())
+            );
+        }
+        for p in PrecisionArg::value_variants() {
+            let name = clap_name(p.to_possible_value());
+            assert_eq!(crate::Precision::parse(&name).ok(), Some(p.precision()));
+        }
+        for l in LimitsArg::value_variants() {
+            let name = clap_name(l.to_possible_value());
+            assert_eq!(crate::LimitsChoice::parse(&name).ok(), Some(l.choice()));
         }
     }
 }

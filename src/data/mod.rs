@@ -19,7 +19,8 @@ pub(crate) use atomic::read_capped;
 pub use atomic::{atomic_write, atomic_write_with, install_dirs, temp_dir_beside};
 pub use npy::{read_npy_f32, write_npy_f32, NpyArray};
 pub use projection::{
-    masked_range, project, project_with, reproject, target_points, Precision, RangeImage,
+    masked_range, predicted_points, project, project_with, reproject, target_points, Precision,
+    RangeImage,
 };
 pub(crate) use scan::MAX_SCAN_BYTES;
 pub use scan::{

@@ -193,6 +193,20 @@ pub fn reproject(range: &[f32], height: usize, width: usize, cfg: &SensorConfig)
     out
 }
 
+/// The predicted cloud of one `[H, W]` step: the pixels whose mask passes `cfg`'s
+/// threshold ([`masked_range`]), re-projected ([`reproject`]), as the reference's loss
+/// builds its prediction for the Chamfer distance.
+pub fn predicted_points(
+    rv: &[f32],
+    mask_logits: &[f32],
+    height: usize,
+    width: usize,
+    cfg: &SensorConfig,
+) -> Vec<[f32; 3]> {
+    let masked = masked_range(rv, mask_logits, cfg.mask_threshold);
+    reproject(&masked, height, width, cfg)
+}
+
 /// The target cloud of one future frame as the reference builds it: the *stored* xyz
 /// of pixels whose range is `> 0`. `frame` is `[4, H, W]` (range, x, y, z).
 pub fn target_points(frame: &[f32], height: usize, width: usize) -> Vec<[f32; 3]> {

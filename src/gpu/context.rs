@@ -40,6 +40,18 @@ impl LimitsChoice {
         }
     }
 
+    /// The choice named `name` (`adapter` or `default`, as [`LimitsChoice::name`] writes it).
+    pub fn parse(name: &str) -> Result<Self> {
+        [LimitsChoice::Adapter, LimitsChoice::Default]
+            .into_iter()
+            .find(|c| c.name() == name)
+            .ok_or_else(|| {
+                Error::Input(format!(
+                    "unknown limits `{name}` (expected adapter or default)"
+                ))
+            })
+    }
+
     /// The limits to request from an adapter offering `adapter`.
     pub fn resolve(self, adapter: &wgpu::Limits) -> wgpu::Limits {
         match self {
@@ -103,12 +115,17 @@ impl std::fmt::Debug for Context {
 /// `WGPU_BACKEND` parsed as wgpu does (a comma list), but an unknown name is an error
 /// naming it and the valid ones. `None` when unset or empty.
 pub fn backends_from_env() -> Result<Option<wgpu::Backends>> {
-    let Ok(list) = std::env::var("WGPU_BACKEND") else {
-        return Ok(None);
-    };
-    if list.trim().is_empty() {
-        return Ok(None);
+    match std::env::var("WGPU_BACKEND") {
+        Ok(list) if !list.trim().is_empty() => parse_backends(&list)
+            .map(Some)
+            .map_err(|e| Error::NoAdapter(format!("WGPU_BACKEND=`{list}`: {e}"))),
+        _ => Ok(None),
     }
+}
+
+/// A comma list of backend names (`vulkan`, `gl`, `metal`, `dx12` and wgpu's aliases)
+/// as a set; an unknown name is an error naming it and the valid ones.
+pub fn parse_backends(list: &str) -> std::result::Result<wgpu::Backends, String> {
     let mut backends = wgpu::Backends::empty();
     for name in list.split(',').map(|s| s.trim().to_lowercase()) {
         backends |= match name.as_str() {
@@ -117,14 +134,28 @@ pub fn backends_from_env() -> Result<Option<wgpu::Backends>> {
             "metal" | "mtl" => wgpu::Backends::METAL,
             "opengl" | "gles" | "gl" => wgpu::Backends::GL,
             _ => {
-                return Err(Error::NoAdapter(format!(
-                "WGPU_BACKEND=`{list}`: unknown backend `{name}` (valid: vulkan, gl, metal, dx12, \
-                     or a comma list of them)"
-            )))
+                return Err(format!(
+                    "unknown backend `{name}` (valid: vulkan, gl, metal, dx12, or a comma list of them)"
+                ))
             }
         };
     }
-    Ok(Some(backends))
+    Ok(backends)
+}
+
+/// Every adapter wgpu finds on `backends` (default: `WGPU_BACKEND`, else all), as
+/// [`Context::with_options`] sees them before it filters and ranks them.
+pub fn list_adapters(backends: Option<wgpu::Backends>) -> Result<Vec<wgpu::AdapterInfo>> {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    if let Some(b) = backends_from_env()? {
+        desc.backends = b;
+    }
+    if let Some(b) = backends {
+        desc.backends = b;
+    }
+    let instance = wgpu::Instance::new(desc);
+    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    Ok(adapters.iter().map(|a| a.get_info()).collect())
 }
 
 fn device_type_rank(t: wgpu::DeviceType) -> u8 {

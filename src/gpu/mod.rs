@@ -10,7 +10,10 @@ mod readback;
 pub mod shaders;
 
 pub use buffers::{dispatch_once, storage_buffer, uniform_buffer};
-pub use context::{Context, ContextOptions, LimitsChoice, Offered};
+pub use context::{
+    backends_from_env, list_adapters, parse_backends, Context, ContextOptions, LimitsChoice,
+    Offered,
+};
 pub(crate) use readback::map_and_copy_async;
 pub use readback::{read_f32, read_u32};
 pub use shaders::Precision;

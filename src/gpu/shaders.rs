@@ -36,6 +36,18 @@ impl Precision {
             Precision::F16 => "f16",
         }
     }
+
+    /// The precision named `name` (`f32` or `f16`, as [`Precision::name`] writes it).
+    pub fn parse(name: &str) -> crate::error::Result<Self> {
+        [Precision::F32, Precision::F16]
+            .into_iter()
+            .find(|p| p.name() == name)
+            .ok_or_else(|| {
+                crate::error::Error::Input(format!(
+                    "unknown precision `{name}` (expected f32 or f16)"
+                ))
+            })
+    }
 }
 
 /// The include that declares the activation type `st`: its f32 text is the file itself,

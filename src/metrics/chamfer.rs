@@ -141,14 +141,33 @@ pub fn chamfer(ctx: &Context, a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<ChamferR
     if let Some(r) = ChamferResult::empty_case(a.len(), b.len()) {
         return Ok(r);
     }
-    let d = nearest_grid(ctx, a, b, true)?;
-    let (da, db) = d.split_at(a.len());
+    let (da, db) = chamfer_per_point(ctx, a, b)?;
     Ok(ChamferResult::from_sums(
-        sum_f64(da),
+        sum_f64(&da),
         a.len(),
-        sum_f64(db),
+        sum_f64(&db),
         b.len(),
     ))
+}
+
+/// Both directions' per-point squared distances in one submission (the reference's
+/// CUDA module's `dist1, dist2`): for every point of `a` its squared distance to the
+/// nearest point of `b`, and for every point of `b` to `a`, each in input order. An
+/// empty cloud gives the other side `+inf` per point (no neighbour exists), as
+/// [`chamfer`]'s means do.
+pub fn chamfer_per_point(
+    ctx: &Context,
+    a: &[[f32; 3]],
+    b: &[[f32; 3]],
+) -> Result<(Vec<f32>, Vec<f32>)> {
+    check_points(a, "a")?;
+    check_points(b, "b")?;
+    if a.is_empty() || b.is_empty() {
+        return Ok((vec![f32::INFINITY; a.len()], vec![f32::INFINITY; b.len()]));
+    }
+    let mut d = nearest_grid(ctx, a, b, true)?;
+    let db = d.split_off(a.len());
+    Ok((d, db))
 }
 
 /// The reference's sampled Chamfer distance: `k = min(samples, |a|, |b|)` points drawn

@@ -12,12 +12,14 @@ mod sample;
 mod stats;
 
 pub use bench::{bench_chamfer, simulated_scan_pair, ChamferTiming};
-pub use chamfer::{chamfer, chamfer_brute, chamfer_sampled, nearest_sq_distances, ChamferResult};
+pub use chamfer::{
+    chamfer, chamfer_brute, chamfer_per_point, chamfer_sampled, nearest_sq_distances, ChamferResult,
+};
 pub use sample::{derive_seed, sample_indices};
 pub use stats::{mean, quantile_linear, quartiles, std_population, std_sample};
 
 use crate::config::SensorConfig;
-use crate::data::{masked_range, reproject, target_points};
+use crate::data::{predicted_points, target_points};
 use crate::error::{Error, Result};
 use crate::gpu::Context;
 
@@ -182,8 +184,7 @@ pub fn evaluate_batch(
             let ml = &mask_logits[off..off + hw];
             m.range_l1.push(l1_sum(r, target_range) / hw as f64);
             m.mask_bce.push(bce_sum(ml, target_range) / hw as f64);
-            let masked = masked_range(r, ml, cfg.mask_threshold);
-            let pred = reproject(&masked, dims.height, dims.width, cfg);
+            let pred = predicted_points(r, ml, dims.height, dims.width, cfg);
             let tgt = target_points(fr, dims.height, dims.width);
             let res = match cd.samples {
                 None => chamfer(ctx, &pred, &tgt)?,

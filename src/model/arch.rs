@@ -51,6 +51,21 @@ impl Architecture {
         self.channels[self.levels[s] + 1]
     }
 
+    /// Channel count of every level, in level order (`atppnet info`'s `levels`).
+    pub fn level_channel_list(&self) -> Vec<usize> {
+        (0..self.levels.len())
+            .map(|s| self.level_channels(s))
+            .collect()
+    }
+
+    /// The 3D branch's widths: its 1x1x1 input conv, then each 3D down block's output
+    /// (`MODEL.3D_CHANNELS`).
+    pub fn channels_3d(&self) -> Vec<usize> {
+        std::iter::once(self.d3_first)
+            .chain(self.blocks3d.iter().map(|b| b.cout))
+            .collect()
+    }
+
     /// Whether down block `i`'s output channel count is a skip level (and so up block
     /// `i` has a `conv_skip`).
     pub fn is_skip(&self, i: usize) -> bool {

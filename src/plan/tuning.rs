@@ -4,6 +4,72 @@
 use crate::error::{Error, Result};
 use crate::gpu::{Context, Precision};
 
+/// A named kernel-form choice, as the command line's `--tuning` and the Python
+/// package's `tuning=` take it: resolved to a [`Tuning`] against an adapter.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TuningChoice {
+    /// What the adapter gets by default ([`Tuning::for_context`]).
+    #[default]
+    Auto,
+    /// The GPU forms ([`Tuning::gpu`]).
+    Gpu,
+    /// The CPU forms, with the subgroup row kernels where the device has subgroups.
+    Cpu,
+    /// The CPU forms without the subgroup row kernels.
+    CpuNosg,
+}
+
+impl TuningChoice {
+    /// Every choice, in the order the help text lists them.
+    pub const ALL: [Self; 4] = [Self::Auto, Self::Gpu, Self::Cpu, Self::CpuNosg];
+
+    /// The name as typed: `auto`, `gpu`, `cpu`, `cpu-nosg`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Gpu => "gpu",
+            Self::Cpu => "cpu",
+            Self::CpuNosg => "cpu-nosg",
+        }
+    }
+
+    /// The choice named `name` (one of [`TuningChoice::name`]'s), else an error listing them.
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|c| c.name() == name)
+            .ok_or_else(|| {
+                Error::Input(format!(
+                    "unknown tuning `{name}` (expected auto, gpu, cpu or cpu-nosg)"
+                ))
+            })
+    }
+
+    /// Whether the choice depends on the adapter (so naming it needs one).
+    pub fn needs_adapter(self) -> bool {
+        matches!(self, Self::Auto | Self::Cpu)
+    }
+
+    /// The tuning of a choice that needs no adapter (`gpu`, `cpu-nosg`); the others
+    /// give their adapter-free part (`auto`: the GPU tuning, `cpu`: no subgroups).
+    pub fn resolve_offline(self) -> Tuning {
+        match self {
+            Self::Auto | Self::Gpu => Tuning::default(),
+            Self::Cpu | Self::CpuNosg => Tuning::for_device_type(wgpu::DeviceType::Cpu),
+        }
+    }
+
+    /// The tuning this choice means on `ctx`'s adapter.
+    pub fn resolve(self, ctx: &Context) -> Tuning {
+        match self {
+            Self::Auto => Tuning::for_context(ctx),
+            Self::Gpu => Tuning::default(),
+            Self::Cpu => Tuning::for_device(wgpu::DeviceType::Cpu, ctx.features(), ctx.info()),
+            Self::CpuNosg => Tuning::for_device_type(wgpu::DeviceType::Cpu),
+        }
+    }
+}
+
 /// Adapter-dependent kernel choices the planner makes; they change speed, not results.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Tuning {

@@ -60,6 +60,30 @@ fn image_frame(img: &RangeImage, channels: usize, sensor: &SensorConfig) -> Resu
     Ok(v)
 }
 
+impl ScanInput<'_> {
+    /// The range image of a raw scan (`Kitti` / `NuScenes`), projected as the
+    /// reference's preprocessing of that dataset does (what [`super::StreamPredictor::push`]
+    /// feeds the network); a ready image is returned as it is, and a frame is an error.
+    pub fn project(&self, sensor: &SensorConfig) -> Result<RangeImage> {
+        match *self {
+            ScanInput::Kitti(d) => Ok(project_with(
+                &points(d, 4, false, "KITTI")?,
+                sensor,
+                Precision::F32,
+            )),
+            ScanInput::NuScenes(d) => Ok(project_with(
+                &points(d, 5, true, "nuScenes")?,
+                sensor,
+                Precision::F64,
+            )),
+            ScanInput::Image(img) => Ok(img.clone()),
+            ScanInput::Frame(_) => Err(Error::Input(
+                "a network frame is already projected; give raw points".into(),
+            )),
+        }
+    }
+}
+
 /// Projects (if raw) and checks one scan, giving the `[C, H, W]` frame the encoder reads.
 pub(super) fn to_frame(
     input: ScanInput<'_>,
@@ -67,13 +91,8 @@ pub(super) fn to_frame(
     sensor: &SensorConfig,
 ) -> Result<Vec<f32>> {
     let frame = match input {
-        ScanInput::Kitti(d) => {
-            let img = project_with(&points(d, 4, false, "KITTI")?, sensor, Precision::F32);
-            image_frame(&img, channels, sensor)?
-        }
-        ScanInput::NuScenes(d) => {
-            let img = project_with(&points(d, 5, true, "nuScenes")?, sensor, Precision::F64);
-            image_frame(&img, channels, sensor)?
+        ScanInput::Kitti(_) | ScanInput::NuScenes(_) => {
+            image_frame(&input.project(sensor)?, channels, sensor)?
         }
         ScanInput::Image(img) => image_frame(img, channels, sensor)?,
         ScanInput::Frame(f) => {

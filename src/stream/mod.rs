@@ -36,7 +36,7 @@ use std::collections::VecDeque;
 use std::time::Instant;
 
 use crate::config::SensorConfig;
-use crate::data::{masked_range, reproject};
+use crate::data::predicted_points;
 use crate::error::{Error, Result};
 use crate::gpu::Context;
 use crate::model::Model;
@@ -391,10 +391,9 @@ impl StreamPredictor {
             .map(|k| {
                 let range = rv[k * hw..(k + 1) * hw].to_vec();
                 let mask_logits = mask[k * hw..(k + 1) * hw].to_vec();
-                let masked = masked_range(&range, &mask_logits, self.sensor.mask_threshold);
                 FutureStep {
                     ahead: k + 1,
-                    points: reproject(&masked, h, w, &self.sensor),
+                    points: predicted_points(&range, &mask_logits, h, w, &self.sensor),
                     range,
                     mask_logits,
                 }

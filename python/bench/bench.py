@@ -1,0 +1,144 @@
+"""Speed of the Python package, printed (README "In Python" quotes a run).
+
+    python python/bench/bench.py [--cli target/release/atppnet] [--points 120000]
+        [--rounds 3] [--iters 3] [--sizes 16x512 64x2048] [--skip-chamfer] [--skip-session]
+
+1. chamfer_distance on two consecutive simulated KITTI-size scans (HDL-64, `atppnet
+   simulate`), cut to --points each, against scipy.spatial.cKDTree (a tree on each
+   cloud, both directions, build included; workers=1 and all cores) and chunked
+   torch.cdist on the CPU (4096-row chunks, both directions), where those are installed.
+2. Session.predict against the Rust Session (`atppnet bench --json`, which times
+   Session::predict_timed in the same way) at the same size, weights, adapter and
+   forms, in interleaved rounds: the overhead of the binding (argument conversion,
+   result arrays) is the ratio of the medians minus 1.
+
+Build the package with the release profile (`pip install ./python`) and the CLI with
+`cargo build --release` before measuring; state the machine load (`uptime`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+import atppnet_wgpu as aw
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+WEIGHTS = os.path.join(ROOT, "weights", "atppnet_sim_16x512.safetensors")
+
+
+def median_time(fn, reps):
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts)
+
+
+def scan_pair(cli, n):
+    with tempfile.TemporaryDirectory() as d:
+        subprocess.run([cli, "simulate", "--out", d, "--seed", "9100", "--frames", "2"], check=True,
+                       capture_output=True)
+        scans = sorted(glob.glob(os.path.join(d, "velodyne", "*.bin")))
+        a, b = (np.fromfile(p, np.float32).reshape(-1, 4)[:, :3] for p in scans)
+    r = np.random.default_rng(0)
+    pick = lambda c: c[np.sort(r.choice(len(c), min(n, len(c)), replace=False))]  # noqa: E731
+    return pick(a), pick(b)
+
+
+def bench_chamfer(cli, n, reps):
+    a, b = scan_pair(cli, n)
+    print(f"chamfer: two consecutive simulated HDL-64 scans, {len(a)} and {len(b)} points")
+    aw.chamfer_distance(a, b)  # pipelines compiled, context open
+    cd = aw.chamfer_distance(a, b)
+    t = median_time(lambda: aw.chamfer_distance(a, b), reps)
+    print(f"  atppnet_wgpu.chamfer_distance   {t * 1e3:9.1f} ms  CD {cd:.6f} m^2  ({aw.Context().name})")
+    try:
+        from scipy.spatial import cKDTree
+    except ImportError:
+        print("  scipy not installed: no cKDTree row")
+    else:
+        def kd(workers):
+            da, _ = cKDTree(b).query(a, workers=workers)
+            db, _ = cKDTree(a).query(b, workers=workers)
+            return np.mean(da.astype(np.float64) ** 2) + np.mean(db.astype(np.float64) ** 2)
+        ref = kd(1)
+        for w in (1, -1):
+            t = median_time(lambda: kd(w), reps)
+            print(f"  scipy cKDTree (workers={w:2d})     {t * 1e3:9.1f} ms  CD {ref:.6f} (rel. diff {abs(cd - ref) / ref:.1e})")
+    try:
+        import torch
+    except ImportError:
+        print("  torch not installed: no torch.cdist row")
+        return
+    ta, tb = torch.from_numpy(a), torch.from_numpy(b)
+
+    def cdist():
+        def near(q, t):
+            return torch.cat([torch.cdist(q[i:i + 4096], t).min(1).values ** 2
+                              for i in range(0, len(q), 4096)])
+        return (near(ta, tb).double().mean() + near(tb, ta).double().mean()).item()
+    tc = median_time(cdist, 1)
+    print(f"  torch.cdist, 4096-row chunks     {tc * 1e3:9.1f} ms  CD {cdist():.6f} "
+          f"(torch {torch.__version__}, {torch.get_num_threads()} threads)")
+
+
+def rust_forward_ms(cli, h, w, iters):
+    out = subprocess.run([cli, "bench", "--preset", "kitti", "--height", str(h), "--width", str(w),
+                          "--weights", WEIGHTS, "--iters", str(iters), "--json"],
+                         check=True, capture_output=True, text=True).stdout
+    return json.loads(out)["latency_ms"]["all"]
+
+
+def bench_session(cli, sizes, rounds, iters):
+    model = aw.Model.load(WEIGHTS)
+    for h, w in sizes:
+        s = aw.Session(model, 1, h, w)
+        past = np.random.default_rng(1).uniform(1, 80, (1, model.n_past, 1, h, w)).astype(np.float32)
+        s.predict(past)  # warm-up, as `atppnet bench` (--warmup 1)
+        py, rs = [], []
+        for _ in range(rounds):
+            for _ in range(iters):
+                t = time.perf_counter()
+                s.predict(past)
+                py.append((time.perf_counter() - t) * 1e3)
+            rs.extend(rust_forward_ms(cli, h, w, iters))
+        mp, mr = statistics.median(py), statistics.median(rs)
+        print(f"Session.predict {h}x{w} b1 ({s.adapter}): Python median {mp:.1f} ms, "
+              f"Rust Session median {mr:.1f} ms ({len(py)} forwards each, {rounds} interleaved rounds), "
+              f"overhead {100 * (mp / mr - 1):+.2f}%")
+        s.close()
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cli", default=os.path.join(ROOT, "target", "release", "atppnet"))
+    ap.add_argument("--points", type=int, default=120_000)
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--iters", type=int, default=3)
+    ap.add_argument("--sizes", nargs="*", default=["16x512", "64x2048"])
+    ap.add_argument("--skip-chamfer", action="store_true")
+    ap.add_argument("--skip-session", action="store_true")
+    a = ap.parse_args()
+    print("load:", os.getloadavg(), "cores:", os.cpu_count())
+    if not a.skip_chamfer:
+        bench_chamfer(a.cli, a.points, a.reps)
+    if not a.skip_session:
+        sizes = [tuple(int(x) for x in s.split("x")) for s in a.sizes]
+        bench_session(a.cli, sizes, a.rounds, a.iters)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
