@@ -70,10 +70,10 @@ pub fn reproject<'py>(
     points_array(py, &pts)
 }
 
-fn cloud_pair(
-    a: &Bound<'_, PyAny>,
-    b: &Bound<'_, PyAny>,
-) -> PyResult<(Vec<[f32; 3]>, Vec<[f32; 3]>)> {
+/// Two `[n, 3]` clouds.
+type Clouds = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+
+fn cloud_pair(a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>) -> PyResult<Clouds> {
     let (a, b) = (Floats::points(a, "a")?, Floats::points(b, "b")?);
     for (name, c) in [("a", &a), ("b", &b)] {
         if c.is_empty() {

@@ -144,6 +144,9 @@ pub struct PySession {
     adapter: String,
 }
 
+/// `(rv, mask_logits)` arrays.
+type Outputs<'py> = (Bound<'py, PyArrayDyn<f32>>, Bound<'py, PyArrayDyn<f32>>);
+
 fn closed() -> PyErr {
     PyRuntimeError::new_err("session is closed")
 }
@@ -185,11 +188,7 @@ impl PySession {
         })
     }
 
-    fn predict<'py>(
-        &self,
-        py: Python<'py>,
-        past: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyArrayDyn<f32>>, Bound<'py, PyArrayDyn<f32>>)> {
+    fn predict<'py>(&self, py: Python<'py>, past: &Bound<'py, PyAny>) -> PyResult<Outputs<'py>> {
         let f = Floats::with_rank(past, "past", 5, "[B, M, C, H, W]")?;
         if f.shape[1..] != self.shape[1..] || f.shape[0] == 0 || f.shape[0] > self.shape[0] {
             return Err(crate::convert::value_error(format!(
