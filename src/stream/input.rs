@@ -46,15 +46,24 @@ fn image_frame(img: &RangeImage, channels: usize, sensor: &SensorConfig) -> Resu
     Ok(v)
 }
 
-/// The frame of a flattened `[n, k]` array of `format`.
-fn raw_frame(
-    format: ScanFormat,
-    data: &[f32],
-    channels: usize,
-    sensor: &SensorConfig,
-) -> Result<Vec<f32>> {
-    let img = format.project(&format.decode_floats(data)?, sensor);
-    image_frame(&img, channels, sensor)
+impl ScanInput<'_> {
+    /// The range image of a raw scan (`Kitti`, `NuScenes`, `Points`), projected as the
+    /// reference's preprocessing of its format does (what [`super::StreamPredictor::push`]
+    /// feeds the network); a ready image is returned as it is, and a frame is an error.
+    pub fn project(&self, sensor: &SensorConfig) -> Result<RangeImage> {
+        let raw = |format: ScanFormat, d: &[f32]| -> Result<RangeImage> {
+            Ok(format.project(&format.decode_floats(d)?, sensor))
+        };
+        match *self {
+            ScanInput::Kitti(d) => raw(ScanFormat::Kitti, d),
+            ScanInput::NuScenes(d) => raw(ScanFormat::NuScenes, d),
+            ScanInput::Points(p, projection) => Ok(projection.project(p, sensor)),
+            ScanInput::Image(img) => Ok(img.clone()),
+            ScanInput::Frame(_) => Err(Error::Input(
+                "a network frame is already projected; give raw points".into(),
+            )),
+        }
+    }
 }
 
 /// Projects (if raw) and checks one scan, giving the `[C, H, W]` frame the encoder reads.
@@ -64,10 +73,8 @@ pub(super) fn to_frame(
     sensor: &SensorConfig,
 ) -> Result<Vec<f32>> {
     let frame = match input {
-        ScanInput::Kitti(d) => raw_frame(ScanFormat::Kitti, d, channels, sensor)?,
-        ScanInput::NuScenes(d) => raw_frame(ScanFormat::NuScenes, d, channels, sensor)?,
-        ScanInput::Points(p, projection) => {
-            image_frame(&projection.project(p, sensor), channels, sensor)?
+        ScanInput::Kitti(_) | ScanInput::NuScenes(_) | ScanInput::Points(..) => {
+            image_frame(&input.project(sensor)?, channels, sensor)?
         }
         ScanInput::Image(img) => image_frame(img, channels, sensor)?,
         ScanInput::Frame(f) => {
