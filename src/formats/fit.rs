@@ -313,6 +313,7 @@ mod tests {
             scenario: Scenario::City,
             sensor,
             threads: 1,
+            ..SimConfig::default()
         })
         .unwrap();
         let scans: Vec<_> = (0..3).map(|f| sim.scan(f).unwrap()).collect();
