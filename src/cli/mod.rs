@@ -3,11 +3,13 @@
 //! and `main` prints them and exits non-zero.
 
 mod bench;
+mod bench_odometry;
 mod demo;
 mod device_json;
 mod eval;
 mod info;
 mod merge_stats;
+mod odometry;
 pub mod paths;
 mod predict;
 mod preprocess;
@@ -79,24 +81,8 @@ impl GpuArgs {
     }
 }
 
-/// A sensor preset by name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum SensorPreset {
-    /// Velodyne HDL-64 (KITTI): 64 x 2048, +3..-25 deg, 1..85 m.
-    Kitti,
-    /// Velodyne HDL-32E (nuScenes): 32 x 1024, +10..-30 deg, 1..70 m.
-    Nuscenes,
-}
-
-impl SensorPreset {
-    /// The preset's configuration.
-    pub fn config(self) -> SensorConfig {
-        match self {
-            SensorPreset::Kitti => SensorConfig::kitti(),
-            SensorPreset::Nuscenes => SensorConfig::nuscenes(),
-        }
-    }
-}
+/// `--sensor` values: the library's presets (clap's `ValueEnum` is derived there).
+pub use crate::formats::SensorPreset;
 
 /// `--precision` values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ValueEnum)]
@@ -220,6 +206,9 @@ pub enum Command {
     Eval(Box<EvalArgs>),
     /// Pool the stats files of `eval --shard K/N` runs into the statistics of one run.
     MergeStats(merge_stats::MergeStatsArgs),
+    /// LiDAR odometry (KISS-ICP's method) over a folder of scans: KITTI poses, and
+    /// APE / RPE against ground truth.
+    Odometry(odometry::OdometryArgs),
 }
 
 /// Sensor overrides shared by several subcommands (applied over the checkpoint's config).
@@ -330,6 +319,7 @@ pub fn execute(cli: &Cli) -> Result<()> {
         Some(Command::Preprocess(a)) => preprocess::run(a),
         Some(Command::Eval(a)) => eval::run(a),
         Some(Command::MergeStats(a)) => merge_stats::run(a),
+        Some(Command::Odometry(a)) => odometry::run(a),
         None => {
             // No subcommand: the demo with its defaults (what `cargo run --release` does).
             demo::run(&demo::DemoArgs::parse_defaults())

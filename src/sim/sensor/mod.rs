@@ -14,6 +14,7 @@ use std::f64::consts::PI;
 use super::scene::{Prim, Shape};
 use crate::config::SensorConfig;
 use crate::error::{Error, Result};
+use crate::formats::SensorPreset;
 use crate::rng::{hash3, normal_from_bits, unit_f64};
 
 /// Geometry and return model of a spinning multi-beam LiDAR.
@@ -43,35 +44,16 @@ pub struct SensorModel {
 
 impl SensorModel {
     /// Velodyne HDL-64E as mounted on the KITTI car: 64 beams over +3..-25 deg, 2048
-    /// columns, 10 Hz, 1.73 m above the ground, 120 m reach, 2 cm noise.
+    /// columns, 10 Hz, 1.73 m above the ground, 120 m reach, 2 cm noise
+    /// ([`SensorPreset::sim_model`]).
     pub fn kitti() -> Self {
-        Self {
-            beams: 64,
-            columns: 2048,
-            fov_up_deg: 3.0,
-            fov_down_deg: -25.0,
-            mount_height: 1.73,
-            rate_hz: 10.0,
-            max_range: 120.0,
-            min_range: 0.9,
-            range_noise: 0.02,
-            dropout: 0.005,
-        }
+        SensorPreset::Kitti.sim_model()
     }
 
     /// Velodyne HDL-32E as on the nuScenes car: 32 beams over +10..-30 deg, 1024
-    /// columns, 20 Hz, 1.84 m above the ground, 100 m reach.
+    /// columns, 20 Hz, 1.84 m above the ground, 100 m reach ([`SensorPreset::sim_model`]).
     pub fn nuscenes() -> Self {
-        Self {
-            beams: 32,
-            columns: 1024,
-            fov_up_deg: 10.0,
-            fov_down_deg: -30.0,
-            mount_height: 1.84,
-            rate_hz: 20.0,
-            max_range: 100.0,
-            ..Self::kitti()
-        }
+        SensorPreset::NuScenes.sim_model()
     }
 
     /// The range-image geometry of `cfg` (rows, columns, field of view) with KITTI's
@@ -144,13 +126,15 @@ impl Default for SensorModel {
 }
 
 /// Solids in the sensor frame (x forward, y left, z up, origin at the optical centre) and
-/// the optional ground plane `z = ground_z`.
+/// the ground: a height field `terrain` when set, else the optional plane `z = ground_z`.
 #[derive(Clone, Debug, Default)]
 pub struct LocalScene {
     /// The solids.
     pub prims: Vec<Prim>,
     /// Height of the flat ground in the sensor frame (`-mount_height`), or `None`.
     pub ground_z: Option<f64>,
+    /// A ground that is not a plane (the realistic model); it replaces `ground_z`.
+    pub terrain: Option<LocalTerrain>,
 }
 
 /// Ground reflectivity (asphalt).
@@ -241,6 +225,7 @@ struct Candidate {
 }
 
 /// Per-beam constants.
+#[derive(Clone, Copy)]
 struct Beam {
     tan: f64,
     cos: f64,
@@ -310,13 +295,21 @@ fn footprint(shape: &Shape, ux: f64, uy: f64) -> Option<(f64, f64, [f64; 2])> {
 }
 
 /// Whether a solid stops every beam of a column at or before `rho_in`: it stands on the
-/// ground and is taller than the top beam at that distance.
-fn blocks_all(shape: &Shape, rho_in: f64, ground_z: Option<f64>, top_tan: f64) -> bool {
+/// ground (its bottom at or below `ground(rho_in)`, the lowest the ground can be there)
+/// and is taller than the top beam at that distance.
+fn blocks_all(
+    shape: &Shape,
+    rho_in: f64,
+    ground: impl Fn(f64) -> Option<f64>,
+    top_tan: f64,
+) -> bool {
     let (Shape::Box { z, .. } | Shape::Cylinder { z, .. }) = *shape else {
         return false;
     };
-    let Some(g) = ground_z else { return false };
-    rho_in >= 0.0 && z[0] <= g + 1e-6 && z[1] >= rho_in * top_tan
+    if rho_in < 0.0 || z[1] < rho_in * top_tan {
+        return false;
+    }
+    ground(rho_in).is_some_and(|g| z[0] <= g + 1e-6)
 }
 
 /// The first hit of beam `b` on candidate `c`: `(rho, normal)`.
@@ -446,4 +439,8 @@ fn hit_cone(
 }
 
 mod cast;
-pub use cast::cast_scan;
+mod firing;
+mod ground;
+pub use cast::{cast_scan, cast_scan_with};
+pub use firing::{tilt_matrix, Firing};
+pub use ground::{LocalTerrain, LocalWave};
