@@ -13,6 +13,9 @@
 //! pose there, but not a meaningful one). Other degenerate scenes (a featureless
 //! tunnel) are not detected.
 
+// Dense 6x6 and 3x3 linear algebra reads as the formulas with indices.
+#![allow(clippy::needless_range_loop)]
+
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use super::se3::{hat, Pose};
