@@ -334,7 +334,7 @@ impl Simulator {
         let (sn, cs) = p.heading.sin_cos();
         let forward = g[0] * cs + g[1] * sn;
         let left = -g[0] * sn + g[1] * cs + t.crown_slope(lat);
-        let h = rng::hash3(self.cfg.seed, 0x7669_6272_6174_65, frame as u64); // "vibrate"
+        let h = rng::hash3(self.cfg.seed, 0x76_6962_7261_7465, frame as u64); // "vibrate"
         let vib = |a: u64, std_deg: f64| {
             std_deg.to_radians() * rng::normal_from_bits(rng::hash3(h, a, 0), rng::hash3(h, a, 1))
         };

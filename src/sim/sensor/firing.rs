@@ -70,7 +70,7 @@ impl Firing {
             .map(|g| col * (2.0 * g as f64 - 3.0 + 0.3 * (2.0 * rng.f64() - 1.0)))
             .collect();
         let azimuth_offset = (0..m.beams).map(|k| groups[k % AZIMUTH_GROUPS]).collect();
-        let start = unit_f64(hash3(seed, 0x7068_6173_65, 0)); // "phase"
+        let start = unit_f64(hash3(seed, 0x70_6861_7365, 0)); // "phase"
         let phase = col * ((start + frame as f64 * PHASE_STEP).fract() - 0.5);
         Self {
             elevation,
