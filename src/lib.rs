@@ -15,6 +15,8 @@ pub mod metrics;
 pub mod model;
 pub mod plan;
 pub mod rng;
+#[cfg(feature = "logs")]
+pub mod robotlog;
 pub mod session;
 pub mod sim;
 pub mod stream;

@@ -35,40 +35,86 @@ pub fn atomic_write_with(
     path: &Path,
     fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<()> {
-    let target = resolve_symlinks(path)?;
-    refuse_special(path, &target)?;
-    let dir = parent_dir(&target);
-    let name = target
-        .file_name()
-        .ok_or_else(|| Error::format(path, "not a file path"))?
-        .to_string_lossy()
-        .into_owned();
-    remove_stale_once(&dir);
-    let (tmp, file) = create_temp(&dir, &name).map_err(|e| Error::io(path, e))?;
-    let result = (|| -> std::io::Result<()> {
-        let mut w = BufWriter::new(file);
-        fill(&mut w)?;
-        let file = w.into_inner().map_err(|e| e.into_error())?;
-        if let Ok(meta) = fs::metadata(&target) {
-            // Replacing a file keeps its permissions (a fresh one gets the umask's).
-            file.set_permissions(meta.permissions())?;
+    let (tmp, file) = AtomicFile::create(path)?;
+    let mut w = BufWriter::new(file);
+    let filled = fill(&mut w).and_then(|()| w.into_inner().map_err(|e| e.into_error()));
+    match filled {
+        Ok(file) => tmp.commit(file),
+        Err(e) => Err(Error::io(path, e)), // `tmp` is dropped: the temp file goes
+    }
+}
+
+/// A file being written atomically for callers that need the [`fs::File`] itself (a
+/// writer that seeks): [`AtomicFile::create`] gives the temporary file, [`commit`]
+/// (`AtomicFile::commit`) makes it the destination, and dropping it uncommitted (an
+/// error on the way) removes the temporary file, leaving the destination as it was.
+#[derive(Debug)]
+pub struct AtomicFile {
+    path: PathBuf,
+    target: PathBuf,
+    dir: PathBuf,
+    tmp: Option<PathBuf>,
+}
+
+impl AtomicFile {
+    /// Opens a new temporary file beside `path` (see the module docs for the rules).
+    pub fn create(path: &Path) -> Result<(Self, fs::File)> {
+        let target = resolve_symlinks(path)?;
+        refuse_special(path, &target)?;
+        let dir = parent_dir(&target);
+        let name = target
+            .file_name()
+            .ok_or_else(|| Error::format(path, "not a file path"))?
+            .to_string_lossy()
+            .into_owned();
+        remove_stale_once(&dir);
+        let (tmp, file) = create_temp(&dir, &name).map_err(|e| Error::io(path, e))?;
+        let me = Self {
+            path: path.to_path_buf(),
+            target,
+            dir,
+            tmp: Some(tmp),
+        };
+        Ok((me, file))
+    }
+
+    /// Syncs `file` (the one [`AtomicFile::create`] gave, fully written) and renames it
+    /// over the destination.
+    pub fn commit(mut self, file: fs::File) -> Result<()> {
+        let Some(tmp) = self.tmp.take() else {
+            return Ok(());
+        };
+        let synced = (|| -> std::io::Result<()> {
+            if let Ok(meta) = fs::metadata(&self.target) {
+                // Replacing a file keeps its permissions (a fresh one gets the umask's).
+                file.set_permissions(meta.permissions())?;
+            }
+            file.sync_all()
+        })();
+        drop(file);
+        if let Err(e) = synced {
+            let _ = fs::remove_file(&tmp);
+            return Err(Error::io(&self.path, e));
         }
-        file.sync_all()
-    })();
-    if let Err(e) = result {
-        let _ = fs::remove_file(&tmp);
-        return Err(Error::io(path, e));
+        fs::rename(&tmp, &self.target).map_err(|e| {
+            let _ = fs::remove_file(&tmp);
+            Error::io(&self.path, e)
+        })?;
+        // The rename itself is durable once the directory is synced (best effort: not
+        // every platform can open a directory).
+        if let Ok(d) = fs::File::open(&self.dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
     }
-    fs::rename(&tmp, &target).map_err(|e| {
-        let _ = fs::remove_file(&tmp);
-        Error::io(path, e)
-    })?;
-    // The rename itself is durable once the directory is synced (best effort: not
-    // every platform can open a directory).
-    if let Ok(d) = fs::File::open(&dir) {
-        let _ = d.sync_all();
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if let Some(tmp) = self.tmp.take() {
+            let _ = fs::remove_file(tmp);
+        }
     }
-    Ok(())
 }
 
 fn parent_dir(path: &Path) -> PathBuf {

@@ -16,7 +16,7 @@ mod scan;
 mod sequence;
 
 pub(crate) use atomic::read_capped;
-pub use atomic::{atomic_write, atomic_write_with, install_dirs, temp_dir_beside};
+pub use atomic::{atomic_write, atomic_write_with, install_dirs, temp_dir_beside, AtomicFile};
 pub use npy::{read_npy_f32, write_npy_f32, NpyArray};
 pub use projection::{
     masked_range, project, project_with, reproject, target_points, Precision, RangeImage,

@@ -1,0 +1,240 @@
+//! Writing an MCAP log of predicted clouds (with the `mcap` crate's writer: chunking,
+//! zstd, message and chunk indexes, the summary a seeking reader needs).
+//!
+//! Each predicted cloud is a `sensor_msgs/msg/PointCloud2` (x, y, z FLOAT32, `height =
+//! 1`, `point_step = 12`, packed rows) on `/atppnet/prediction/step<k>`, always in
+//! ROS 2's CDR (little-endian), under the schema and channel metadata rosbag2 writes
+//! (`ros2msg` with the full concatenated definition, `offered_qos_profiles`), profile
+//! `ros2`. Input messages can be copied in unchanged ([`LogWriter::copy_from`]) so a
+//! viewer shows truth and prediction on one time line. The file is written atomically:
+//! until [`LogWriter::finish`] returns, nothing is at the output path.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use mcap::records::MessageHeader;
+
+use super::{encode_xyz_cdr, RobotLog};
+use crate::data::AtomicFile;
+use crate::error::{Error, Result};
+
+/// Topics of the predicted clouds: this prefix, then the step `k` (1-based).
+pub const PREDICTION_TOPIC_PREFIX: &str = "/atppnet/prediction/step";
+
+/// `sensor_msgs/msg/PointCloud2` as rosbag2 stores it (`ros2msg`): the message, then each
+/// type it uses after a line of 80 `=` and a `MSG:` line.
+pub const POINTCLOUD2_DEFINITION: &str = "\
+std_msgs/Header header
+uint32 height
+uint32 width
+sensor_msgs/PointField[] fields
+bool is_bigendian
+uint32 point_step
+uint32 row_step
+uint8[] data
+bool is_dense
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+================================================================================
+MSG: sensor_msgs/PointField
+uint8 INT8=1
+uint8 UINT8=2
+uint8 INT16=3
+uint8 UINT16=4
+uint8 INT32=5
+uint8 UINT32=6
+uint8 FLOAT32=7
+uint8 FLOAT64=8
+string name
+uint32 offset
+uint8 datatype
+uint32 count
+";
+
+/// The QoS profile `ros2 bag record` stores for a topic (Humble's integer form, which
+/// every later rosbag2 still reads): reliable, volatile, default durations.
+const OFFERED_QOS: &str = "\
+- history: 3
+  depth: 0
+  reliability: 1
+  durability: 2
+  deadline:
+    sec: 9223372036
+    nsec: 854775807
+  lifespan:
+    sec: 9223372036
+    nsec: 854775807
+  liveliness: 1
+  liveliness_lease_duration:
+    sec: 9223372036
+    nsec: 854775807
+  avoid_ros_namespace_conventions: false
+";
+
+type McapWriter = mcap::Writer<BufWriter<File>>;
+
+/// An MCAP log being written (see the module docs).
+pub struct LogWriter {
+    path: PathBuf,
+    file: Option<(AtomicFile, McapWriter)>,
+    schema: u16,
+    steps: BTreeMap<usize, u16>,
+    copied: HashMap<(String, String, Vec<u8>), u16>,
+    sequence: u32,
+    messages: u64,
+}
+
+fn mcap_err(path: &Path, e: mcap::McapError) -> Error {
+    Error::format(path, format!("writing MCAP: {e}"))
+}
+
+impl LogWriter {
+    /// Starts a log at `path` (a temporary file beside it until [`LogWriter::finish`]).
+    pub fn create(path: &Path) -> Result<Self> {
+        let (atomic, file) = AtomicFile::create(path)?;
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("ros2")
+            .library(concat!("atppnet-", env!("CARGO_PKG_VERSION")));
+        let mut w = opts
+            .create(BufWriter::new(file))
+            .map_err(|e| mcap_err(path, e))?;
+        let schema = w
+            .add_schema(
+                "sensor_msgs/msg/PointCloud2",
+                "ros2msg",
+                POINTCLOUD2_DEFINITION.as_bytes(),
+            )
+            .map_err(|e| mcap_err(path, e))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            file: Some((atomic, w)),
+            schema,
+            steps: BTreeMap::new(),
+            copied: HashMap::new(),
+            sequence: 0,
+            messages: 0,
+        })
+    }
+
+    fn writer(&mut self) -> Result<&mut McapWriter> {
+        match self.file.as_mut() {
+            Some((_, w)) => Ok(w),
+            None => Err(Error::format(&self.path, "the log was already finished")),
+        }
+    }
+
+    /// Writes one predicted cloud: step `step` (1-based) stamped `stamp_ns` (header,
+    /// log and publish time) in `frame_id`.
+    pub fn write_prediction(
+        &mut self,
+        stamp_ns: u64,
+        frame_id: &str,
+        step: usize,
+        points: &[[f32; 3]],
+    ) -> Result<()> {
+        if step == 0 {
+            return Err(Error::Input("prediction steps count from 1".into()));
+        }
+        let path = self.path.clone();
+        let schema = self.schema;
+        let channel = match self.steps.get(&step) {
+            Some(&c) => c,
+            None => {
+                let meta = BTreeMap::from([("offered_qos_profiles".to_string(), OFFERED_QOS.to_string())]);
+                let topic = format!("{PREDICTION_TOPIC_PREFIX}{step}");
+                let c = self
+                    .writer()?
+                    .add_channel(schema, &topic, "cdr", &meta)
+                    .map_err(|e| mcap_err(&path, e))?;
+                self.steps.insert(step, c);
+                c
+            }
+        };
+        let data = encode_xyz_cdr(stamp_ns, frame_id, points);
+        self.put(channel, stamp_ns, stamp_ns, &data)
+    }
+
+    fn put(&mut self, channel_id: u16, log_time: u64, publish_time: u64, data: &[u8]) -> Result<()> {
+        let path = self.path.clone();
+        let sequence = self.sequence;
+        self.sequence = self.sequence.wrapping_add(1);
+        self.messages += 1;
+        let header = MessageHeader {
+            channel_id,
+            sequence,
+            log_time,
+            publish_time,
+        };
+        self.writer()?
+            .write_to_known_channel(&header, data)
+            .map_err(|e| mcap_err(&path, e))
+    }
+
+    /// Copies every message of `topics` from `log` unchanged (schema, channel and its
+    /// metadata, record times, bytes); returns how many. A topic the log does not have
+    /// is an error naming the log's topics.
+    pub fn copy_from(&mut self, log: &RobotLog, topics: &[String]) -> Result<u64> {
+        for t in topics {
+            if !log.topics().iter().any(|i| i.topic == *t) {
+                let have: Vec<&str> = log.topics().iter().map(|i| i.topic.as_str()).collect();
+                return Err(Error::format(
+                    log.path(),
+                    format!("has no topic `{t}` to copy; its topics: {}", have.join(", ")),
+                ));
+            }
+        }
+        let mut n = 0;
+        log.for_each_message(topics, &mut |m| {
+            let c = &m.channel;
+            let key = (c.topic.clone(), c.message_encoding.clone(), c.schema.data.clone());
+            let id = match self.copied.get(&key) {
+                Some(&id) => id,
+                None => {
+                    let path = self.path.clone();
+                    let w = self.writer()?;
+                    let schema = match c.schema.name.is_empty() {
+                        true => 0,
+                        false => w
+                            .add_schema(&c.schema.name, &c.schema.encoding, &c.schema.data)
+                            .map_err(|e| mcap_err(&path, e))?,
+                    };
+                    let id = w
+                        .add_channel(schema, &c.topic, &c.message_encoding, &c.metadata)
+                        .map_err(|e| mcap_err(&path, e))?;
+                    self.copied.insert(key, id);
+                    id
+                }
+            };
+            n += 1;
+            self.put(id, m.log_time, m.publish_time, m.data)
+        })?;
+        Ok(n)
+    }
+
+    /// Messages written so far (predictions and copies).
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    /// Writes the summary and footer and moves the file to its path.
+    pub fn finish(mut self) -> Result<()> {
+        let Some((atomic, mut w)) = self.file.take() else {
+            return Ok(());
+        };
+        w.finish().map_err(|e| mcap_err(&self.path, e))?;
+        let file = w
+            .into_inner()
+            .into_inner()
+            .map_err(|e| Error::io(&self.path, e.into_error()))?;
+        atomic.commit(file)
+    }
+}
