@@ -39,7 +39,12 @@ fn cloud(stamp: u64, points: &[[f32; 4]], step: u32) -> Vec<u8> {
     put(&mut b, W);
     let (ioff, idt) = if step == 16 { (12, 7u8) } else { (16, 4) };
     put(&mut b, 4);
-    for (name, off, dt) in [("x", 0, 7u8), ("y", 4, 7), ("z", 8, 7), ("intensity", ioff, idt)] {
+    for (name, off, dt) in [
+        ("x", 0, 7u8),
+        ("y", 4, 7),
+        ("z", 8, 7),
+        ("intensity", ioff, idt),
+    ] {
         string(&mut b, name);
         put(&mut b, off);
         b.push(dt);
@@ -80,9 +85,15 @@ fn write_log(path: &Path, step: u32) {
         .create(file)
         .expect("mcap writer");
     let schema = w
-        .add_schema("sensor_msgs/msg/PointCloud2", "ros2msg", POINTCLOUD2_DEFINITION.as_bytes())
+        .add_schema(
+            "sensor_msgs/msg/PointCloud2",
+            "ros2msg",
+            POINTCLOUD2_DEFINITION.as_bytes(),
+        )
         .expect("schema");
-    let ch = w.add_channel(schema, "/velodyne_points", "cdr", &BTreeMap::new()).expect("channel");
+    let ch = w
+        .add_channel(schema, "/velodyne_points", "cdr", &BTreeMap::new())
+        .expect("channel");
     for f in 0..SCANS {
         let stamp = 1_700_000_000_000_000_000 + f as u64 * 100_000_000;
         let pts = sim.scan(f).expect("frame");
@@ -92,7 +103,8 @@ fn write_log(path: &Path, step: u32) {
             log_time: stamp,
             publish_time: stamp,
         };
-        w.write_to_known_channel(&header, &cloud(stamp, &pts, step)).expect("message");
+        w.write_to_known_channel(&header, &cloud(stamp, &pts, step))
+            .expect("message");
     }
     w.finish().expect("finish");
 }
@@ -100,20 +112,29 @@ fn write_log(path: &Path, step: u32) {
 fn read(c: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("atppnet-bench-robotlog-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    for (name, step) in [("kitti-like, point_step 16", 16), ("ouster-like, point_step 48", 48)] {
+    for (name, step) in [
+        ("kitti-like, point_step 16", 16),
+        ("ouster-like, point_step 48", 48),
+    ] {
         let path = dir.join(format!("log{step}.mcap"));
         write_log(&path, step);
         let log = RobotLog::open(&path, None).expect("bench log opens");
         let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
         let n = log.read(0).expect("scan").len();
-        eprintln!("{name}: {SCANS} scans, {bytes} bytes zstd, {n} points in scan 0 of {}", H * W);
+        eprintln!(
+            "{name}: {SCANS} scans, {bytes} bytes zstd, {n} points in scan 0 of {}",
+            H * W
+        );
         let mut i = 0;
-        c.bench_function(&format!("read+decode 64x2048 scan, zstd MCAP, {name}"), |b| {
-            b.iter(|| {
-                i = (i + 1) % SCANS;
-                black_box(log.read(i).expect("scan"))
-            })
-        });
+        c.bench_function(
+            &format!("read+decode 64x2048 scan, zstd MCAP, {name}"),
+            |b| {
+                b.iter(|| {
+                    i = (i + 1) % SCANS;
+                    black_box(log.read(i).expect("scan"))
+                })
+            },
+        );
         c.bench_function(&format!("open (index) {SCANS}-scan log, {name}"), |b| {
             b.iter(|| black_box(RobotLog::open(&path, None).expect("opens")))
         });

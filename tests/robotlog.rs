@@ -46,14 +46,26 @@ fn every_fixture_decodes_to_the_generators_points() {
         let want = expected_points(name);
         let mut at = 0;
         for (i, s) in scans.iter().enumerate() {
-            assert_eq!(log.stamp_ns(i), s["stamp_ns"].as_u64().unwrap(), "{name} scan {i}: stamp");
-            assert_eq!(log.frame_id(i), s["frame_id"].as_str().unwrap(), "{name} scan {i}: frame");
+            assert_eq!(
+                log.stamp_ns(i),
+                s["stamp_ns"].as_u64().unwrap(),
+                "{name} scan {i}: stamp"
+            );
+            assert_eq!(
+                log.frame_id(i),
+                s["frame_id"].as_str().unwrap(),
+                "{name} scan {i}: frame"
+            );
             let n = s["points"].as_u64().unwrap() as usize;
             let got = log.read(i).unwrap().points;
             // Exact: the decoder reads the same float32 / integer values the generator
             // stored (f64 coordinates rounded to f32 as numpy's astype does).
             let bits = |v: &[[f32; 4]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&got), bits(&want[at..at + n]), "{name} scan {i}: points");
+            assert_eq!(
+                bits(&got),
+                bits(&want[at..at + n]),
+                "{name} scan {i}: points"
+            );
             at += n;
         }
         assert_eq!(at, want.len(), "{name}: all expected points used");
@@ -74,7 +86,10 @@ fn a_single_cloud_topic_is_taken_by_itself_with_stamps_periods_and_scenes() {
     // scan's, whose stamp is zero: its log time is used.
     assert_eq!(log.log_time_ns(0) - log.stamp_ns(0), 5_000_000);
     assert_eq!(log.log_time_ns(7), log.stamp_ns(7));
-    assert_eq!(log.default_copy_topics(), ["/velodyne_points", "/tf", "/tf_static"]);
+    assert_eq!(
+        log.default_copy_topics(),
+        ["/velodyne_points", "/tf", "/tf_static"]
+    );
     let rb = RobotLog::open(&dir().join("rosbag2"), None).unwrap();
     assert_eq!(rb.topic(), "/points");
     let via_yaml = RobotLog::open(&dir().join("rosbag2/metadata.yaml"), None).unwrap();
@@ -95,12 +110,24 @@ fn a_cut_off_log_is_read_up_to_its_last_complete_record_with_a_warning() {
 fn topic_choice_errors_list_the_cloud_topics() {
     let two = dir().join("two_topics.mcap");
     let e = err(&two, None);
-    assert!(e.contains("2 PointCloud2 topics") && e.contains("/lidar_front") && e.contains("/lidar_rear") && e.contains("--topic"), "{e}");
+    assert!(
+        e.contains("2 PointCloud2 topics")
+            && e.contains("/lidar_front")
+            && e.contains("/lidar_rear")
+            && e.contains("--topic"),
+        "{e}"
+    );
     let e = err(&two, Some("/velodyne_points"));
-    assert!(e.contains("no PointCloud2 topic `/velodyne_points`") && e.contains("/lidar_rear"), "{e}");
+    assert!(
+        e.contains("no PointCloud2 topic `/velodyne_points`") && e.contains("/lidar_rear"),
+        "{e}"
+    );
     // /tf exists but is not a cloud topic.
     let e = err(&dir().join("plain.mcap"), Some("/tf"));
-    assert!(e.contains("no PointCloud2 topic `/tf`") && e.contains("/velodyne_points"), "{e}");
+    assert!(
+        e.contains("no PointCloud2 topic `/tf`") && e.contains("/velodyne_points"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -108,12 +135,27 @@ fn bad_logs_are_named_errors() {
     let d = dir();
     let cases: [(&str, &[&str]); 8] = [
         ("corrupt_chunk.mcap", &["corrupt chunk at byte"]),
-        ("unknown_encoding.mcap", &["message encoding `json`", "/points"]),
+        (
+            "unknown_encoding.mcap",
+            &["message encoding `json`", "/points"],
+        ),
         ("no_xyz.mcap", &["no `x` field"]),
-        ("field_beyond_step.mcap", &["field `z` ends at byte 14, beyond point_step 12"]),
-        ("drive.bag", &["ROS 1 bag", "rosbags-convert --src", "--dst-storage mcap"]),
-        ("sqlite_bag", &["SQLite bag", "rosbags-convert --src", "ros2 bag convert"]),
-        ("sqlite_bag/sqlite_bag.db3", &["SQLite bag", "rosbags-convert --src"]),
+        (
+            "field_beyond_step.mcap",
+            &["field `z` ends at byte 14, beyond point_step 12"],
+        ),
+        (
+            "drive.bag",
+            &["ROS 1 bag", "rosbags-convert --src", "--dst-storage mcap"],
+        ),
+        (
+            "sqlite_bag",
+            &["SQLite bag", "rosbags-convert --src", "ros2 bag convert"],
+        ),
+        (
+            "sqlite_bag/sqlite_bag.db3",
+            &["SQLite bag", "rosbags-convert --src"],
+        ),
         ("expected.json", &["not an MCAP file"]),
     ];
     for (file, needles) in cases {
@@ -121,7 +163,10 @@ fn bad_logs_are_named_errors() {
         for n in needles {
             assert!(e.contains(n), "{file}: `{n}` not in: {e}");
         }
-        assert!(e.contains(file.split('/').next().unwrap()), "{file}: names the file: {e}");
+        assert!(
+            e.contains(file.split('/').next().unwrap()),
+            "{file}: names the file: {e}"
+        );
     }
 }
 
@@ -154,7 +199,8 @@ fn fuzzed_fixtures_never_panic() {
             2 => {
                 // A length-sized field overwritten with a huge or off-by-some value.
                 let i = rng.below(b.len() as u64 - 8) as usize;
-                let v = [u64::MAX, u32::MAX as u64, 1 << 40, rng.below(1 << 16)][rng.below(4) as usize];
+                let v =
+                    [u64::MAX, u32::MAX as u64, 1 << 40, rng.below(1 << 16)][rng.below(4) as usize];
                 b[i..i + 8].copy_from_slice(&v.to_le_bytes());
             }
             _ => {
@@ -193,9 +239,17 @@ fn written_logs_read_back_with_predictions_and_copied_topics() {
     let copied = w.copy_from(&src, &src.default_copy_topics()).unwrap();
     assert_eq!(copied, 8 + 8 + 1);
     let period = src.period_ns().unwrap();
-    let pts: Vec<[f32; 3]> = (0..50).map(|i| [i as f32, 1.0, -2.5 * i as f32 + 0.5]).collect();
+    let pts: Vec<[f32; 3]> = (0..50)
+        .map(|i| [i as f32, (i % 3) as f32, -2.5 * i as f32])
+        .collect();
     for k in 1..=3 {
-        w.write_prediction(src.stamp_ns(4) + k as u64 * period, src.frame_id(4), k, &pts).unwrap();
+        w.write_prediction(
+            src.stamp_ns(4) + k as u64 * period,
+            src.frame_id(4),
+            k,
+            &pts,
+        )
+        .unwrap();
     }
     assert!(!out.exists(), "nothing at the path before finish");
     w.finish().unwrap();
@@ -203,8 +257,18 @@ fn written_logs_read_back_with_predictions_and_copied_topics() {
     assert_eq!(back.len(), 1);
     assert_eq!(back.stamp_ns(0), src.stamp_ns(4) + 2 * period);
     assert_eq!(back.frame_id(0), "velodyne");
-    let got: Vec<[f32; 3]> = back.read(0).unwrap().points.iter().map(|p| [p[0], p[1], p[2]]).collect();
-    assert_eq!(got, pts[1..], "the point at the origin is dropped on reading");
+    let got: Vec<[f32; 3]> = back
+        .read(0)
+        .unwrap()
+        .points
+        .iter()
+        .map(|p| [p[0], p[1], p[2]])
+        .collect();
+    assert_eq!(
+        got,
+        pts[1..],
+        "the point at the origin is dropped on reading"
+    );
     // The copied clouds are the input's messages, byte for byte.
     let copy = RobotLog::open(&out, Some("/velodyne_points")).unwrap();
     assert_eq!(copy.len(), src.len());
@@ -214,7 +278,12 @@ fn written_logs_read_back_with_predictions_and_copied_topics() {
         assert_eq!(a, b, "scan {i}");
         assert_eq!(copy.log_time_ns(i), src.log_time_ns(i));
     }
-    let e = LogWriter::create(&tmp.join("x.mcap")).unwrap().copy_from(&src, &["/nope".into()]);
+    let e = LogWriter::create(&tmp.join("x.mcap"))
+        .unwrap()
+        .copy_from(&src, &["/nope".into()]);
     assert!(e.unwrap_err().to_string().contains("no topic `/nope`"));
-    assert!(!tmp.join("x.mcap").exists(), "a failed writer leaves nothing");
+    assert!(
+        !tmp.join("x.mcap").exists(),
+        "a failed writer leaves nothing"
+    );
 }

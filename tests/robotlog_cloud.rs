@@ -24,7 +24,11 @@ impl Enc {
             (true, false) => vec![0, 1, 0, 0],
             _ => Vec::new(),
         };
-        Self { b, cdr, big: big && cdr }
+        Self {
+            b,
+            cdr,
+            big: big && cdr,
+        }
     }
     fn pad(&mut self, n: usize) {
         if self.cdr {
@@ -35,7 +39,11 @@ impl Enc {
     }
     fn u32(&mut self, v: u32) {
         self.pad(4);
-        let bytes = if self.big { v.to_be_bytes() } else { v.to_le_bytes() };
+        let bytes = if self.big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        };
         self.b.extend_from_slice(&bytes);
     }
     fn u8(&mut self, v: u8) {
@@ -66,7 +74,11 @@ fn size(dt: u8) -> u32 {
 fn store(dt: u8, v: f64, big: bool) -> Vec<u8> {
     macro_rules! b {
         ($x:expr) => {
-            if big { $x.to_be_bytes().to_vec() } else { $x.to_le_bytes().to_vec() }
+            if big {
+                $x.to_be_bytes().to_vec()
+            } else {
+                $x.to_le_bytes().to_vec()
+            }
         };
     }
     match dt {
@@ -112,41 +124,100 @@ fn special(pick: u8, v: f64) -> f64 {
 
 fn case() -> impl Strategy<Value = Case> {
     (
-        (any::<bool>(), any::<bool>(), any::<bool>(), prop::sample::select(vec![7u8, 8])),
-        (prop::option::of(1u8..=8), prop::collection::vec(1u8..=8, 0..3)),
+        (
+            any::<bool>(),
+            any::<bool>(),
+            any::<bool>(),
+            prop::sample::select(vec![7u8, 8]),
+        ),
+        (
+            prop::option::of(1u8..=8),
+            prop::collection::vec(1u8..=8, 0..3),
+        ),
         (prop::collection::vec(0u32..4, 6), any::<u64>(), 0u32..9),
         (1u32..4, 0u32..7, 0u32..6),
         ("[a-z_/]{0,9}", 0u32..(i32::MAX as u32), 0u32..1_000_000_000),
-        prop::collection::vec((0u8..12, 0u8..12, 0u8..12, -80.0f64..80.0, -80.0f64..80.0, -5.0f64..5.0, 0.0f64..120.0), 18),
+        prop::collection::vec(
+            (
+                0u8..12,
+                0u8..12,
+                0u8..12,
+                -80.0f64..80.0,
+                -80.0f64..80.0,
+                -5.0f64..5.0,
+                0.0f64..120.0,
+            ),
+            18,
+        ),
     )
-        .prop_map(|((cdr, cdr_big, data_big, xyz_dt), (intensity_dt, pads), (gaps, seed, tail), (height, width, row_pad), (frame, sec, nsec), v)| {
-            let n = 3 + intensity_dt.is_some() as usize + pads.len();
-            let mut order: Vec<usize> = (0..n).collect();
-            // A seeded shuffle: fields in any order in the point.
-            let mut s = seed;
-            for i in (1..n).rev() {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                order.swap(i, (s >> 33) as usize % (i + 1));
-            }
-            let values = v
-                .iter()
-                .map(|&(a, b, c, x, y, z, i)| [special(a, x), special(b, y), special(c, z), i])
-                .collect();
-            Case { cdr, cdr_big, data_big, xyz_dt, intensity_dt, pads, gaps, order, tail, height, width, row_pad, frame, sec, nsec, values }
-        })
+        .prop_map(
+            |(
+                (cdr, cdr_big, data_big, xyz_dt),
+                (intensity_dt, pads),
+                (gaps, seed, tail),
+                (height, width, row_pad),
+                (frame, sec, nsec),
+                v,
+            )| {
+                let n = 3 + intensity_dt.is_some() as usize + pads.len();
+                let mut order: Vec<usize> = (0..n).collect();
+                // A seeded shuffle: fields in any order in the point.
+                let mut s = seed;
+                for i in (1..n).rev() {
+                    s = s
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    order.swap(i, (s >> 33) as usize % (i + 1));
+                }
+                let values = v
+                    .iter()
+                    .map(|&(a, b, c, x, y, z, i)| [special(a, x), special(b, y), special(c, z), i])
+                    .collect();
+                Case {
+                    cdr,
+                    cdr_big,
+                    data_big,
+                    xyz_dt,
+                    intensity_dt,
+                    pads,
+                    gaps,
+                    order,
+                    tail,
+                    height,
+                    width,
+                    row_pad,
+                    frame,
+                    sec,
+                    nsec,
+                    values,
+                }
+            },
+        )
 }
 
 /// The serialized message and the points a reader must return.
 fn build(c: &Case) -> (Vec<u8>, Vec<[f32; 4]>) {
     let mut fields: Vec<Field> = ["x", "y", "z"]
         .iter()
-        .map(|n| Field { name: n.to_string(), datatype: c.xyz_dt, offset: 0 })
+        .map(|n| Field {
+            name: n.to_string(),
+            datatype: c.xyz_dt,
+            offset: 0,
+        })
         .collect();
     if let Some(dt) = c.intensity_dt {
-        fields.push(Field { name: "intensity".into(), datatype: dt, offset: 0 });
+        fields.push(Field {
+            name: "intensity".into(),
+            datatype: dt,
+            offset: 0,
+        });
     }
     for (k, &dt) in c.pads.iter().enumerate() {
-        fields.push(Field { name: format!("pad{k}"), datatype: dt, offset: 0 });
+        fields.push(Field {
+            name: format!("pad{k}"),
+            datatype: dt,
+            offset: 0,
+        });
     }
     let mut at = 0;
     for (j, &f) in c.order.iter().enumerate() {
@@ -161,7 +232,8 @@ fn build(c: &Case) -> (Vec<u8>, Vec<[f32; 4]>) {
     let mut want = Vec::new();
     for p in 0..n {
         let v = c.values[p % c.values.len()];
-        let base = (p as u32 / c.width.max(1) * row_step + p as u32 % c.width.max(1) * step) as usize;
+        let base =
+            (p as u32 / c.width.max(1) * row_step + p as u32 % c.width.max(1) * step) as usize;
         for (k, f) in fields.iter().enumerate() {
             let val = if k < 4 { v[k.min(3)] } else { 7.0 };
             let bytes = store(f.datatype, val, c.data_big);
@@ -169,7 +241,13 @@ fn build(c: &Case) -> (Vec<u8>, Vec<[f32; 4]>) {
         }
         // What the stored values read back as.
         let xyz: Vec<f64> = (0..3)
-            .map(|k| if c.xyz_dt == 7 { v[k] as f32 as f64 } else { v[k] })
+            .map(|k| {
+                if c.xyz_dt == 7 {
+                    v[k] as f32 as f64
+                } else {
+                    v[k]
+                }
+            })
             .collect();
         let finite = xyz.iter().all(|x| x.is_finite());
         let zero = xyz.iter().all(|&x| x == 0.0);

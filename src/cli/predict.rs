@@ -8,8 +8,9 @@ use clap::Args;
 
 use super::{GpuArgs, KernelArgs, SensorArgs};
 use crate::error::{Error, Result};
-use crate::formats::{open_scans, ScanOptions};
+use crate::formats::{open_scans, ScanOptions, ScanSource};
 use crate::model::{Model, ModelOptions};
+use crate::robotlog::predict_log;
 use crate::session::Session;
 use crate::stream::{predict_folder, CloudFormat, StreamPredictor};
 use crate::tensors::{write_f32, TensorFile};
@@ -48,6 +49,14 @@ pub struct PredictArgs {
     /// split where the sweeps' timestamps jump by more than 3 sweeps.
     #[arg(long, requires = "scans")]
     pub scenes: Option<PathBuf>,
+    /// The PointCloud2 topic of a robot log given as `--scans` (`.mcap` file or rosbag2
+    /// folder); default: its only one.
+    #[arg(long, requires = "scans")]
+    pub topic: Option<String>,
+    /// With `--out X.mcap`: the input topics copied unchanged into the output log
+    /// (comma-separated; default: the scans' topic and /tf, /tf_static when present).
+    #[arg(long, requires = "scans", value_delimiter = ',')]
+    pub copy_topics: Option<Vec<String>>,
     /// Print a JSON summary of `--scans` on stdout.
     #[arg(long)]
     pub json: bool,
@@ -76,7 +85,11 @@ pub fn run(a: &PredictArgs) -> Result<()> {
         super::paths::check_output_file("--output", output)?;
     }
     if let Some(out) = &a.out {
-        super::paths::check_output_dir("--out", out)?;
+        if is_mcap(out) {
+            super::paths::check_output_file("--out", out)?;
+        } else {
+            super::paths::check_output_dir("--out", out)?;
+        }
     }
     let weights = match &a.weights {
         Some(w) => w.clone(),
@@ -99,9 +112,23 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
         scans,
         &ScanOptions {
             scene_list: a.scenes.clone(),
-            ..Default::default()
+            topic: a.topic.clone(),
         },
     )?;
+    let log = log_of(&source);
+    if let Some(log) = log {
+        for w in log.warnings() {
+            eprintln!("warning: {w}");
+        }
+    }
+    if is_mcap(out) && log.is_none() {
+        return Err(Error::Input(format!(
+            "--out {}: an MCAP output takes a robot log as --scans (an .mcap file or a rosbag2 folder); {} holds {}",
+            out.display(),
+            scans.display(),
+            source.describe()
+        )));
+    }
     let m = model.n_past();
     let windows = source.windows(m).len();
     if windows == 0 {
@@ -126,11 +153,37 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let summary = predict_folder(&mut stream, &source, out, format, |k| {
-        bar.set_position(k as u64)
-    });
+    let progress = |k: usize| bar.set_position(k as u64);
+    let summary = match log.filter(|_| is_mcap(out)) {
+        Some(log) => {
+            let copy = a
+                .copy_topics
+                .clone()
+                .unwrap_or_else(|| log.default_copy_topics());
+            predict_log(&mut stream, log, out, &copy, progress).map(|s| Summary::Log(Box::new(s)))
+        }
+        None => predict_folder(&mut stream, &source, out, format, progress).map(Summary::Folder),
+    };
     bar.finish_and_clear();
     let summary = summary?;
+    let (clouds, points, windows, scans_n, scenes, c) = match &summary {
+        Summary::Folder(s) => (
+            s.clouds,
+            s.points,
+            s.windows,
+            s.scans,
+            s.scenes,
+            s.cost.clone(),
+        ),
+        Summary::Log(s) => (
+            s.clouds,
+            s.points,
+            s.windows,
+            s.scans,
+            s.scenes,
+            s.cost.clone(),
+        ),
+    };
     if a.json {
         let js = serde_json::json!({
             "adapter": ctx.info().name,
@@ -144,14 +197,13 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
         });
         println!("{js}");
     } else {
-        let c = &summary.cost;
         eprintln!(
             "wrote {} clouds ({} points) for {} windows of {} scans in {} scene(s) to {}; per scan median {:.1} ms, p95 {:.1} ms on {}",
-            summary.clouds,
-            summary.points,
-            summary.windows,
-            summary.scans,
-            summary.scenes,
+            clouds,
+            points,
+            windows,
+            scans_n,
+            scenes,
             out.display(),
             c.per_scan_ms.median,
             c.per_scan_ms.p95,
@@ -159,6 +211,28 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
         );
     }
     Ok(())
+}
+
+/// What `--scans` wrote: a folder of clouds, or an MCAP log.
+#[derive(serde::Serialize)]
+#[serde(untagged)]
+enum Summary {
+    Folder(crate::stream::FolderSummary),
+    Log(Box<crate::robotlog::LogSummary>),
+}
+
+/// Whether `--out` names an MCAP file (anything else is a folder of clouds).
+fn is_mcap(out: &Path) -> bool {
+    out.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
+/// The robot log behind `source`, if it is one.
+fn log_of(source: &ScanSource) -> Option<&crate::robotlog::RobotLog> {
+    match source {
+        ScanSource::Log(l) => Some(l),
+        _ => None,
+    }
 }
 
 /// `--input FILE --output FILE`: one forward on a `past` tensor.

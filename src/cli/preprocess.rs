@@ -23,6 +23,10 @@ pub struct PreprocessArgs {
     /// nuscenes for `*.pcd.bin`).
     #[command(flatten)]
     pub sensor: SensorArgs,
+    /// The PointCloud2 topic when `--scans` is a robot log (`.mcap` file or rosbag2
+    /// folder); default: its only one.
+    #[arg(long)]
+    pub topic: Option<String>,
     /// Print no progress bar and no summary (errors only).
     #[arg(long, short)]
     pub quiet: bool,
@@ -47,7 +51,11 @@ fn progress(n: usize, quiet: bool) -> indicatif::ProgressBar {
 /// Runs `atppnet preprocess`.
 pub fn run(a: &PreprocessArgs) -> Result<()> {
     super::paths::check_output_dir("--out", &a.out)?;
-    let source = open_scans(&a.scans, &ScanOptions::default())?;
+    let opts = ScanOptions {
+        topic: a.topic.clone(),
+        ..Default::default()
+    };
+    let source = open_scans(&a.scans, &opts)?;
     let native = source.native_sensor();
     let preset = a.sensor.sensor.or(native).unwrap_or(SensorPreset::Kitti);
     let cfg = a.sensor.apply(&preset.config())?;

@@ -1,11 +1,11 @@
 //! A `--scans` path opened as a sequence of scans, whatever holds them: [`open_scans`]
 //! is the one rule every command that takes `--scans` uses.
 //!
-//! Robot logs plug in here as one more [`ScanSource`] variant (`crate::robotlog`): an
+//! Robot logs are one more [`ScanSource`] (`crate::robotlog`, the `logs` feature): an
 //! `.mcap` file or a rosbag2 folder (`metadata.yaml`) is recognised first in
-//! [`open_scans`] and becomes `ScanSource::Log(RobotLog::open(path, opts.topic)?)`;
-//! each method below gets its `Log` arm (label: the topic and stamp, stamp: the
-//! header's, scenes: from stamp gaps, projection: [`Projection::SENSOR_F32`]).
+//! [`open_scans`] (a `.db3` or ROS 1 `.bag` too, refused there with its conversion
+//! command) and opened for `opts.topic`; label: the topic and stamp, stamp: the
+//! header's, scenes: from stamp gaps, projection: [`Projection::SENSOR_F32`].
 
 use std::path::{Path, PathBuf};
 
@@ -29,7 +29,43 @@ pub struct ScanOptions {
 pub enum ScanSource {
     /// A folder of raw scan files.
     Folder(ScanFolder),
-    // Log(RobotLog): a robot log (see the module docs).
+    /// A robot log's PointCloud2 topic (`crate::robotlog`).
+    #[cfg(feature = "logs")]
+    Log(std::sync::Arc<crate::robotlog::RobotLog>),
+}
+
+/// Whether `path` is a robot log (an `.mcap` file, a folder with `metadata.yaml`, or a
+/// `.db3` / ROS 1 `.bag` that the log reader refuses with its conversion command).
+fn is_log(path: &Path) -> bool {
+    if path.is_dir() {
+        return path.join("metadata.yaml").is_file();
+    }
+    let name = path.file_name().map(|n| n.to_string_lossy().to_lowercase());
+    let name = name.unwrap_or_default();
+    [".mcap", ".db3", ".bag", "metadata.yaml"]
+        .iter()
+        .any(|s| name.ends_with(s))
+}
+
+#[cfg(feature = "logs")]
+fn open_log(path: &Path, opts: &ScanOptions) -> Result<ScanSource> {
+    if let Some(list) = &opts.scene_list {
+        return Err(Error::Input(format!(
+            "--scenes {}: {} is a robot log, split into scenes at stamp gaps; a scene list is for scan folders",
+            list.display(),
+            path.display()
+        )));
+    }
+    let log = crate::robotlog::RobotLog::open(path, opts.topic.as_deref())?;
+    Ok(ScanSource::Log(std::sync::Arc::new(log)))
+}
+
+#[cfg(not(feature = "logs"))]
+fn open_log(path: &Path, _opts: &ScanOptions) -> Result<ScanSource> {
+    Err(Error::format(
+        path,
+        "is a robot log; this build has no `logs` feature to read it",
+    ))
 }
 
 /// Opens the scans at `path`: today a folder of raw scans ([`ScanFolder::open`]: the
@@ -37,6 +73,9 @@ pub enum ScanSource {
 /// Errors name the path.
 pub fn open_scans(path: &Path, opts: &ScanOptions) -> Result<ScanSource> {
     // Robot logs are recognised here, before the folders (see the module docs).
+    if is_log(path) {
+        return open_log(path, opts);
+    }
     let folder = ScanFolder::open(path)?;
     if let Some(topic) = &opts.topic {
         return Err(Error::Input(format!(
@@ -57,6 +96,8 @@ impl ScanSource {
     pub fn len(&self) -> usize {
         match self {
             ScanSource::Folder(f) => f.len(),
+            #[cfg(feature = "logs")]
+            ScanSource::Log(l) => l.len(),
         }
     }
 
@@ -69,6 +110,8 @@ impl ScanSource {
     pub fn describe(&self) -> String {
         match self {
             ScanSource::Folder(f) => format!("{} scans", f.format.describe()),
+            #[cfg(feature = "logs")]
+            ScanSource::Log(l) => format!("PointCloud2 scans of {}", l.topic()),
         }
     }
 
@@ -84,6 +127,15 @@ impl ScanSource {
                         .into_owned()
                 },
             ),
+            #[cfg(feature = "logs")]
+            ScanSource::Log(l) => match i < l.len() {
+                true => format!(
+                    "{} {}",
+                    l.topic(),
+                    crate::robotlog::format_stamp(l.stamp_ns(i))
+                ),
+                false => format!("scan {i}"),
+            },
         }
     }
 
@@ -96,6 +148,8 @@ impl ScanSource {
                 .get(i)
                 .and_then(|p| f.format.stamp_us(p))
                 .and_then(|us| us.checked_mul(1000)),
+            #[cfg(feature = "logs")]
+            ScanSource::Log(l) => (i < l.len()).then(|| l.stamp_ns(i)),
         }
     }
 
@@ -103,6 +157,8 @@ impl ScanSource {
     pub fn scenes(&self) -> &[usize] {
         match self {
             ScanSource::Folder(f) => &f.scenes,
+            #[cfg(feature = "logs")]
+            ScanSource::Log(l) => l.scenes(),
         }
     }
 
@@ -121,6 +177,8 @@ impl ScanSource {
     pub fn read(&self, i: usize) -> Result<Scan> {
         match self {
             ScanSource::Folder(f) => f.read(i),
+            #[cfg(feature = "logs")]
+            ScanSource::Log(l) => l.read(i),
         }
     }
 
@@ -128,6 +186,9 @@ impl ScanSource {
     pub fn projection(&self) -> Projection {
         match self {
             ScanSource::Folder(f) => f.format.projection(),
+            // ROS sensor frames (REP 103: x forward, z up) are KITTI's velodyne axes.
+            #[cfg(feature = "logs")]
+            ScanSource::Log(_) => Projection::SENSOR_F32,
         }
     }
 
@@ -140,6 +201,8 @@ impl ScanSource {
     pub fn native_sensor(&self) -> Option<SensorPreset> {
         match self {
             ScanSource::Folder(f) => Some(f.format.sensor()),
+            #[cfg(feature = "logs")]
+            ScanSource::Log(_) => None,
         }
     }
 }

@@ -9,7 +9,7 @@
 //! a topic must be chosen. Stamps are the message header's `stamp` (the record's log
 //! time when the stamp is zero); scans are in stamp order and split into scenes where
 //! the gap to the previous one is more than 3 median periods (as nuScenes sweeps,
-//! [`crate::stream::scene_breaks_from_gaps`]). A log cut off mid-recording is read up
+//! [`crate::formats::scene_breaks_from_gaps`]). A log cut off mid-recording is read up
 //! to its last complete record, with a warning naming the last good stamp.
 //!
 //! Refused with the command that converts them: ROS 2 SQLite bags (`.db3`) and ROS 1
@@ -90,20 +90,6 @@ impl std::fmt::Debug for RobotLog {
     }
 }
 
-/// Whether `path` is a robot log this module reads or refuses (an `.mcap` file, a
-/// folder with `metadata.yaml`, a `.db3` or ROS 1 `.bag`): the test a scan-source
-/// detector asks before treating `path` as a folder of scans.
-pub fn is_log(path: &Path) -> bool {
-    if path.is_dir() {
-        return path.join("metadata.yaml").is_file();
-    }
-    let name = path.file_name().map(|n| n.to_string_lossy().to_lowercase());
-    let name = name.unwrap_or_default();
-    [".mcap", ".db3", ".bag", "metadata.yaml"]
-        .iter()
-        .any(|s| name.ends_with(s))
-}
-
 /// The command that turns an unsupported bag at `path` into an MCAP log this module
 /// reads, if `path` is one (a ROS 1 `.bag`, a ROS 2 SQLite `.db3` bag or its folder).
 pub fn convert_hint(path: &Path) -> Option<String> {
@@ -113,7 +99,9 @@ pub fn convert_hint(path: &Path) -> Option<String> {
         .map(|n| &magic[..n])
         .unwrap_or(&[]);
     let name = path.to_string_lossy().trim_end_matches('/').to_string();
-    let stem = name.strip_suffix(".bag").or_else(|| name.strip_suffix(".db3"));
+    let stem = name
+        .strip_suffix(".bag")
+        .or_else(|| name.strip_suffix(".db3"));
     let dst = format!("{}_mcap", stem.unwrap_or(&name));
     if head.starts_with(b"#ROSBAG") || name.ends_with(".bag") {
         return Some(format!(
@@ -123,7 +111,9 @@ pub fn convert_hint(path: &Path) -> Option<String> {
     }
     let sqlite = head.starts_with(b"SQLite format 3") || name.ends_with(".db3");
     if sqlite {
-        let bag = path.parent().map_or(name.clone(), |p| p.display().to_string());
+        let bag = path
+            .parent()
+            .map_or(name.clone(), |p| p.display().to_string());
         return Some(format!(
             "is a ROS 2 SQLite bag; convert its folder to MCAP first: \
              `rosbags-convert --src {bag} --dst {bag}_mcap --dst-storage mcap` \
@@ -154,7 +144,10 @@ fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
     let storage = info["storage_identifier"].as_str().unwrap_or("");
     if storage == "sqlite3" {
         let hint = convert_hint(&dir.join("x.db3")).unwrap_or_default();
-        return Err(Error::format(&dir, hint.replace(&format!("{}/x.db3", dir.display()), "")));
+        return Err(Error::format(
+            &dir,
+            hint.replace(&format!("{}/x.db3", dir.display()), ""),
+        ));
     }
     if storage != "mcap" {
         return Err(Error::format(
@@ -164,7 +157,12 @@ fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
     }
     let files: Vec<PathBuf> = info["relative_file_paths"]
         .as_sequence()
-        .map(|s| s.iter().filter_map(|v| v.as_str()).map(|f| dir.join(f)).collect())
+        .map(|s| {
+            s.iter()
+                .filter_map(|v| v.as_str())
+                .map(|f| dir.join(f))
+                .collect()
+        })
         .unwrap_or_default();
     if files.is_empty() {
         return Err(Error::format(&meta, "lists no relative_file_paths"));
@@ -206,8 +204,15 @@ impl RobotLog {
         };
         let chosen = match topic {
             Some(t) => clouds.iter().find(|c| c.topic == t).ok_or_else(|| {
-                let have = if clouds.is_empty() { "none".to_string() } else { list() };
-                Error::format(path, format!("has no PointCloud2 topic `{t}`; its PointCloud2 topics: {have}"))
+                let have = if clouds.is_empty() {
+                    "none".to_string()
+                } else {
+                    list()
+                };
+                Error::format(
+                    path,
+                    format!("has no PointCloud2 topic `{t}`; its PointCloud2 topics: {have}"),
+                )
             })?,
             None => match clouds.as_slice() {
                 [one] => one,
@@ -215,13 +220,20 @@ impl RobotLog {
                     let all: Vec<&str> = topics.iter().map(|t| t.topic.as_str()).collect();
                     return Err(Error::format(
                         path,
-                        format!("holds no sensor_msgs/PointCloud2 topic (topics: {})", all.join(", ")),
+                        format!(
+                            "holds no sensor_msgs/PointCloud2 topic (topics: {})",
+                            all.join(", ")
+                        ),
                     ));
                 }
                 _ => {
                     return Err(Error::format(
                         path,
-                        format!("has {} PointCloud2 topics: {}; choose one with --topic", clouds.len(), list()),
+                        format!(
+                            "has {} PointCloud2 topics: {}; choose one with --topic",
+                            clouds.len(),
+                            list()
+                        ),
                     ))
                 }
             },
@@ -232,7 +244,10 @@ impl RobotLog {
             e => {
                 return Err(Error::format(
                     path,
-                    format!("topic {}: message encoding `{e}` is neither cdr (ROS 2) nor ros1", chosen.topic),
+                    format!(
+                        "topic {}: message encoding `{e}` is neither cdr (ROS 2) nor ros1",
+                        chosen.topic
+                    ),
                 ))
             }
         };
@@ -240,8 +255,14 @@ impl RobotLog {
         let entries = idx.entries_of(&topic, &files)?;
         let frames = std::mem::take(&mut idx.frames);
         if let Some((file, at)) = &idx.cut {
-            let last = entries.last().map_or("none".to_string(), |e| format_stamp(e.stamp_ns));
-            let at = if *at == u64::MAX { "after its last record".to_string() } else { format!("at byte {at}") };
+            let last = entries
+                .last()
+                .map_or("none".to_string(), |e| format_stamp(e.stamp_ns));
+            let at = if *at == u64::MAX {
+                "after its last record".to_string()
+            } else {
+                format!("at byte {at}")
+            };
             warnings.push(format!(
                 "{} is cut off {at} (no summary: a recording that stopped); using the {} complete scans \
                  of {topic}, the last good stamp is {last}",
@@ -251,7 +272,8 @@ impl RobotLog {
         }
         let stamps: Vec<u64> = entries.iter().map(|e| e.stamp_ns).collect();
         let period_ns = median_period(&stamps);
-        let scenes = crate::stream::scene_breaks_from_gaps(&stamps, period_ns.unwrap_or(u64::MAX / 4));
+        let scenes =
+            crate::formats::scene_breaks_from_gaps(&stamps, period_ns.unwrap_or(u64::MAX / 4));
         Ok(Self {
             path: path.to_path_buf(),
             files,
@@ -304,7 +326,11 @@ impl RobotLog {
 
     fn entry(&self, i: usize) -> Result<&Entry> {
         self.entries.get(i).ok_or_else(|| {
-            Error::Input(format!("scan {i} is past the end of {} ({} scans)", self.path.display(), self.len()))
+            Error::Input(format!(
+                "scan {i} is past the end of {} ({} scans)",
+                self.path.display(),
+                self.len()
+            ))
         })
     }
 
@@ -343,7 +369,10 @@ impl RobotLog {
     /// The serialized message of scan `i`, as `f` sees it (no copy out of the cache).
     pub fn with_message<T>(&self, i: usize, f: impl FnOnce(&[u8]) -> Result<T>) -> Result<T> {
         let e = self.entry(i)?;
-        let mut r = self.reader.lock().map_err(|_| Error::Input("log reader poisoned".into()))?;
+        let mut r = self
+            .reader
+            .lock()
+            .map_err(|_| Error::Input("log reader poisoned".into()))?;
         let bytes = r.read(&self.files[e.loc.file as usize], e.loc)?;
         f(bytes)
     }
@@ -352,11 +381,20 @@ impl RobotLog {
     /// when the cloud has none), non-finite and all-zero points dropped.
     pub fn read(&self, i: usize) -> Result<Scan> {
         let what = |m: CloudError| {
-            Error::format(&self.path, format!("topic {} scan {i} (stamp {}): {m}", self.topic, format_stamp(self.entries[i].stamp_ns)))
+            Error::format(
+                &self.path,
+                format!(
+                    "topic {} scan {i} (stamp {}): {m}",
+                    self.topic,
+                    format_stamp(self.entries[i].stamp_ns)
+                ),
+            )
         };
         self.with_message(i, |b| {
             let cloud = PointCloud2::parse(b, self.encoding).map_err(what)?;
-            Ok(Scan { points: cloud.points().map_err(what)? })
+            Ok(Scan {
+                points: cloud.points().map_err(what)?,
+            })
         })
     }
 
@@ -400,7 +438,11 @@ pub fn format_stamp(ns: u64) -> String {
 
 /// The median of the positive gaps between consecutive stamps.
 fn median_period(stamps: &[u64]) -> Option<u64> {
-    let mut d: Vec<u64> = stamps.windows(2).map(|w| w[1] - w[0]).filter(|&d| d > 0).collect();
+    let mut d: Vec<u64> = stamps
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|&d| d > 0)
+        .collect();
     if d.is_empty() {
         return None;
     }
@@ -463,13 +505,18 @@ impl Index {
                 };
                 // The whole layout is checked here (a few reads; the points are not
                 // decoded), so a log with a bad cloud is refused when it is opened.
-                let parsed = enc.map(|e| PointCloud2::parse(m.data, e).and_then(|c| c.check().map(|()| c)));
+                let parsed =
+                    enc.map(|e| PointCloud2::parse(m.data, e).and_then(|c| c.check().map(|()| c)));
                 let header = match parsed {
                     Some(Ok(c)) => Ok((c.stamp_ns, self.frame(c.frame_id))),
                     Some(Err(e)) => Err(e.to_string()),
                     None => Ok((None, 0)),
                 };
-                self.clouds[t].push(CloudRec { log_time: m.log_time, loc: m.loc, header });
+                self.clouds[t].push(CloudRec {
+                    log_time: m.log_time,
+                    loc: m.loc,
+                    header,
+                });
             }
         }
         Ok(())
@@ -494,14 +541,25 @@ impl Index {
     fn entries_of(&self, topic: &str, files: &[PathBuf]) -> Result<Vec<Entry>> {
         let t = self.topics.iter().position(|i| i.topic == topic);
         let mut entries = Vec::new();
-        for c in t.and_then(|t| self.clouds.get(t)).map_or(&[][..], |v| v.as_slice()) {
+        for c in t
+            .and_then(|t| self.clouds.get(t))
+            .map_or(&[][..], |v| v.as_slice())
+        {
             let (stamp, frame) = c.header.clone().map_err(|e| {
                 Error::format(
                     &files[c.loc.file as usize],
-                    format!("topic {topic}, message at log time {}: {e}", format_stamp(c.log_time)),
+                    format!(
+                        "topic {topic}, message at log time {}: {e}",
+                        format_stamp(c.log_time)
+                    ),
                 )
             })?;
-            entries.push(Entry { stamp_ns: stamp.unwrap_or(c.log_time), log_time: c.log_time, frame, loc: c.loc });
+            entries.push(Entry {
+                stamp_ns: stamp.unwrap_or(c.log_time),
+                log_time: c.log_time,
+                frame,
+                loc: c.loc,
+            });
         }
         entries.sort_by_key(|e| (e.stamp_ns, e.log_time));
         Ok(entries)

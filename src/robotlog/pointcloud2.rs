@@ -401,7 +401,11 @@ impl<'a> PointCloud2<'a> {
             });
         }
         // ROS requires whole rows, the last one included.
-        let need = if h * w > 0 { self.row_step as u64 * h } else { 0 };
+        let need = if h * w > 0 {
+            self.row_step as u64 * h
+        } else {
+            0
+        };
         if (self.data.len() as u64) < need {
             return Err(CloudError::ShortData {
                 have: self.data.len(),
@@ -421,8 +425,15 @@ impl<'a> PointCloud2<'a> {
     /// coordinate and points at exactly the origin (a driver's "no return") are dropped.
     /// Intensity is the `intensity` field (else `i`) converted to f32, or 0 when absent.
     pub fn points(&self) -> Result<Vec<[f32; 4]>, CloudError> {
-        let Layout { xyz: [rx, ry, rz], intensity } = self.layout()?;
-        let (h, w, step) = (self.height as usize, self.width as usize, self.point_step as usize);
+        let Layout {
+            xyz: [rx, ry, rz],
+            intensity,
+        } = self.layout()?;
+        let (h, w, step) = (
+            self.height as usize,
+            self.width as usize,
+            self.point_step as usize,
+        );
         let mut out = Vec::with_capacity(h * w);
         if h * w == 0 {
             return Ok(out);
@@ -544,7 +555,10 @@ mod tests {
         let c = PointCloud2::parse(&b, Encoding::Cdr).unwrap();
         assert_eq!(c.stamp_ns, Some(12_000_000_345));
         assert_eq!(c.frame_id, "velodyne");
-        assert_eq!((c.height, c.width, c.point_step, c.row_step), (1, 3, 12, 36));
+        assert_eq!(
+            (c.height, c.width, c.point_step, c.row_step),
+            (1, 3, 12, 36)
+        );
         // The zero point is dropped on reading.
         let got = c.points().unwrap();
         assert_eq!(got, vec![[1.0, 2.0, 3.0, 0.0], [-4.5, 5.0, f32::MAX, 0.0]]);

@@ -109,13 +109,19 @@ impl<'a> Body<'a> {
         Ok(s)
     }
     fn u16(&mut self) -> std::result::Result<u16, String> {
-        Ok(u16::from_le_bytes(self.take(2)?.try_into().unwrap_or_default()))
+        Ok(u16::from_le_bytes(
+            self.take(2)?.try_into().unwrap_or_default(),
+        ))
     }
     fn u32(&mut self) -> std::result::Result<u32, String> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap_or_default()))
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().unwrap_or_default(),
+        ))
     }
     fn u64(&mut self) -> std::result::Result<u64, String> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap_or_default()))
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().unwrap_or_default(),
+        ))
     }
     fn string(&mut self) -> std::result::Result<String, String> {
         let n = self.u32()? as u64;
@@ -250,7 +256,14 @@ fn record(
             let encoding = r.string().map_err(at)?;
             let n = r.u32().map_err(at)? as u64;
             let data = r.take(n).map_err(at)?.to_vec();
-            reg.schemas.insert(id, SchemaRec { name, encoding, data });
+            reg.schemas.insert(
+                id,
+                SchemaRec {
+                    name,
+                    encoding,
+                    data,
+                },
+            );
         }
         op::CHANNEL => {
             let mut r = body(b, "channel");
@@ -268,13 +281,24 @@ fn record(
             let schema = match schema_id {
                 0 => SchemaRec::default(),
                 s => reg.schemas.get(&s).cloned().ok_or_else(|| {
-                    at(format!("channel `{topic}` names schema {s}, which is not defined before it"))
+                    at(format!(
+                        "channel `{topic}` names schema {s}, which is not defined before it"
+                    ))
                 })?,
             };
-            let ch = ChannelRec { id, topic, message_encoding, metadata, schema };
+            let ch = ChannelRec {
+                id,
+                topic,
+                message_encoding,
+                metadata,
+                schema,
+            };
             if reg.channels.get(&id) != Some(&ch) {
                 reg.channels.insert(id, ch);
-                visit(Visit::Channel { file: loc.file, channel: &reg.channels[&id] })?;
+                visit(Visit::Channel {
+                    file: loc.file,
+                    channel: &reg.channels[&id],
+                })?;
             }
         }
         op::MESSAGE => {
@@ -286,10 +310,23 @@ fn record(
             let start = r.pos as u64;
             let data = r.rest();
             let channel = reg.channels.get(&channel_id).ok_or_else(|| {
-                at(format!("a message names channel {channel_id}, which is not defined before it"))
+                at(format!(
+                    "a message names channel {channel_id}, which is not defined before it"
+                ))
             })?;
-            let loc = Loc { offset: loc.offset + start, len: data.len() as u64, ..loc };
-            visit(Visit::Message(MessageRec { channel, sequence, log_time, publish_time, data, loc }))?;
+            let loc = Loc {
+                offset: loc.offset + start,
+                len: data.len() as u64,
+                ..loc
+            };
+            visit(Visit::Message(MessageRec {
+                channel,
+                sequence,
+                log_time,
+                publish_time,
+                data,
+                loc,
+            }))?;
         }
         _ => {} // indexes, attachments, metadata: not needed here
     }
@@ -308,16 +345,25 @@ pub fn walk(
     let mut rd = BufReader::with_capacity(1 << 16, f);
     let mut magic = [0u8; 8];
     if len < 8 || rd.read_exact(&mut magic).is_err() || magic != mcap::MAGIC {
-        return Err(Error::format(path, "is not an MCAP file (no MCAP magic at its start)"));
+        return Err(Error::format(
+            path,
+            "is not an MCAP file (no MCAP magic at its start)",
+        ));
     }
     let mut reg = Registry::default();
     let (mut pos, mut buf, mut chunk) = (8u64, Vec::new(), Vec::new());
     loop {
         if pos == len {
-            return Ok(WalkEnd { cut_at: None, complete: false });
+            return Ok(WalkEnd {
+                cut_at: None,
+                complete: false,
+            });
         }
         if len - pos < 9 {
-            return Ok(WalkEnd { cut_at: Some(pos), complete: false });
+            return Ok(WalkEnd {
+                cut_at: Some(pos),
+                complete: false,
+            });
         }
         let mut head = [0u8; 9];
         rd.read_exact(&mut head).map_err(|e| Error::io(path, e))?;
@@ -325,10 +371,16 @@ pub fn walk(
         let n = u64::from_le_bytes(head[1..].try_into().unwrap_or_default());
         let body_at = pos + 9;
         if n > len - body_at {
-            return Ok(WalkEnd { cut_at: Some(pos), complete: false });
+            return Ok(WalkEnd {
+                cut_at: Some(pos),
+                complete: false,
+            });
         }
         if matches!(opcode, op::DATA_END | op::FOOTER) {
-            return Ok(WalkEnd { cut_at: None, complete: true });
+            return Ok(WalkEnd {
+                cut_at: None,
+                complete: true,
+            });
         }
         let at = |m: String| Error::format(path, format!("record at byte {pos}: {m}"));
         if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE | op::CHUNK) {
@@ -337,7 +389,9 @@ pub fn walk(
             continue;
         }
         if n > MAX_RECORD_BYTES {
-            return Err(at(format!("{n} bytes, more than the {MAX_RECORD_BYTES}-byte limit")));
+            return Err(at(format!(
+                "{n} bytes, more than the {MAX_RECORD_BYTES}-byte limit"
+            )));
         }
         buf.resize(n as usize, 0);
         rd.read_exact(&mut buf).map_err(|e| Error::io(path, e))?;
@@ -345,9 +399,25 @@ pub fn walk(
             let bad = |m: String| Error::format(path, format!("corrupt chunk at byte {pos}: {m}"));
             let ch = parse_chunk_head(&buf).map_err(bad)?;
             decompress(&buf, &ch, &mut chunk).map_err(bad)?;
-            walk_chunk(&mut reg, &chunk, Loc { file, chunk: body_at, offset: 0, len: 0 }, visit, &bad)?;
+            walk_chunk(
+                &mut reg,
+                &chunk,
+                Loc {
+                    file,
+                    chunk: body_at,
+                    offset: 0,
+                    len: 0,
+                },
+                visit,
+                &bad,
+            )?;
         } else {
-            let loc = Loc { file, chunk: u64::MAX, offset: body_at, len: 0 };
+            let loc = Loc {
+                file,
+                chunk: u64::MAX,
+                offset: body_at,
+                len: 0,
+            };
             record(&mut reg, opcode, &buf, loc, visit, &at)?;
         }
         pos = body_at + n;
@@ -364,15 +434,29 @@ fn walk_chunk(
 ) -> Result<()> {
     let mut p = 0usize;
     while p < chunk.len() {
-        let head = chunk.get(p..p + 9).ok_or_else(|| bad(format!("a record header at byte {p} is cut off")))?;
+        let head = chunk
+            .get(p..p + 9)
+            .ok_or_else(|| bad(format!("a record header at byte {p} is cut off")))?;
         let n = u64::from_le_bytes(head[1..].try_into().unwrap_or_default());
         let start = p + 9;
         if n > (chunk.len() - start) as u64 {
-            return Err(bad(format!("a record of {n} bytes at byte {p} overruns the chunk")));
+            return Err(bad(format!(
+                "a record of {n} bytes at byte {p} overruns the chunk"
+            )));
         }
         let b = &chunk[start..start + n as usize];
         let inner = |m: String| bad(format!("record at byte {p} of the chunk: {m}"));
-        record(reg, head[0], b, Loc { offset: start as u64, ..loc }, visit, &inner)?;
+        record(
+            reg,
+            head[0],
+            b,
+            Loc {
+                offset: start as u64,
+                ..loc
+            },
+            visit,
+            &inner,
+        )?;
         p = start + n as usize;
     }
     Ok(())
@@ -390,7 +474,12 @@ pub struct MessageReader {
 impl MessageReader {
     /// An empty reader.
     pub fn new() -> Self {
-        Self { cached: None, raw: Vec::new(), chunk: Vec::new(), file: None }
+        Self {
+            cached: None,
+            raw: Vec::new(),
+            chunk: Vec::new(),
+            file: None,
+        }
     }
 
     /// The bytes at `loc` in `path` (file number `loc.file`).
@@ -425,12 +514,20 @@ impl MessageReader {
             }
             self.raw.resize(n as usize, 0);
             f.read_exact(&mut self.raw).map_err(io)?;
-            let bad = |m: String| Error::format(path, format!("corrupt chunk at byte {}: {m}", loc.chunk - 9));
+            let bad = |m: String| {
+                Error::format(
+                    path,
+                    format!("corrupt chunk at byte {}: {m}", loc.chunk - 9),
+                )
+            };
             let head = parse_chunk_head(&self.raw).map_err(bad)?;
             decompress(&self.raw, &head, &mut self.chunk).map_err(bad)?;
             self.cached = Some((loc.file, loc.chunk));
         }
-        let end = loc.offset.checked_add(loc.len).filter(|&e| e <= self.chunk.len() as u64);
+        let end = loc
+            .offset
+            .checked_add(loc.len)
+            .filter(|&e| e <= self.chunk.len() as u64);
         let end = end.ok_or_else(changed)?;
         Ok(&self.chunk[loc.offset as usize..end as usize])
     }

@@ -149,7 +149,8 @@ impl LogWriter {
         let channel = match self.steps.get(&step) {
             Some(&c) => c,
             None => {
-                let meta = BTreeMap::from([("offered_qos_profiles".to_string(), OFFERED_QOS.to_string())]);
+                let meta =
+                    BTreeMap::from([("offered_qos_profiles".to_string(), OFFERED_QOS.to_string())]);
                 let topic = format!("{PREDICTION_TOPIC_PREFIX}{step}");
                 let c = self
                     .writer()?
@@ -163,7 +164,13 @@ impl LogWriter {
         self.put(channel, stamp_ns, stamp_ns, &data)
     }
 
-    fn put(&mut self, channel_id: u16, log_time: u64, publish_time: u64, data: &[u8]) -> Result<()> {
+    fn put(
+        &mut self,
+        channel_id: u16,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) -> Result<()> {
         let path = self.path.clone();
         let sequence = self.sequence;
         self.sequence = self.sequence.wrapping_add(1);
@@ -188,14 +195,21 @@ impl LogWriter {
                 let have: Vec<&str> = log.topics().iter().map(|i| i.topic.as_str()).collect();
                 return Err(Error::format(
                     log.path(),
-                    format!("has no topic `{t}` to copy; its topics: {}", have.join(", ")),
+                    format!(
+                        "has no topic `{t}` to copy; its topics: {}",
+                        have.join(", ")
+                    ),
                 ));
             }
         }
         let mut n = 0;
         log.for_each_message(topics, &mut |m| {
             let c = &m.channel;
-            let key = (c.topic.clone(), c.message_encoding.clone(), c.schema.data.clone());
+            let key = (
+                c.topic.clone(),
+                c.message_encoding.clone(),
+                c.schema.data.clone(),
+            );
             let id = match self.copied.get(&key) {
                 Some(&id) => id,
                 None => {
