@@ -50,6 +50,7 @@ fn write_drive(dir: &Path, frames: usize) -> (PathBuf, PathBuf) {
     let file = std::io::BufWriter::new(std::fs::File::create(&log).unwrap());
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
+        .chunk_size(Some(1)) // one scan per chunk: the cut below drops only the last
         .create(file)
         .unwrap();
     let schema = w
