@@ -8,12 +8,13 @@ use std::time::Instant;
 use crate::config::SensorConfig;
 use crate::data::project;
 use crate::error::{Error, Result};
-use crate::eval::{copy_last, ArtifactWriter, SampleImages};
+use crate::eval::{copy_last, image_pose_errors, summarize_pose, ArtifactWriter, SampleImages};
 use crate::gpu::Context;
 use crate::metrics::{evaluate_batch, summarize, ChamferOptions, Dims, SampleMetrics, Summary};
 use crate::model::Model;
+use crate::odometry::{OdometryConfig, Pose};
 use crate::session::Session;
-use crate::sim::{Scenario, SensorModel, SimConfig, Simulator};
+use crate::sim::{Realism, Scenario, SensorModel, SimConfig, Simulator};
 
 /// The weights `cargo run --release` uses when none are given.
 pub const DEFAULT_WEIGHTS: &str = "weights/atppnet_sim_16x512.safetensors";
@@ -27,6 +28,9 @@ pub struct DemoOptions {
     pub scenario: Scenario,
     /// Prediction windows along the drive (each M past + N future scans).
     pub windows: usize,
+    /// The simulator's model; the shipped weights were trained on [`Realism::Ideal`]
+    /// drives, so that is the default.
+    pub realism: Realism,
     /// Where pictures and clouds go (`None`: write nothing), in the layout of
     /// [`ArtifactWriter`] with the drive's seed as the sequence name.
     pub out: Option<PathBuf>,
@@ -38,6 +42,7 @@ impl Default for DemoOptions {
             seed: 9100,
             scenario: Scenario::City,
             windows: 3,
+            realism: Realism::Ideal,
             out: Some(PathBuf::from("out/demo")),
         }
     }
@@ -109,6 +114,7 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
         scenario: opts.scenario,
         sensor: SensorModel::kitti(),
         threads: 0,
+        realism: opts.realism,
     })?;
     let mut session = Session::with_channels(ctx, model, 1, 4, h, w)?;
     if let Some(dir) = &opts.out {
@@ -126,6 +132,8 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
     let mut model_samples: Vec<SampleMetrics> = Vec::new();
     let mut base_samples: Vec<SampleMetrics> = Vec::new();
     let mut predict_seconds = 0.0;
+    let odometry = OdometryConfig::for_sensor(&sensor);
+    let mut poses = Vec::with_capacity(opts.windows);
     for k in 0..opts.windows {
         let t0 = start + k * stride;
         let mut images = Vec::with_capacity(m + n);
@@ -152,15 +160,28 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
         base_samples.extend(evaluate_batch(
             ctx, &b_rv, &b_ml, &future, dims, &sensor, &cd, k,
         )?);
+        let images = SampleImages {
+            rv: &pred.rv,
+            mask_logits: &pred.mask_logits,
+            future: &future,
+            steps: n,
+            height: h,
+            width: w,
+        };
+        let truth: Vec<Pose> = (t0 + m - 1..t0 + m + n)
+            .map(|f| sim.pose(f).map(|p| Pose::from_rows(&p)))
+            .collect::<Result<_>>()?;
+        poses.push(image_pose_errors(
+            &odometry,
+            &past,
+            m,
+            &images,
+            false,
+            &sensor,
+            Some((truth[0], &truth[1..])),
+            None,
+        )?);
         if let Some(wr) = &writer {
-            let images = SampleImages {
-                rv: &pred.rv,
-                mask_logits: &pred.mask_logits,
-                future: &future,
-                steps: n,
-                height: h,
-                width: w,
-            };
             // The reference names a prediction after its last past frame.
             wr.write(&opts.seed.to_string(), t0 + m - 1, &images, &sensor)?;
         }
@@ -170,7 +191,10 @@ pub fn run(ctx: &Context, model: &Model, opts: &DemoOptions) -> Result<DemoRepor
         windows: opts.windows,
         height: h,
         width: w,
-        model: summarize(&model_samples, None)?,
+        model: Summary {
+            pose: summarize_pose(&poses.iter().collect::<Vec<_>>()),
+            ..summarize(&model_samples, None)?
+        },
         baseline_copy_last: summarize(&base_samples, None)?,
         adapter: format!("{} ({:?})", ctx.info().name, ctx.info().backend),
         predict_seconds,

@@ -57,6 +57,10 @@ pub struct PredictArgs {
     /// (comma-separated; default: the scans' topic and /tf, /tf_static when present).
     #[arg(long, requires = "scans", value_delimiter = ',')]
     pub copy_topics: Option<Vec<String>>,
+    /// Project `--scans` even when their field of view or beam count does not fit the
+    /// model's range image (a folder is then only warned about).
+    #[arg(long, requires = "scans")]
+    pub force_sensor: bool,
     /// Print a JSON summary of `--scans` on stdout.
     #[arg(long)]
     pub json: bool,
@@ -138,6 +142,9 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
             source.len(),
             source.scene_count()
         )));
+    }
+    if let Some(w) = source.check_sensor(model.sensor(), a.force_sensor)? {
+        eprintln!("warning: {w}");
     }
     let ctx = a.gpu.context()?;
     let opts = crate::StreamOptions {

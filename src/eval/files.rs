@@ -101,6 +101,7 @@ pub fn evaluate_files(
             sequence: name.clone(),
             frame: i,
             metrics: m,
+            pose: None,
         });
     }
     Ok(out)
