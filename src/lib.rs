@@ -17,6 +17,8 @@ pub mod model;
 pub mod odometry;
 pub mod plan;
 pub mod rng;
+#[cfg(feature = "logs")]
+pub mod robotlog;
 pub mod session;
 pub mod sim;
 pub mod stream;

@@ -23,6 +23,10 @@ pub struct PreprocessArgs {
     /// nuscenes for `*.pcd.bin`).
     #[command(flatten)]
     pub sensor: SensorArgs,
+    /// The PointCloud2 topic when `--scans` is a robot log (`.mcap` file or rosbag2
+    /// folder); default: its only one.
+    #[arg(long)]
+    pub topic: Option<String>,
     /// Project the scans even when their field of view or beam count does not fit the
     /// sensor configuration (without it, a misfit is warned about).
     #[arg(long)]
@@ -51,7 +55,11 @@ fn progress(n: usize, quiet: bool) -> indicatif::ProgressBar {
 /// Runs `atppnet preprocess`.
 pub fn run(a: &PreprocessArgs) -> Result<()> {
     super::paths::check_output_dir("--out", &a.out)?;
-    let source = open_scans(&a.scans, &ScanOptions::default())?;
+    let opts = ScanOptions {
+        topic: a.topic.clone(),
+        ..Default::default()
+    };
+    let source = open_scans(&a.scans, &opts)?;
     let native = source.native_sensor();
     let preset = a.sensor.sensor.or(native).unwrap_or(SensorPreset::Kitti);
     let cfg = a.sensor.apply(&preset.config())?;
