@@ -408,7 +408,7 @@ impl RobotLog {
     ) -> Result<()> {
         for (i, file) in self.files.iter().enumerate() {
             let end = read::walk(file, i as u32, &mut |v| match v {
-                Visit::Message(m) if topics.iter().any(|t| *t == m.channel.topic) => f(&m),
+                Visit::Message(m) if topics.contains(&m.channel.topic) => f(&m),
                 _ => Ok(()),
             })?;
             if end.cut_at.is_some() || !end.complete {
