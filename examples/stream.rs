@@ -5,20 +5,34 @@
 //! and how far behind the sensor the loop ended (every scan is processed, none dropped:
 //! dropping one would break the window).
 //!
-//! `cargo run --release --example stream [-- --nuscenes] [--frames N] [--weights W]`
+//! `cargo run --release --example stream [-- --nuscenes] [--log LOG [--topic T]]
+//! [--frames N] [--weights W]`
 //! Default: a simulated KITTI drive (HDL-64 at 10 Hz) through the shipped demo weights;
 //! `--nuscenes` simulates an HDL-32 at 20 Hz (nuScenes' rate) and feeds it as
-//! nuScenes `[n, 5]` points.
+//! nuScenes `[n, 5]` points; `--log` replays a robot log's PointCloud2 topic (an `.mcap`
+//! file or a rosbag2 folder, e.g. from `atppnet simulate --out drive.mcap`) at its own
+//! stamps: scan i arrives `stamp_i - stamp_0` after the start.
 
 use std::time::{Duration, Instant};
 
+use atppnet::robotlog::RobotLog;
 use atppnet::sim::{Scenario, SimConfig, Simulator};
 use atppnet::{Context, Model, ScanInput, SensorPreset, StreamPredictor};
 
 struct Args {
     nuscenes: bool,
+    log: Option<String>,
+    topic: Option<String>,
     frames: usize,
     weights: Option<String>,
+}
+
+/// What the loop is fed: scans flattened as the driver hands them over, when each
+/// arrives (after the first) and the sensor period.
+struct Feed {
+    scans: Vec<Vec<f32>>,
+    arrivals: Vec<Duration>,
+    period: Duration,
 }
 
 impl Args {
@@ -35,6 +49,8 @@ impl Args {
 fn args() -> Result<Args, String> {
     let mut a = Args {
         nuscenes: false,
+        log: None,
+        topic: None,
         frames: 30,
         weights: None,
     };
@@ -49,6 +65,8 @@ fn args() -> Result<Args, String> {
                     .map_err(|_| format!("--frames {v}: not a number"))?;
             }
             "--weights" => a.weights = Some(it.next().ok_or("--weights needs a path")?),
+            "--log" => a.log = Some(it.next().ok_or("--log needs a path")?),
+            "--topic" => a.topic = Some(it.next().ok_or("--topic needs a name")?),
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -69,6 +87,40 @@ fn own_context() -> Result<Context, Box<dyn std::error::Error>> {
         ..Default::default()
     }))?;
     Ok(Context::from_device(device, queue, adapter.get_info()))
+}
+
+/// The first `--frames` scans of the log, at their stamps (ROS sensor frames are KITTI's
+/// axes: `[n, 4]`).
+fn replay(a: &Args, path: &str) -> Result<Feed, Box<dyn std::error::Error>> {
+    let log = RobotLog::open(path.as_ref(), a.topic.as_deref())?;
+    let n = a.frames.min(log.len());
+    let scans = (0..n)
+        .map(|i| Ok(atppnet::robotlog::scan_input(&log.read(i)?.points)))
+        .collect::<Result<Vec<_>, atppnet::Error>>()?;
+    let t0 = log.stamp_ns(0);
+    let arrivals = (0..n)
+        .map(|i| Duration::from_nanos(log.stamp_ns(i).saturating_sub(t0)))
+        .collect();
+    let period = Duration::from_nanos(log.period_ns().ok_or("the log has too few scans")?);
+    Ok(Feed {
+        scans,
+        arrivals,
+        period,
+    })
+}
+
+/// A simulated drive, or the log of `--log`.
+fn feed(a: &Args) -> Result<Feed, Box<dyn std::error::Error>> {
+    if let Some(path) = &a.log {
+        return replay(a, path);
+    }
+    let period = Duration::from_micros(a.preset().period_us());
+    let scans = drive(a)?;
+    Ok(Feed {
+        arrivals: (0..scans.len()).map(|i| period * i as u32).collect(),
+        scans,
+        period,
+    })
 }
 
 /// Scans of a simulated drive, flattened as the sensor driver would hand them over:
@@ -116,8 +168,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let model = Model::load(&weights)?;
     let mut stream = StreamPredictor::new(&ctx, &model, model.sensor())?;
-    let scans = drive(&a)?;
-    let period = Duration::from_micros(a.preset().period_us());
+    let Feed {
+        scans,
+        arrivals,
+        period,
+    } = feed(&a)?;
     println!(
         "{} scans at {:.0} Hz through {}x{} on {}",
         scans.len(),
@@ -129,12 +184,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let start = Instant::now();
     let (mut lat, mut missed, mut points) = (Vec::new(), 0usize, 0usize);
     for (i, scan) in scans.iter().enumerate() {
-        // Scan i arrives at start + i * period; if we are late it is already waiting.
-        let arrival = start + period * i as u32;
+        // Scan i arrives at start + arrivals[i]; if we are late it is already waiting.
+        let arrival = start + arrivals[i];
         if let Some(wait) = arrival.checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
         }
-        let input = if a.nuscenes {
+        let input = if a.nuscenes && a.log.is_none() {
             ScanInput::NuScenes(scan)
         } else {
             ScanInput::Kitti(scan)
@@ -148,7 +203,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         missed += usize::from(took > period);
         points += pred.steps.iter().map(|s| s.points.len()).sum::<usize>();
     }
-    let last_arrival = start + period * (scans.len().saturating_sub(1)) as u32;
+    let last_arrival = start + arrivals.last().copied().unwrap_or_default();
     let behind = last_arrival.elapsed().as_secs_f64();
     lat.sort_by(f64::total_cmp);
     println!(

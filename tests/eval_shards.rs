@@ -268,6 +268,9 @@ fn sequences_pool_in_order_and_config_gives_the_same_run() {
     std::fs::remove_dir_all(&d).unwrap();
 }
 
+/// Copy-last (`--baseline`: no weights) with the sampled Chamfer variant and the pose
+/// error (`--odometry`, which needs no weights either, only odometry), in one run and in
+/// three shards: the merge gives the run's JSON and stats file exactly.
 #[test]
 fn cli_shards_of_the_baseline_merge_into_one_run() {
     let d = dataset("cli");
@@ -286,6 +289,8 @@ fn cli_shards_of_the_baseline_merge_into_one_run() {
         "--width",
         "128",
         "--json",
+        "--odometry",
+        "-q",
         "--cd-samples",
         "300",
         "--seed",
@@ -293,7 +298,10 @@ fn cli_shards_of_the_baseline_merge_into_one_run() {
     ];
     // The sampled Chamfer variant seeds each sample by its pooled index: shards draw
     // the same points as one run.
-    let (ok, one, err) = atppnet(&base, &[]);
+    let one_dir = d.join("one");
+    let mut a = base.to_vec();
+    a.extend(["--stats-dir", one_dir.to_str().unwrap()]);
+    let (ok, one, err) = atppnet(&a, &[]);
     assert!(ok, "{err}");
     let shards = d.join("shards");
     let mut files = Vec::new();
@@ -316,7 +324,13 @@ fn cli_shards_of_the_baseline_merge_into_one_run() {
             .unwrap();
         files.push(name.to_string_lossy().into_owned());
     }
-    let mut m = vec!["merge-stats", "--json"];
+    let merged_dir = d.join("merged");
+    let mut m = vec![
+        "merge-stats",
+        "--json",
+        "--stats-dir",
+        merged_dir.to_str().unwrap(),
+    ];
     m.extend(files.iter().map(|s| s.as_str()));
     let (ok, merged, err) = atppnet(&m, &[]);
     assert!(ok, "{err}");
@@ -326,6 +340,16 @@ fn cli_shards_of_the_baseline_merge_into_one_run() {
     );
     assert_eq!(a, b);
     assert_eq!(a["cd_samples"], 300);
+    let lp = a["pose_error"].as_array().unwrap();
+    assert_eq!(lp.len(), 5);
+    assert_eq!(a["pose_error_of"], "copy-last");
+    assert_eq!(a["pose_error"], a["pose_error_copy_last"]);
+    // The drive moves 0.4 m per frame: copy-last's error grows with the step.
+    assert!(lp[4].as_f64().unwrap() > lp[0].as_f64().unwrap(), "{a}");
+    let text = |p: PathBuf| std::fs::read_to_string(p).unwrap();
+    let one_text = text(only_file(&one_dir));
+    assert!(one_text.contains("pose_error_copy_last:"), "{one_text}");
+    assert_eq!(one_text, text(only_file(&merged_dir)));
     // A shard drawn with another seed does not belong to the run.
     let d6 = d.join("seed6");
     let d6s = d6.to_string_lossy().into_owned();
@@ -362,72 +386,5 @@ fn cli_shards_of_the_baseline_merge_into_one_run() {
         &[],
     );
     assert!(!ok && err.contains("3/3"), "{err}");
-    std::fs::remove_dir_all(&d).unwrap();
-}
-
-#[test]
-fn odometry_shards_merged_equal_one_run() {
-    // Copy-last alone (`--baseline`): the pose error needs no weights, only odometry.
-    let d = dataset("odometry");
-    let data = d.to_str().unwrap();
-    let base = |stats: &Path| -> Vec<String> {
-        [
-            "eval",
-            "--data-root",
-            data,
-            "--sequences",
-            "8",
-            "9",
-            "--baseline",
-            "last-frame",
-            "--height",
-            "16",
-            "--width",
-            "128",
-            "--odometry",
-            "--json",
-            "-q",
-            "--stats-dir",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([stats.to_string_lossy().into_owned()])
-        .collect()
-    };
-    let run = |args: &[String]| {
-        let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
-        let (ok, out, err) = atppnet(&a, &[]);
-        assert!(ok, "{err}");
-        out
-    };
-    let one: serde_json::Value = serde_json::from_str(&run(&base(&d.join("one")))).unwrap();
-    let lp = one["pose_error"].as_array().unwrap();
-    assert_eq!(lp.len(), 5);
-    assert_eq!(one["pose_error_of"], "copy-last");
-    assert_eq!(one["pose_error"], one["pose_error_copy_last"]);
-    // The drive moves 0.4 m per frame: copy-last's error grows with the step.
-    assert!(lp[4].as_f64().unwrap() > lp[0].as_f64().unwrap(), "{one}");
-    let mut files = Vec::new();
-    for k in 0..3 {
-        let dir = d.join(format!("shard{k}"));
-        let mut a = base(&dir);
-        a.extend(["--shard".into(), format!("{k}/3")]);
-        run(&a);
-        files.push(only_file(&dir).to_string_lossy().into_owned());
-    }
-    let merged = d.join("merged");
-    let mut m = vec![
-        "merge-stats".to_string(),
-        "--json".into(),
-        "--stats-dir".into(),
-    ];
-    m.push(merged.to_string_lossy().into_owned());
-    m.extend(files);
-    let k: serde_json::Value = serde_json::from_str(&run(&m)).unwrap();
-    assert_eq!(one, k, "merged JSON differs from one run's");
-    let text = |p: PathBuf| std::fs::read_to_string(p).unwrap();
-    let one_text = text(only_file(&d.join("one")));
-    assert!(one_text.contains("pose_error_copy_last:"), "{one_text}");
-    assert_eq!(one_text, text(only_file(&merged)));
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -109,7 +109,7 @@ fn a_log_predicts_the_same_clouds_as_its_scan_folder() {
     let out = dir.join("pred.mcap");
     let copy = log.default_copy_topics();
     let ls = predict_log(&mut stream, &log, &out, &copy, |_| {}).unwrap();
-    assert_eq!((fs.windows, ls.windows), (2, 2));
+    assert_eq!((fs.totals.windows, ls.totals.windows), (2, 2));
     assert_eq!(ls.copied_messages, 6);
     let n = model.n_future();
     for k in 1..=n {
@@ -151,7 +151,7 @@ fn a_log_predicts_the_same_clouds_as_its_scan_folder() {
         short.warnings()
     );
     let s = predict_log(&mut stream, &short, &dir.join("cut_pred.mcap"), &[], |_| {}).unwrap();
-    assert_eq!((s.windows, s.warnings.len()), (1, 1));
+    assert_eq!((s.totals.windows, s.warnings.len()), (1, 1));
 
     // A failed write leaves nothing at the output path.
     let none = dir.join("none.mcap");
@@ -190,4 +190,45 @@ fn bad_logs_leave_nothing_at_out() {
         let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
         assert!(left.is_empty(), "{log}: no temporary file left");
     }
+}
+
+/// `simulate --out drive.mcap` (`write_simulated_log`): each scan is the simulator's own,
+/// intensity included, on /velodyne_points at 10 Hz from the fixed epoch; an existing
+/// file is refused unless overwritten.
+#[test]
+fn a_simulated_log_holds_the_simulators_scans() {
+    let dir = tmp("robotlog_simlog");
+    let mut sensor = atppnet::sim::SensorModel::kitti();
+    sensor.columns = 256;
+    let cfg = SimConfig {
+        seed: 12,
+        frames: 3,
+        sensor,
+        ..SimConfig::default()
+    };
+    let path = dir.join("drive.mcap");
+    let points = atppnet::robotlog::write_simulated_log(&path, &cfg, false, |_, _| {}).unwrap();
+    let sim = Simulator::new(cfg.clone()).unwrap();
+    let log = RobotLog::open(&path, None).unwrap();
+    assert_eq!(log.topic(), atppnet::robotlog::SIM_TOPIC);
+    assert_eq!(log.len(), 3);
+    for k in 0..3 {
+        let want = sim.scan(k).unwrap();
+        assert_eq!(points[k], want.len());
+        assert_eq!(
+            log.stamp_ns(k),
+            atppnet::robotlog::SIM_EPOCH_NS + k as u64 * PERIOD
+        );
+        assert_eq!(log.frame_id(k), "velodyne");
+        // Bit for bit: f32 fields written and read back unchanged (no point is zero or
+        // non-finite, which the reader would drop).
+        assert_eq!(log.read(k).unwrap().points, want, "scan {k}");
+    }
+    let again = atppnet::robotlog::write_simulated_log(&path, &cfg, false, |_, _| {});
+    let msg = again.unwrap_err().to_string();
+    assert!(
+        msg.contains("drive.mcap") && msg.contains("--force"),
+        "{msg}"
+    );
+    atppnet::robotlog::write_simulated_log(&path, &cfg, true, |_, _| {}).unwrap();
 }

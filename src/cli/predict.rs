@@ -99,18 +99,21 @@ pub fn run(a: &PredictArgs) -> Result<()> {
         Some(w) => w.clone(),
         None => crate::demo::default_weights()?,
     };
-    let model = load_model(&weights, &a.sensor)?;
     match (&a.scans, &a.out, &a.input, &a.output) {
-        (Some(scans), Some(out), _, _) => run_scans(a, &model, scans, out),
-        (_, _, Some(input), Some(output)) => run_tensor(a, &model, input, output),
+        (Some(scans), Some(out), _, _) => run_scans(a, &weights, scans, out),
+        (_, _, Some(input), Some(output)) => {
+            run_tensor(a, &load_model(&weights, &a.sensor)?, input, output)
+        }
         _ => Err(Error::Input(
             "predict needs --input and --output, or --scans and --out".into(),
         )),
     }
 }
 
-/// `--scans DIR --out DIR`: the streaming predictor over a scan folder.
-fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result<()> {
+/// `--scans DIR --out DIR`: the streaming predictor over a scan folder or a robot log.
+/// The scans are opened (a log indexed, its topic chosen) before the model loads, so a
+/// wrong path or topic fails at once.
+fn run_scans(a: &PredictArgs, weights: &Path, scans: &Path, out: &Path) -> Result<()> {
     let format = CloudFormat::parse(&a.format)?;
     let source = open_scans(
         scans,
@@ -133,6 +136,7 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
             source.describe()
         )));
     }
+    let model = &load_model(weights, &a.sensor)?;
     let m = model.n_past();
     let windows = source.windows(m).len();
     if windows == 0 {
@@ -173,23 +177,9 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
     };
     bar.finish_and_clear();
     let summary = summary?;
-    let (clouds, points, windows, scans_n, scenes, c) = match &summary {
-        Summary::Folder(s) => (
-            s.clouds,
-            s.points,
-            s.windows,
-            s.scans,
-            s.scenes,
-            s.cost.clone(),
-        ),
-        Summary::Log(s) => (
-            s.clouds,
-            s.points,
-            s.windows,
-            s.scans,
-            s.scenes,
-            s.cost.clone(),
-        ),
+    let t = match &summary {
+        Summary::Folder(s) => &s.totals,
+        Summary::Log(s) => &s.totals,
     };
     if a.json {
         let js = serde_json::json!({
@@ -206,14 +196,14 @@ fn run_scans(a: &PredictArgs, model: &Model, scans: &Path, out: &Path) -> Result
     } else {
         eprintln!(
             "wrote {} clouds ({} points) for {} windows of {} scans in {} scene(s) to {}; per scan median {:.1} ms, p95 {:.1} ms on {}",
-            clouds,
-            points,
-            windows,
-            scans_n,
-            scenes,
+            t.clouds,
+            t.points,
+            t.windows,
+            t.scans,
+            t.scenes,
             out.display(),
-            c.per_scan_ms.median,
-            c.per_scan_ms.p95,
+            t.cost.per_scan_ms.median,
+            t.cost.per_scan_ms.p95,
             ctx.info().name
         );
     }
@@ -230,8 +220,7 @@ enum Summary {
 
 /// Whether `--out` names an MCAP file (anything else is a folder of clouds).
 fn is_mcap(out: &Path) -> bool {
-    out.extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+    crate::robotlog::is_mcap_path(out)
 }
 
 /// The robot log behind `source`, if it is one.

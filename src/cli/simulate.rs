@@ -53,7 +53,9 @@ impl From<RealismArg> for Realism {
 #[derive(Clone, Debug, clap::Args)]
 pub struct SimulateArgs {
     /// Sequence directory to create (KITTI layout: velodyne/*.bin, poses.txt, times.txt,
-    /// calib.txt, sim.json). It must not exist or be empty, unless --force.
+    /// calib.txt, sim.json). It must not exist or be empty, unless --force. A path
+    /// ending in `.mcap` writes a ROS 2 MCAP log instead: PointCloud2 (x, y, z,
+    /// intensity) on /velodyne_points in frame `velodyne`, 10 Hz stamps.
     #[arg(long)]
     pub out: PathBuf,
     /// Seed of the road, the street, the traffic and the sensor noise.
@@ -104,33 +106,34 @@ pub fn run_simulate(args: &SimulateArgs) -> crate::Result<()> {
     // Progress is a single rewritten line, which only makes sense on a terminal.
     let live = !args.quiet && std::io::stderr().is_terminal();
     let mut last_pct = usize::MAX;
-    let info = write_sequence_with(
-        &args.out,
-        &cfg,
-        &WriteOptions {
-            overwrite: args.force,
-        },
-        |done, total| {
-            let pct = done * 100 / total.max(1);
-            if live && (pct != last_pct || done == total) {
-                last_pct = pct;
-                eprint!("\rsimulating {done}/{total} scans");
-                if done == total {
-                    eprintln!();
-                }
+    let progress = |done: usize, total: usize| {
+        let pct = done * 100 / total.max(1);
+        if live && (pct != last_pct || done == total) {
+            last_pct = pct;
+            eprint!("\rsimulating {done}/{total} scans");
+            if done == total {
+                eprintln!();
             }
-        },
-    )?;
+        }
+    };
+    let points = if crate::robotlog::is_mcap_path(&args.out) {
+        crate::robotlog::write_simulated_log(&args.out, &cfg, args.force, progress)?
+    } else {
+        let opts = WriteOptions {
+            overwrite: args.force,
+        };
+        write_sequence_with(&args.out, &cfg, &opts, progress)?.points
+    };
     if !args.quiet {
-        let n = info.points.len().max(1);
-        let mean = info.points.iter().sum::<usize>() / n;
+        let n = points.len().max(1);
+        let mean = points.iter().sum::<usize>() / n;
         println!(
             "wrote {} scans ({} scenario, seed {}, {} points per scan on average) to {} in {:.1} s",
-            info.points.len(),
+            points.len(),
             cfg.scenario,
             cfg.seed,
             mean,
-            info.dir.display(),
+            args.out.display(),
             start.elapsed().as_secs_f64()
         );
     }

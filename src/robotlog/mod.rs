@@ -25,10 +25,15 @@ mod write;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-pub use pointcloud2::{encode_xyz_cdr, CloudError, Datatype, Encoding, PointCloud2, PointField};
+pub use pointcloud2::{
+    encode_xyz_cdr, encode_xyzi_cdr, CloudError, Datatype, Encoding, PointCloud2, PointField,
+};
 pub use predict::{predict_log, scan_input, window_count, LogSummary};
 pub use read::{ChannelRec, Loc, MessageRec, SchemaRec, Visit, WalkEnd, MAX_RECORD_BYTES};
-pub use write::{LogWriter, POINTCLOUD2_DEFINITION, PREDICTION_TOPIC_PREFIX};
+pub use write::{
+    write_simulated_log, LogWriter, POINTCLOUD2_DEFINITION, PREDICTION_TOPIC_PREFIX, SIM_EPOCH_NS,
+    SIM_FRAME, SIM_TOPIC,
+};
 
 use crate::data::Scan;
 use crate::error::{Error, Result};
@@ -88,6 +93,13 @@ impl std::fmt::Debug for RobotLog {
             .field("scans", &self.entries.len())
             .finish_non_exhaustive()
     }
+}
+
+/// Whether an output path names an MCAP file (`.mcap`, any case): the one rule by which
+/// `--out` of `predict` and `simulate` picks a log over a folder.
+pub fn is_mcap_path(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
 /// The command that turns an unsupported bag at `path` into an MCAP log this module

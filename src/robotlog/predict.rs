@@ -5,23 +5,16 @@ use std::path::{Path, PathBuf};
 
 use super::{LogWriter, RobotLog};
 use crate::error::{Error, Result};
-use crate::stream::{summarize_costs, CostSummary, ScanInput, StreamPredictor};
+use crate::stream::{summarize_costs, PredictTotals, ScanInput, StreamPredictor};
 
 /// What [`predict_log`] did.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct LogSummary {
     /// The PointCloud2 topic read.
     pub topic: String,
-    /// Scans read.
-    pub scans: usize,
-    /// Scenes the log was split into (at gaps of more than 3 median periods).
-    pub scenes: usize,
-    /// Windows predicted (each gives N clouds).
-    pub windows: usize,
-    /// Predicted clouds written.
-    pub clouds: usize,
-    /// Points in all predicted clouds.
-    pub points: usize,
+    /// What was read and predicted (scenes split at gaps of more than 3 median periods).
+    #[serde(flatten)]
+    pub totals: PredictTotals,
     /// The median scan period the stamps step by, ns.
     pub period_ns: u64,
     /// Input messages copied unchanged.
@@ -32,8 +25,6 @@ pub struct LogSummary {
     pub out: PathBuf,
     /// Warnings from reading the log (a cut-off recording).
     pub warnings: Vec<String>,
-    /// Per-scan cost of the pushes that predicted.
-    pub cost: CostSummary,
 }
 
 /// The scan's `(x, y, z, intensity)` points flattened for [`ScanInput::Kitti`]: ROS
@@ -88,17 +79,19 @@ pub fn predict_log(
     w.finish()?;
     Ok(LogSummary {
         topic: log.topic().to_string(),
-        scans: log.len(),
-        scenes: log.scenes().last().map_or(0, |s| s + 1),
-        windows: costs.len(),
-        clouds,
-        points,
+        totals: PredictTotals {
+            scans: log.len(),
+            scenes: log.scenes().last().map_or(0, |s| s + 1),
+            windows: costs.len(),
+            clouds,
+            points,
+            cost: summarize_costs(&costs),
+        },
         period_ns: period,
         copied_messages,
         copied_topics: copy.to_vec(),
         out: out.to_path_buf(),
         warnings: log.warnings().to_vec(),
-        cost: summarize_costs(&costs),
     })
 }
 

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::MessageHeader;
 
-use super::{encode_xyz_cdr, RobotLog};
+use super::{encode_xyz_cdr, encode_xyzi_cdr, RobotLog};
 use crate::data::AtomicFile;
 use crate::error::{Error, Result};
 
@@ -86,7 +86,8 @@ pub struct LogWriter {
     path: PathBuf,
     file: Option<(AtomicFile, McapWriter)>,
     schema: u16,
-    steps: BTreeMap<usize, u16>,
+    /// PointCloud2 channels this writer made, by topic.
+    channels: BTreeMap<String, u16>,
     copied: HashMap<(String, String, Vec<u8>), u16>,
     sequence: u32,
     messages: u64,
@@ -118,7 +119,7 @@ impl LogWriter {
             path: path.to_path_buf(),
             file: Some((atomic, w)),
             schema,
-            steps: BTreeMap::new(),
+            channels: BTreeMap::new(),
             copied: HashMap::new(),
             sequence: 0,
             messages: 0,
@@ -144,24 +145,39 @@ impl LogWriter {
         if step == 0 {
             return Err(Error::Input("prediction steps count from 1".into()));
         }
-        let path = self.path.clone();
-        let schema = self.schema;
-        let channel = match self.steps.get(&step) {
-            Some(&c) => c,
-            None => {
-                let meta =
-                    BTreeMap::from([("offered_qos_profiles".to_string(), OFFERED_QOS.to_string())]);
-                let topic = format!("{PREDICTION_TOPIC_PREFIX}{step}");
-                let c = self
-                    .writer()?
-                    .add_channel(schema, &topic, "cdr", &meta)
-                    .map_err(|e| mcap_err(&path, e))?;
-                self.steps.insert(step, c);
-                c
-            }
-        };
+        let channel = self.cloud_channel(&format!("{PREDICTION_TOPIC_PREFIX}{step}"))?;
         let data = encode_xyz_cdr(stamp_ns, frame_id, points);
         self.put(channel, stamp_ns, stamp_ns, &data)
+    }
+
+    /// Writes one raw scan `(x, y, z, intensity)` on `topic` as a LiDAR driver publishes
+    /// it (FLOAT32 fields, `point_step = 16`), stamped `stamp_ns` in `frame_id`.
+    pub fn write_scan(
+        &mut self,
+        topic: &str,
+        stamp_ns: u64,
+        frame_id: &str,
+        points: &[[f32; 4]],
+    ) -> Result<()> {
+        let channel = self.cloud_channel(topic)?;
+        let data = encode_xyzi_cdr(stamp_ns, frame_id, points);
+        self.put(channel, stamp_ns, stamp_ns, &data)
+    }
+
+    /// The PointCloud2 channel of `topic` (made on first use, with rosbag2's metadata).
+    fn cloud_channel(&mut self, topic: &str) -> Result<u16> {
+        if let Some(&c) = self.channels.get(topic) {
+            return Ok(c);
+        }
+        let path = self.path.clone();
+        let schema = self.schema;
+        let meta = BTreeMap::from([("offered_qos_profiles".to_string(), OFFERED_QOS.to_string())]);
+        let c = self
+            .writer()?
+            .add_channel(schema, topic, "cdr", &meta)
+            .map_err(|e| mcap_err(&path, e))?;
+        self.channels.insert(topic.to_string(), c);
+        Ok(c)
     }
 
     fn put(
@@ -251,4 +267,49 @@ impl LogWriter {
             .map_err(|e| Error::io(&self.path, e.into_error()))?;
         atomic.commit(file)
     }
+}
+
+/// Topic and frame of the scans in a simulated log (a Velodyne driver's defaults).
+pub const SIM_TOPIC: &str = "/velodyne_points";
+/// See [`SIM_TOPIC`].
+pub const SIM_FRAME: &str = "velodyne";
+/// Stamp of a simulated log's first scan (2023-11-14T22:13:20Z): a fixed wall-clock
+/// time, not zero (a zero header stamp means "use the log time" to readers), so the
+/// same seed gives the same bytes.
+pub const SIM_EPOCH_NS: u64 = 1_700_000_000_000_000_000;
+
+/// Simulates `cfg` and writes it as a ROS 2 MCAP log at `path` (`atppnet simulate --out
+/// drive.mcap`): each scan a PointCloud2 `(x, y, z, intensity)` on [`SIM_TOPIC`] in
+/// [`SIM_FRAME`], stamped [`SIM_EPOCH_NS`] plus `k / rate_hz`. An existing file is an
+/// error unless `overwrite`; the file appears only when complete. Returns the points
+/// per scan. (The poses are the folder layout's `poses.txt`; the log holds clouds only.)
+pub fn write_simulated_log(
+    path: &Path,
+    cfg: &crate::sim::SimConfig,
+    overwrite: bool,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Vec<usize>> {
+    if !overwrite && path.exists() {
+        return Err(Error::io(
+            path,
+            std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "exists (pass overwrite / --force to replace it)",
+            ),
+        ));
+    }
+    let sim = crate::sim::Simulator::new(cfg.clone())?;
+    let period_ns = 1e9 / sim.config().sensor.rate_hz;
+    let mut w = LogWriter::create(path)?;
+    let n = sim.frames();
+    let mut points = Vec::with_capacity(n);
+    for k in 0..n {
+        let scan = sim.scan(k)?;
+        let stamp = SIM_EPOCH_NS + (k as f64 * period_ns).round() as u64;
+        w.write_scan(SIM_TOPIC, stamp, SIM_FRAME, &scan)?;
+        points.push(scan.len());
+        progress(k + 1, n);
+    }
+    w.finish()?;
+    Ok(points)
 }

@@ -30,7 +30,8 @@ pub use crate::formats::{
 };
 pub use input::ScanInput;
 pub use write::{
-    predict_folder, summarize_costs, CloudFormat, CostSummary, FolderSummary, Quantiles,
+    predict_folder, summarize_costs, CloudFormat, CostSummary, FolderSummary, PredictTotals,
+    Quantiles,
 };
 
 use std::collections::VecDeque;

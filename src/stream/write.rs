@@ -90,20 +90,29 @@ pub fn summarize_costs(costs: &[ScanCost]) -> CostSummary {
 /// What [`predict_folder`] did.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct FolderSummary {
+    /// What was read and predicted.
+    #[serde(flatten)]
+    pub totals: PredictTotals,
+    /// Where they went.
+    pub out: PathBuf,
+    /// Cloud format.
+    pub format: CloudFormat,
+}
+
+/// What a run of the streaming predictor over scans did, whatever it wrote to (a folder
+/// of clouds, [`FolderSummary`], or a robot log, `robotlog::LogSummary`).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PredictTotals {
     /// Scans read.
     pub scans: usize,
     /// Scenes the source was split into.
     pub scenes: usize,
     /// Windows predicted (each gives N clouds).
     pub windows: usize,
-    /// Cloud files written.
+    /// Clouds written.
     pub clouds: usize,
     /// Points in all clouds.
     pub points: usize,
-    /// Where they went.
-    pub out: PathBuf,
-    /// Cloud format.
-    pub format: CloudFormat,
     /// Per-scan cost of the pushes that predicted.
     pub cost: CostSummary,
 }
@@ -147,13 +156,15 @@ pub fn predict_folder(
         progress(costs.len());
     }
     Ok(FolderSummary {
-        scans: source.len(),
-        scenes: source.scene_count(),
-        windows: costs.len(),
-        clouds,
-        points,
+        totals: PredictTotals {
+            scans: source.len(),
+            scenes: source.scene_count(),
+            windows: costs.len(),
+            clouds,
+            points,
+            cost: summarize_costs(&costs),
+        },
         out: out.to_path_buf(),
         format,
-        cost: summarize_costs(&costs),
     })
 }
