@@ -1,8 +1,8 @@
 """Checks an MCAP log written by `atppnet predict --scans LOG --out pred.mcap` with three
 independent readers (not run in CI; pinned in tools/requirements-logs.txt):
 
-    /tmp/venv-logs/bin/python tools/check_log_output.py pred.mcap [--input drive.mcap]
-        [--steps 5] [--frame velodyne]
+    /work/venvs/logs/bin/python tools/check_log_output.py pred.mcap [--input drive.mcap]
+        [--steps 5] [--frame velodyne] [--folder PRED_DIR]
 
 1. mcap-ros2-support decodes every message through the file's own schema (so the
    `ros2msg` definition must be complete); each prediction is a PointCloud2 with
@@ -15,7 +15,10 @@ independent readers (not run in CI; pinned in tools/requirements-logs.txt):
 
 With --input, the stamps are checked against the source log: step k of a prediction
 made from the scan stamped t is stamped t + k * (median period of the input topic), and
-the copied input messages are byte-identical to the input's. Exit code 1 on any failure.
+the copied input messages are byte-identical to the input's. With --folder, the clouds
+equal bit for bit those `atppnet predict --scans DIR --out PRED_DIR --format bin` wrote
+from the same scans as a folder (`PRED_DIR/<frame>/<frame+k>.bin`, windows in order).
+Exit code 1 on any failure.
 """
 
 import argparse
@@ -133,6 +136,22 @@ def check_against_input(inp, topic, preds, copied):
     print(f"stamps: every prediction = source stamp + k x {period} ns")
 
 
+def check_against_folder(folder, preds):
+    """Window j's step k equals PRED_DIR/<j-th frame>/<frame+k>.bin (x, y, z)."""
+    frames = sorted(int(d.name) for d in Path(folder).iterdir() if d.is_dir())
+    for step, items in preds.items():
+        items = sorted(items, key=lambda x: x[0])
+        if len(items) != len(frames):
+            fail(f"step {step}: {len(items)} clouds in the log, {len(frames)} windows in {folder}")
+        for (_, pts), f in zip(items, frames):
+            path = Path(folder) / f"{f:06d}" / f"{f + step:06d}.bin"
+            want = np.fromfile(path, dtype="<f4").reshape(-1, 4)[:, :3]
+            if not np.array_equal(pts, want):
+                fail(f"step {step} of window {f}: differs from {path}")
+    n = sum(len(v) for v in preds.values())
+    print(f"folder: all {n} clouds bit for bit equal to {folder}'s .bin files")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("mcap")
@@ -140,6 +159,7 @@ def main():
     ap.add_argument("--topic", help="its PointCloud2 topic (when it has several)")
     ap.add_argument("--steps", type=int, help="expected number of prediction steps")
     ap.add_argument("--frame", help="expected frame_id")
+    ap.add_argument("--folder", help="predict --scans DIR --format bin output of the same scans")
     a = ap.parse_args()
     preds, copied = check_mcap_ros2(a.mcap, a.frame)
     if not preds:
@@ -152,6 +172,8 @@ def main():
     print(f"rosbags: {check_rosbags(a.mcap, preds)} prediction clouds, equal to mcap-ros2-support's")
     if a.input:
         check_against_input(a.input, a.topic, preds, copied)
+    if a.folder:
+        check_against_folder(a.folder, preds)
     print(f"rerun: converted to {check_rerun(a.mcap)} bytes of .rrd")
     print("OK")
 
