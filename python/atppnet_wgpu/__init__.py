@@ -13,31 +13,43 @@ the GPU refuses.
     rv, mask_logits = session.predict(past)          # past [B, M, C, H, W]
     cd = aw.chamfer_distance(pred_points, true_points)
 
+Robot logs, the simulator and the odometry are here too: `RobotLog(path, topic=None)`
+(PointCloud2 scans of an MCAP file or rosbag2 folder), `predict_log(stream, log, out)`,
+`simulate(out, seed=...)` (a KITTI folder or an `.mcap` log) and `Odometry(max_range)`.
+
 `atppnet_wgpu.torch.ChamferDistance` replaces the reference's CUDA Chamfer module.
 """
 
 from ._native import (
     Context,
     Model,
+    Odometry,
+    RobotLog,
     Session,
     StreamPredictor,
     __version__,
     adapters,
     chamfer_distance,
     chamfer_distance_batch,
+    predict_log,
     project,
     reproject,
+    simulate,
 )
 
 __all__ = [
     "Context",
     "Model",
+    "Odometry",
+    "RobotLog",
     "Session",
     "StreamPredictor",
     "__version__",
     "adapters",
     "chamfer_distance",
     "chamfer_distance_batch",
+    "predict_log",
     "project",
     "reproject",
+    "simulate",
 ]

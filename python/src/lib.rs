@@ -5,7 +5,9 @@
 mod context;
 mod convert;
 mod geometry;
+mod logs;
 mod model;
+mod odometry;
 mod stream;
 
 use pyo3::prelude::*;
@@ -29,11 +31,15 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyModel>()?;
     m.add_class::<model::PySession>()?;
     m.add_class::<stream::PyStream>()?;
+    m.add_class::<logs::PyRobotLog>()?;
+    m.add_class::<odometry::PyOdometry>()?;
     m.add_function(wrap_pyfunction!(adapters, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::project, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::reproject, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::chamfer_distance, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::chamfer_distance_batch, m)?)?;
+    m.add_function(wrap_pyfunction!(logs::predict_log, m)?)?;
+    m.add_function(wrap_pyfunction!(logs::simulate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -44,6 +44,15 @@ pub struct PyStream {
     inner: Mutex<Option<(atppnet::StreamPredictor, u64)>>,
 }
 
+impl PyStream {
+    /// The predictor and the next default stamp (`None` once closed).
+    pub(crate) fn lock(
+        &self,
+    ) -> std::sync::MutexGuard<'_, Option<(atppnet::StreamPredictor, u64)>> {
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
 #[pymethods]
 impl PyStream {
     #[new]

@@ -1,7 +1,7 @@
-//! `sensor_msgs/PointCloud2`, the one message this module reads and writes, in ROS 2's
-//! CDR encoding (XCDR1: a 4-byte encapsulation header, little- or big-endian, primitives
-//! aligned to their size from the end of that header) and in ROS 1's (little-endian,
-//! packed, a `seq` in the header, strings without their NUL).
+//! `sensor_msgs/PointCloud2`, the one message this module reads (`write.rs` encodes
+//! it), in ROS 2's CDR encoding (XCDR1: a 4-byte encapsulation header, little- or
+//! big-endian, primitives aligned to their size from the end of that header) and in
+//! ROS 1's (little-endian, packed, a `seq` in the header, strings without their NUL).
 //!
 //! A small fixed struct, not a general message decoder: the message's layout never
 //! changes, so parsing it is a few reads. Every read is bounds-checked; a malformed
@@ -429,6 +429,27 @@ impl<'a> PointCloud2<'a> {
             xyz: [rx, ry, rz],
             intensity,
         } = self.layout()?;
+        let f32_le = |r: &FieldReader| r.dt == Datatype::Float32 && !r.big;
+        if f32_le(&rx) && f32_le(&ry) && f32_le(&rz) {
+            // The common layout (every LiDAR driver's x, y, z FLOAT32, little-endian):
+            // the same values without a datatype match per field and point (f32 -> f64
+            // is exact, so both paths drop and keep the same points).
+            let f = |p: &[u8], o: usize| f32::from_le_bytes([p[o], p[o + 1], p[o + 2], p[o + 3]]);
+            let (ox, oy, oz) = (rx.offset, ry.offset, rz.offset);
+            return Ok(self.collect(intensity, |p| {
+                [f(p, ox) as f64, f(p, oy) as f64, f(p, oz) as f64]
+            }));
+        }
+        Ok(self.collect(intensity, |p| [rx.read(p), ry.read(p), rz.read(p)]))
+    }
+
+    /// Every point row by row through `xyz` (offsets checked by `layout`), dropping
+    /// non-finite points and points at the origin.
+    fn collect(
+        &self,
+        intensity: Option<FieldReader>,
+        xyz: impl Fn(&[u8]) -> [f64; 3],
+    ) -> Vec<[f32; 4]> {
         let (h, w, step) = (
             self.height as usize,
             self.width as usize,
@@ -436,12 +457,12 @@ impl<'a> PointCloud2<'a> {
         );
         let mut out = Vec::with_capacity(h * w);
         if h * w == 0 {
-            return Ok(out);
+            return out;
         }
         for r in 0..h {
             let row = &self.data[r * self.row_step as usize..][..w * step];
             for p in row.chunks_exact(step) {
-                let (x, y, z) = (rx.read(p), ry.read(p), rz.read(p));
+                let [x, y, z] = xyz(p);
                 if !(x.is_finite() && y.is_finite() && z.is_finite())
                     || (x == 0.0 && y == 0.0 && z == 0.0)
                 {
@@ -451,7 +472,7 @@ impl<'a> PointCloud2<'a> {
                 out.push([x as f32, y as f32, z as f32, i]);
             }
         }
-        Ok(out)
+        out
     }
 }
 
@@ -496,101 +517,5 @@ impl FieldReader {
             Datatype::Float32 => get!(f32, 4),
             Datatype::Float64 => get!(f64, 8),
         }
-    }
-}
-
-/// The CDR (little-endian) serialization of an unorganized `x, y, z` FLOAT32 cloud:
-/// `height = 1`, `point_step = 12`, packed rows, `is_dense = true`.
-pub fn encode_xyz_cdr(stamp_ns: u64, frame_id: &str, points: &[[f32; 3]]) -> Vec<u8> {
-    encode_f32_cdr(stamp_ns, frame_id, &["x", "y", "z"], points.as_flattened())
-}
-
-/// [`encode_xyz_cdr`] with an `intensity` FLOAT32 field after `z` (`point_step = 16`):
-/// a raw scan as a LiDAR driver publishes it (`atppnet simulate --out drive.mcap`).
-pub fn encode_xyzi_cdr(stamp_ns: u64, frame_id: &str, points: &[[f32; 4]]) -> Vec<u8> {
-    encode_f32_cdr(
-        stamp_ns,
-        frame_id,
-        &["x", "y", "z", "intensity"],
-        points.as_flattened(),
-    )
-}
-
-/// An unorganized cloud of FLOAT32 `fields` (packed, in this order), `values` holding
-/// `fields.len()` values per point.
-fn encode_f32_cdr(stamp_ns: u64, frame_id: &str, fields: &[&str], values: &[f32]) -> Vec<u8> {
-    let step = 4 * fields.len();
-    let n = values.len() / fields.len().max(1);
-    let mut b = Vec::with_capacity(128 + 4 * values.len());
-    b.extend_from_slice(&[0, 1, 0, 0]);
-    let align = |b: &mut Vec<u8>, n: usize| {
-        while (b.len() - 4) % n != 0 {
-            b.push(0);
-        }
-    };
-    let u32le = |b: &mut Vec<u8>, v: u32| {
-        align(b, 4);
-        b.extend_from_slice(&v.to_le_bytes());
-    };
-    let string = |b: &mut Vec<u8>, s: &str| {
-        u32le(b, s.len() as u32 + 1);
-        b.extend_from_slice(s.as_bytes());
-        b.push(0);
-    };
-    let sec = (stamp_ns / 1_000_000_000).min(i32::MAX as u64) as u32;
-    u32le(&mut b, sec);
-    u32le(&mut b, (stamp_ns % 1_000_000_000) as u32);
-    string(&mut b, frame_id);
-    u32le(&mut b, 1);
-    u32le(&mut b, n as u32);
-    u32le(&mut b, fields.len() as u32);
-    for (i, name) in fields.iter().enumerate() {
-        string(&mut b, name);
-        u32le(&mut b, 4 * i as u32);
-        b.push(7);
-        u32le(&mut b, 1);
-    }
-    b.push(0); // is_bigendian
-    u32le(&mut b, step as u32);
-    u32le(&mut b, (step * n) as u32);
-    u32le(&mut b, (step * n) as u32);
-    for v in &values[..n * fields.len()] {
-        b.extend_from_slice(&v.to_le_bytes());
-    }
-    b.push(1); // is_dense
-    b
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn encoded_xyz_parses_back() {
-        let pts = [[1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [-4.5, 5.0, f32::MAX]];
-        let b = encode_xyz_cdr(12_000_000_345, "velodyne", &pts);
-        let c = PointCloud2::parse(&b, Encoding::Cdr).unwrap();
-        assert_eq!(c.stamp_ns, Some(12_000_000_345));
-        assert_eq!(c.frame_id, "velodyne");
-        assert_eq!(
-            (c.height, c.width, c.point_step, c.row_step),
-            (1, 3, 12, 36)
-        );
-        // The zero point is dropped on reading.
-        let got = c.points().unwrap();
-        assert_eq!(got, vec![[1.0, 2.0, 3.0, 0.0], [-4.5, 5.0, f32::MAX, 0.0]]);
-        // Every shorter prefix is a named error, not a panic.
-        for n in 0..b.len() - 1 {
-            let _ = PointCloud2::parse(&b[..n], Encoding::Cdr).and_then(|c| c.points());
-        }
-    }
-
-    #[test]
-    fn encoded_xyzi_keeps_intensity() {
-        let pts = [[1.0, 2.0, 3.0, 0.25], [-4.5, 5.0, 6.0, 1.0]];
-        let b = encode_xyzi_cdr(7, "velodyne", &pts);
-        let c = PointCloud2::parse(&b, Encoding::Cdr).unwrap();
-        assert_eq!((c.point_step, c.row_step, c.width), (16, 32, 2));
-        assert_eq!(c.points().unwrap(), pts.to_vec());
     }
 }

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::MessageHeader;
 
-use super::{encode_xyz_cdr, encode_xyzi_cdr, RobotLog};
+use super::RobotLog;
 use crate::data::AtomicFile;
 use crate::error::{Error, Result};
 
@@ -312,4 +312,101 @@ pub fn write_simulated_log(
     }
     w.finish()?;
     Ok(points)
+}
+
+/// The CDR (little-endian) serialization of an unorganized `x, y, z` FLOAT32 cloud:
+/// `height = 1`, `point_step = 12`, packed rows, `is_dense = true`.
+pub fn encode_xyz_cdr(stamp_ns: u64, frame_id: &str, points: &[[f32; 3]]) -> Vec<u8> {
+    encode_f32_cdr(stamp_ns, frame_id, &["x", "y", "z"], points.as_flattened())
+}
+
+/// [`encode_xyz_cdr`] with an `intensity` FLOAT32 field after `z` (`point_step = 16`):
+/// a raw scan as a LiDAR driver publishes it (`atppnet simulate --out drive.mcap`).
+pub fn encode_xyzi_cdr(stamp_ns: u64, frame_id: &str, points: &[[f32; 4]]) -> Vec<u8> {
+    encode_f32_cdr(
+        stamp_ns,
+        frame_id,
+        &["x", "y", "z", "intensity"],
+        points.as_flattened(),
+    )
+}
+
+/// An unorganized cloud of FLOAT32 `fields` (packed, in this order), `values` holding
+/// `fields.len()` values per point.
+fn encode_f32_cdr(stamp_ns: u64, frame_id: &str, fields: &[&str], values: &[f32]) -> Vec<u8> {
+    let step = 4 * fields.len();
+    let n = values.len() / fields.len().max(1);
+    let mut b = Vec::with_capacity(128 + 4 * values.len());
+    b.extend_from_slice(&[0, 1, 0, 0]);
+    let align = |b: &mut Vec<u8>, n: usize| {
+        while (b.len() - 4) % n != 0 {
+            b.push(0);
+        }
+    };
+    let u32le = |b: &mut Vec<u8>, v: u32| {
+        align(b, 4);
+        b.extend_from_slice(&v.to_le_bytes());
+    };
+    let string = |b: &mut Vec<u8>, s: &str| {
+        u32le(b, s.len() as u32 + 1);
+        b.extend_from_slice(s.as_bytes());
+        b.push(0);
+    };
+    let sec = (stamp_ns / 1_000_000_000).min(i32::MAX as u64) as u32;
+    u32le(&mut b, sec);
+    u32le(&mut b, (stamp_ns % 1_000_000_000) as u32);
+    string(&mut b, frame_id);
+    u32le(&mut b, 1);
+    u32le(&mut b, n as u32);
+    u32le(&mut b, fields.len() as u32);
+    for (i, name) in fields.iter().enumerate() {
+        string(&mut b, name);
+        u32le(&mut b, 4 * i as u32);
+        b.push(7);
+        u32le(&mut b, 1);
+    }
+    b.push(0); // is_bigendian
+    u32le(&mut b, step as u32);
+    u32le(&mut b, (step * n) as u32);
+    u32le(&mut b, (step * n) as u32);
+    for v in &values[..n * fields.len()] {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    b.push(1); // is_dense
+    b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robotlog::{Encoding, PointCloud2};
+
+    #[test]
+    fn encoded_xyz_parses_back() {
+        let pts = [[1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [-4.5, 5.0, f32::MAX]];
+        let b = encode_xyz_cdr(12_000_000_345, "velodyne", &pts);
+        let c = PointCloud2::parse(&b, Encoding::Cdr).unwrap();
+        assert_eq!(c.stamp_ns, Some(12_000_000_345));
+        assert_eq!(c.frame_id, "velodyne");
+        assert_eq!(
+            (c.height, c.width, c.point_step, c.row_step),
+            (1, 3, 12, 36)
+        );
+        // The zero point is dropped on reading.
+        let got = c.points().unwrap();
+        assert_eq!(got, vec![[1.0, 2.0, 3.0, 0.0], [-4.5, 5.0, f32::MAX, 0.0]]);
+        // Every shorter prefix is a named error, not a panic.
+        for n in 0..b.len() - 1 {
+            let _ = PointCloud2::parse(&b[..n], Encoding::Cdr).and_then(|c| c.points());
+        }
+    }
+
+    #[test]
+    fn encoded_xyzi_keeps_intensity() {
+        let pts = [[1.0, 2.0, 3.0, 0.25], [-4.5, 5.0, 6.0, 1.0]];
+        let b = encode_xyzi_cdr(7, "velodyne", &pts);
+        let c = PointCloud2::parse(&b, Encoding::Cdr).unwrap();
+        assert_eq!((c.point_step, c.row_step, c.width), (16, 32, 2));
+        assert_eq!(c.points().unwrap(), pts.to_vec());
+    }
 }
