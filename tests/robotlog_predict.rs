@@ -212,9 +212,9 @@ fn a_simulated_log_holds_the_simulators_scans() {
     let log = RobotLog::open(&path, None).unwrap();
     assert_eq!(log.topic(), atppnet::robotlog::SIM_TOPIC);
     assert_eq!(log.len(), 3);
-    for k in 0..3 {
+    for (k, &n) in points.iter().enumerate() {
         let want = sim.scan(k).unwrap();
-        assert_eq!(points[k], want.len());
+        assert_eq!(n, want.len());
         assert_eq!(
             log.stamp_ns(k),
             atppnet::robotlog::SIM_EPOCH_NS + k as u64 * PERIOD
