@@ -6,26 +6,18 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::bench::BenchArgs;
-use crate::data::{read_scan, Sequence, SequenceLayout};
 use crate::error::{Error, Result};
+use crate::formats::{open_scans, ScanOptions};
 use crate::odometry::{Odometry, OdometryConfig};
 
 /// The clouds: `--scans` (its first `--frames` scans) or a simulated KITTI city drive.
 fn clouds(a: &BenchArgs) -> Result<(Vec<Vec<[f32; 3]>>, String)> {
     let xyz = |pts: &[[f32; 4]]| pts.iter().map(|p| [p[0], p[1], p[2]]).collect::<Vec<_>>();
     if let Some(dir) = &a.scans {
-        let seq = Sequence::open(dir)?;
-        let SequenceLayout::Raw(format) = seq.layout else {
-            return Err(Error::format(
-                dir,
-                "bench --odometry reads raw scans (velodyne/*.bin)",
-            ));
-        };
-        let out: Result<Vec<_>> = seq
-            .files
-            .iter()
-            .take(a.frames)
-            .map(|f| read_scan(f, format).map(|s| xyz(&s.points)))
+        // The one `--scans` rule (folders and robot logs), as `atppnet odometry`.
+        let source = open_scans(dir, &ScanOptions::default())?;
+        let out: Result<Vec<_>> = (0..source.len().min(a.frames))
+            .map(|i| source.read(i).map(|s| xyz(&s.points)))
             .collect();
         return Ok((out?, dir.display().to_string()));
     }

@@ -1,21 +1,27 @@
-//! `atppnet odometry`: LiDAR odometry over a folder of scans ([`crate::odometry`]),
-//! poses written in KITTI's layout, errors against ground truth when there is one.
+//! `atppnet odometry`: LiDAR odometry over the scans of `--scans` ([`crate::odometry`];
+//! opened by [`crate::formats::open_scans`], the rule every `--scans` follows), poses
+//! written in KITTI's layout, errors against ground truth when there is one.
 
 use std::path::PathBuf;
 
 use crate::error::{Error, Result};
+use crate::formats::{open_scans, ScanOptions};
 use crate::odometry::{
-    odometry_over_folder, poses_beside_scans, read_lidar_poses, trajectory_errors,
+    odometry_over_scans, poses_beside_scans, read_lidar_poses, trajectory_errors,
     write_kitti_poses, OdometryConfig, Pose, TrajectoryErrors,
 };
 
 /// Arguments of `atppnet odometry`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct OdometryArgs {
-    /// Folder of raw scans (`velodyne/*.bin`, `*.pcd.bin` or `*.bin`, as `atppnet
-    /// simulate` writes them).
+    /// The scans: a folder of raw scans (`velodyne/*.bin`, `*.pcd.bin` or `*.bin`, as
+    /// `atppnet simulate` writes them) or a robot log (`.mcap`, a rosbag2 folder), the
+    /// same rule as every `--scans`.
     #[arg(long)]
     pub scans: PathBuf,
+    /// The point-cloud topic of a robot log (default: its only PointCloud2 topic).
+    #[arg(long)]
+    pub topic: Option<String>,
     /// Where to write the poses: one line of 12 numbers per scan (the LiDAR's pose
     /// relative to the first scan, row-major 3x4; what `evo_ape kitti` reads).
     #[arg(long)]
@@ -74,8 +80,15 @@ pub fn run(a: &OdometryArgs) -> Result<()> {
     if a.quiet {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
+    let source = open_scans(
+        &a.scans,
+        &ScanOptions {
+            topic: a.topic.clone(),
+            ..ScanOptions::default()
+        },
+    )?;
     let start = std::time::Instant::now();
-    let run = odometry_over_folder(&a.scans, &cfg, &mut |done, total| {
+    let run = odometry_over_scans(&source, &cfg, &mut |done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })?;

@@ -15,16 +15,15 @@
 //! # Ok::<(), atppnet::Error>(())
 //! ```
 
-mod folder;
 pub mod metrics;
 mod pipeline;
 pub mod poses;
 pub mod registration;
 mod se3;
+mod source;
 pub mod threshold;
 pub mod voxel_map;
 
-pub use folder::{odometry_over_folder, FolderOdometry};
 pub use metrics::{pose_error_xy, trajectory_errors, MedianMean, TrajectoryErrors};
 pub use pipeline::{Odometry, OdometryConfig};
 pub use poses::{
@@ -32,3 +31,4 @@ pub use poses::{
     write_kitti_poses,
 };
 pub use se3::Pose;
+pub use source::{odometry_over_scans, SourceOdometry};

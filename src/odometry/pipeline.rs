@@ -178,11 +178,12 @@ impl Odometry {
         };
         let aligned = align(&source, &self.map, &guess, 3.0 * sigma, sigma, &settings)
             .map_err(|e| self.at_scan(e))?;
-        let pose = aligned.pose;
+        // Back onto SO(3) (see `Pose::orthonormalized`: the transpose is the inverse).
+        let pose = aligned.pose.orthonormalized();
         self.threshold.update(&guess.inverse().compose(&pose));
         let world: Vec<[f64; 3]> = for_map.iter().map(|&p| pose.apply(p)).collect();
         self.map.update(&world, pose.t);
-        self.last_delta = self.last_pose.inverse().compose(&pose);
+        self.last_delta = self.last_pose.inverse().compose(&pose).orthonormalized();
         self.last_pose = pose;
         self.frames += 1;
         Ok(pose)
@@ -191,7 +192,7 @@ impl Odometry {
     /// Skips a scan that cannot be registered: the pose moves on at constant velocity,
     /// the map and threshold stay as they are. Returns the new pose.
     pub fn coast(&mut self) -> Pose {
-        self.last_pose = self.last_pose.compose(&self.last_delta);
+        self.last_pose = self.last_pose.compose(&self.last_delta).orthonormalized();
         self.frames += 1;
         self.last_pose
     }

@@ -136,6 +136,36 @@ impl Pose {
 }
 
 /// The skew-symmetric matrix of `v` (`hat(v) x = v x x`).
+impl Pose {
+    /// The same pose with its rotation pulled back onto SO(3): one Newton step of the
+    /// polar decomposition, `R (3 I - R^T R) / 2`, which squares the error `R^T R - I`
+    /// (1e-14 becomes 1e-28). [`Pose::inverse`] is the transpose, so a matrix that is a
+    /// little off SO(3) makes `last^-1 * pose` and the constant-velocity guess
+    /// `pose * delta` multiply the error: unchecked it grew 2.4x per scan, from 1e-14 to
+    /// 2% by scan 36 of a simulated drive, and the odometry diverged (scan 44-45 of
+    /// every 150-scan drive tried) where KISS-ICP, whose Sophus poses keep a unit
+    /// quaternion, tracks. The pipeline applies it to every pose and velocity it keeps.
+    pub fn orthonormalized(&self) -> Pose {
+        let r = &self.r;
+        let mut rtr = [[0.0; 3]; 3];
+        for (i, row) in rtr.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = (0..3).map(|k| r[k][i] * r[k][j]).sum();
+            }
+        }
+        let mut c = [[0.0; 3]; 3];
+        for (i, row) in c.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = (if i == j { 3.0 } else { 0.0 } - rtr[i][j]) / 2.0;
+            }
+        }
+        Pose {
+            r: mat_mul(r, &c),
+            t: self.t,
+        }
+    }
+}
+
 pub(crate) fn hat(v: [f64; 3]) -> [[f64; 3]; 3] {
     [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]
 }
@@ -159,6 +189,34 @@ pub(crate) fn norm(v: [f64; 3]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn orthonormalized_squares_the_error() {
+        let mut p = Pose::exp(&[1.0, -2.0, 0.5, 0.1, -0.2, 0.3]);
+        p.r[0][1] += 1e-6;
+        let off = |p: &Pose| {
+            let mut m = 0.0f64;
+            for i in 0..3 {
+                for j in 0..3 {
+                    let s: f64 = (0..3).map(|k| p.r[k][i] * p.r[k][j]).sum();
+                    m = m.max((s - if i == j { 1.0 } else { 0.0 }).abs());
+                }
+            }
+            m
+        };
+        assert!(off(&p) > 5e-7);
+        let q = p.orthonormalized();
+        assert!(off(&q) < 1e-11, "{}", off(&q));
+        assert_eq!(q.t, p.t);
+        // A rotation already on SO(3) stays where it is (to rounding).
+        let e = Pose::exp(&[0.0, 0.0, 0.0, 0.3, 0.1, -0.2]);
+        let f = e.orthonormalized();
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((e.r[i][j] - f.r[i][j]).abs() < 1e-15);
+            }
+        }
+    }
 
     #[test]
     fn exp_inverse_and_angle() {
