@@ -88,9 +88,12 @@ def bench_chamfer(cli, n, reps):
             return torch.cat([torch.cdist(q[i:i + 4096], t).min(1).values ** 2
                               for i in range(0, len(q), 4096)])
         return (near(ta, tb).double().mean() + near(tb, ta).double().mean()).item()
-    tc = median_time(cdist, 1)
-    print(f"  torch.cdist, 4096-row chunks     {tc * 1e3:9.1f} ms  CD {cdist():.6f} "
-          f"(torch {torch.__version__}, {torch.get_num_threads()} threads)")
+    t = time.perf_counter()
+    cd_torch = cdist()  # one run: minutes on a 2-core CPU (1.4e10 pairs)
+    tc = time.perf_counter() - t
+    print(f"  torch.cdist, 4096-row chunks     {tc * 1e3:9.1f} ms  CD {cd_torch:.6f} "
+          f"(rel. diff {abs(cd - cd_torch) / cd_torch:.1e}; torch {torch.__version__}, "
+          f"{torch.get_num_threads()} threads, one run)")
 
 
 def rust_forward_ms(cli, h, w, iters):
@@ -137,6 +140,7 @@ def main():
     if not a.skip_session:
         sizes = [tuple(int(x) for x in s.split("x")) for s in a.sizes]
         bench_session(a.cli, sizes, a.rounds, a.iters)
+    print("load at the end:", os.getloadavg())
     return 0
 
 
