@@ -93,3 +93,9 @@ def f16_model(aw):
 @pytest.fixture(scope="session")
 def f16_io():
     return read_safetensors(os.path.join(GOLDEN, "f16.io.safetensors"))
+
+
+@pytest.fixture(scope="session")
+def session(aw, f16_model):
+    """One batch-2 session on the f16 golden's model, shared (planning one costs seconds)."""
+    return aw.Session(f16_model, 2, 16, 128, channels=4)

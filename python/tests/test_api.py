@@ -11,11 +11,6 @@ import pytest
 from conftest import F16_WEIGHTS
 
 
-@pytest.fixture(scope="module")
-def session(aw, f16_model):
-    return aw.Session(f16_model, 2, 16, 128, channels=4)
-
-
 def test_model_describes_itself(aw, f16_model):
     a = f16_model.arch
     for key in ("channels", "levels", "channels_3d", "n_past", "n_future", "in_channels",
@@ -99,6 +94,7 @@ def test_bad_input_raises_the_engine_message(aw, session, f16_model, f16_io, tmp
 def test_closed_session_and_stream(aw, f16_model, f16_io):
     s = aw.Session(f16_model, 1, 16, 128, channels=4)
     s.close()
+    s.close()  # closing twice is allowed
     assert s.closed
     with pytest.raises(RuntimeError, match="session is closed"):
         s.predict(f16_io["past"])
