@@ -99,3 +99,13 @@ def f16_io():
 def session(aw, f16_model):
     """One batch-2 session on the f16 golden's model, shared (planning one costs seconds)."""
     return aw.Session(f16_model, 2, 16, 128, channels=4)
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The fuzz pass's call counts (test_fuzz.COUNTS), also under `-q` and without `-s`."""
+    import sys
+
+    counts = getattr(sys.modules.get("test_fuzz"), "COUNTS", None)
+    if counts:
+        terminalreporter.write_line(f"fuzz: {sum(counts.values())} calls, no crash: " +
+                                    ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))

@@ -1,12 +1,11 @@
 """Random shapes, dtypes and values into every function: each call returns or raises a
 Python exception (ValueError, TypeError, OverflowError, OSError, RuntimeError); the
 interpreter never crashes. The calls made per function are counted and printed
-(`pytest -s`) and reported in the terminal summary."""
+(`pytest -s`) and reported in the terminal summary (conftest.py's hook)."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 ALLOWED = (ValueError, TypeError, OverflowError, OSError, RuntimeError)
 DTYPES = [np.float32, np.float64, np.float16, np.int32, np.int64, np.uint8, np.bool_,
@@ -82,12 +81,3 @@ def test_fuzz_every_function(aw, f16_model, tmp_path):
     # The session still works after all of it.
     assert sess.predict(np.full((1, 5, 1, 16, 128), 10.0, np.float32))[0].shape == (1, 5, 16, 128)
 
-
-@pytest.fixture(scope="session", autouse=True)
-def _report_counts(request):
-    yield
-    if COUNTS:
-        tr = request.config.pluginmanager.get_plugin("terminalreporter")
-        if tr is not None:
-            tr.write_line(f"fuzz: {sum(COUNTS.values())} calls: " +
-                          ", ".join(f"{k} {v}" for k, v in sorted(COUNTS.items())))
