@@ -10,7 +10,9 @@
 2. Session.predict against the Rust Session (`atppnet bench --json`, which times
    Session::predict_timed in the same way) at the same size, weights, adapter and
    forms, in interleaved rounds: the overhead of the binding (argument conversion,
-   result arrays) is the ratio of the medians minus 1.
+   result arrays) is the ratio of the medians minus 1; on a loaded machine that ratio
+   carries the noise between rounds, so the binding's own work (conversion and result
+   arrays) is also timed alone and printed as a share of the Rust median.
 
 Build the package with the release profile (`pip install ./python`) and the CLI with
 `cargo build --release` before measuring; state the machine load (`uptime`).
@@ -109,18 +111,39 @@ def bench_session(cli, sizes, rounds, iters):
         s = aw.Session(model, 1, h, w)
         past = np.random.default_rng(1).uniform(1, 80, (1, model.n_past, 1, h, w)).astype(np.float32)
         s.predict(past)  # warm-up, as `atppnet bench` (--warmup 1)
-        py, rs = [], []
+        py, rs, per_round = [], [], []
         for _ in range(rounds):
             for _ in range(iters):
                 t = time.perf_counter()
                 s.predict(past)
                 py.append((time.perf_counter() - t) * 1e3)
             rs.extend(rust_forward_ms(cli, h, w, iters))
+            per_round.append(f"{statistics.median(py[-iters:]):.0f}/{statistics.median(rs[-iters:]):.0f}")
         mp, mr = statistics.median(py), statistics.median(rs)
         print(f"Session.predict {h}x{w} b1 ({s.adapter}): Python median {mp:.1f} ms, "
               f"Rust Session median {mr:.1f} ms ({len(py)} forwards each, {rounds} interleaved rounds), "
-              f"overhead {100 * (mp / mr - 1):+.2f}%")
+              f"overhead {100 * (mp / mr - 1):+.2f}% (of the minima {100 * (min(py) / min(rs) - 1):+.2f}%); per round Python/Rust ms: {' '.join(per_round)}")
+        conv = binding_work_ms(s, past, model)
+        print(f"  the binding's own work per call, load-independent: {conv:.2f} ms "
+              f"= {100 * conv / mr:.3f}% of the Rust median")
         s.close()
+
+
+def binding_work_ms(s, past, model):
+    """What predict does beyond the Rust Session, timed alone: the input's conversion
+    (a call refused right after it: the same element count with H and W swapped) plus
+    the two result arrays (an upper bound: copying them; the binding wraps its vectors)."""
+    swapped = np.ascontiguousarray(np.swapaxes(past, 3, 4))
+
+    def refused():
+        try:
+            s.predict(swapped)
+        except ValueError:
+            return
+        raise AssertionError("the swapped input was accepted")
+    n = model.n_future
+    rv = np.zeros((past.shape[0], n, past.shape[3], past.shape[4]), np.float32)
+    return 1e3 * (median_time(refused, 21) + 2 * median_time(lambda: rv.copy(), 21))
 
 
 def main():
