@@ -98,6 +98,20 @@ def bench_chamfer(cli, n, reps):
           f"{torch.get_num_threads()} threads, one run)")
 
 
+def bench_frames(frames, h, w):
+    """The very input `atppnet bench` times (`random_frames` in src/cli/bench.rs: SplitMix64
+    from seed 1; 10% no-return pixels at -1, the rest 2..60 m, in float32 arithmetic), so
+    both sides run the same values (a CPU adapter's time can depend on them: denormals)."""
+    k = np.arange(1, frames * h * w + 1, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        z = np.uint64(1) + k * np.uint64(0x9E3779B97F4A7C15)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    r = z ^ (z >> np.uint64(31))
+    v = np.float32(2.0) + (r >> np.uint64(40)).astype(np.float32) / np.float32(1 << 24) * np.float32(58.0)
+    return np.where(r % np.uint64(10) == 0, np.float32(-1.0), v).astype(np.float32)
+
+
 def rust_forward_ms(cli, h, w, iters):
     out = subprocess.run([cli, "bench", "--preset", "kitti", "--height", str(h), "--width", str(w),
                           "--weights", WEIGHTS, "--iters", str(iters), "--json"],
@@ -109,7 +123,7 @@ def bench_session(cli, sizes, rounds, iters):
     model = aw.Model.load(WEIGHTS)
     for h, w in sizes:
         s = aw.Session(model, 1, h, w)
-        past = np.random.default_rng(1).uniform(1, 80, (1, model.n_past, 1, h, w)).astype(np.float32)
+        past = bench_frames(model.n_past, h, w).reshape(1, model.n_past, 1, h, w)
         s.predict(past)  # warm-up, as `atppnet bench` (--warmup 1)
         py, rs, per_round = [], [], []
         for _ in range(rounds):
