@@ -246,6 +246,16 @@ pub const MAX_STREAM_BYTES: u64 = 1 << 32;
 fn read_bounded(path: &Path) -> Result<Vec<u8>> {
     use std::io::Read;
     let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    // A directory opens on Unix and then fails every read: say what it is.
+    if f.metadata().is_ok_and(|m| m.is_dir()) {
+        return Err(Error::io(
+            path,
+            std::io::Error::new(
+                std::io::ErrorKind::IsADirectory,
+                "is a directory, not a safetensors file",
+            ),
+        ));
+    }
     let mut len8 = [0u8; 8];
     f.read_exact(&mut len8).map_err(|_| {
         Error::format(

@@ -56,7 +56,7 @@ def test_predict_refuses(aw, session):
 def test_weights_path_refused(aw, tmp_path):
     with pytest.raises(FileNotFoundError, match="no-such-dir"):
         aw.Model.load(tmp_path / "no-such-dir" / "w.safetensors")
-    with pytest.raises((ValueError, OSError), match=str(tmp_path)):
+    with pytest.raises(OSError, match=f"{tmp_path}.*is a directory"):
         aw.Model.load(tmp_path)
 
 
