@@ -133,10 +133,7 @@ impl Pose {
         let t = [0, 1, 2].map(|i| v[i][0] * rho[0] + v[i][1] * rho[1] + v[i][2] * rho[2]);
         Pose { r, t }
     }
-}
 
-/// The skew-symmetric matrix of `v` (`hat(v) x = v x x`).
-impl Pose {
     /// The same pose with its rotation pulled back onto SO(3): one Newton step of the
     /// polar decomposition, `R (3 I - R^T R) / 2`, which squares the error `R^T R - I`
     /// (1e-14 becomes 1e-28). [`Pose::inverse`] is the transpose, so a matrix that is a
@@ -147,12 +144,7 @@ impl Pose {
     /// quaternion, tracks. The pipeline applies it to every pose and velocity it keeps.
     pub fn orthonormalized(&self) -> Pose {
         let r = &self.r;
-        let mut rtr = [[0.0; 3]; 3];
-        for (i, row) in rtr.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = (0..3).map(|k| r[k][i] * r[k][j]).sum();
-            }
-        }
+        let rtr = mat_mul(&self.inverse().r, r); // R^T R: the inverse's rotation is R^T
         let mut c = [[0.0; 3]; 3];
         for (i, row) in c.iter_mut().enumerate() {
             for (j, v) in row.iter_mut().enumerate() {
@@ -166,6 +158,7 @@ impl Pose {
     }
 }
 
+/// The skew-symmetric matrix of `v` (`hat(v) x = v x x`).
 pub(crate) fn hat(v: [f64; 3]) -> [[f64; 3]; 3] {
     [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]
 }
