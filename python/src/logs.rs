@@ -183,13 +183,6 @@ pub fn simulate(
         threads: 0,
         realism,
     };
-    py.detach(|| {
-        if robotlog::is_mcap_path(&out) {
-            robotlog::write_simulated_log(&out, &cfg, overwrite, |_, _| {})
-        } else {
-            let opts = atppnet::sim::WriteOptions { overwrite };
-            atppnet::sim::write_sequence_with(&out, &cfg, &opts, |_, _| {}).map(|i| i.points)
-        }
-    })
-    .map_err(err)
+    py.detach(|| robotlog::write_simulation(&out, &cfg, overwrite, |_, _| {}))
+        .map_err(err)
 }

@@ -10,7 +10,7 @@ use super::{GpuArgs, KernelArgs, SensorArgs};
 use crate::error::{Error, Result};
 use crate::formats::{open_scans, ScanOptions, ScanSource};
 use crate::model::{Model, ModelOptions};
-use crate::robotlog::predict_log;
+use crate::robotlog::{is_mcap_path, predict_log};
 use crate::session::Session;
 use crate::stream::{predict_folder, CloudFormat, StreamPredictor};
 use crate::tensors::{write_f32, TensorFile};
@@ -89,7 +89,7 @@ pub fn run(a: &PredictArgs) -> Result<()> {
         super::paths::check_output_file("--output", output)?;
     }
     if let Some(out) = &a.out {
-        if is_mcap(out) {
+        if is_mcap_path(out) {
             super::paths::check_output_file("--out", out)?;
         } else {
             super::paths::check_output_dir("--out", out)?;
@@ -128,7 +128,7 @@ fn run_scans(a: &PredictArgs, weights: &Path, scans: &Path, out: &Path) -> Resul
             eprintln!("warning: {w}");
         }
     }
-    if is_mcap(out) && log.is_none() {
+    if is_mcap_path(out) && log.is_none() {
         return Err(Error::Input(format!(
             "--out {}: an MCAP output takes a robot log as --scans (an .mcap file or a rosbag2 folder); {} holds {}",
             out.display(),
@@ -165,7 +165,7 @@ fn run_scans(a: &PredictArgs, weights: &Path, scans: &Path, out: &Path) -> Resul
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let progress = |k: usize| bar.set_position(k as u64);
-    let summary = match log.filter(|_| is_mcap(out)) {
+    let summary = match log.filter(|_| is_mcap_path(out)) {
         Some(log) => {
             let copy = a
                 .copy_topics
@@ -216,11 +216,6 @@ fn run_scans(a: &PredictArgs, weights: &Path, scans: &Path, out: &Path) -> Resul
 enum Summary {
     Folder(crate::stream::FolderSummary),
     Log(Box<crate::robotlog::LogSummary>),
-}
-
-/// Whether `--out` names an MCAP file (anything else is a folder of clouds).
-fn is_mcap(out: &Path) -> bool {
-    crate::robotlog::is_mcap_path(out)
 }
 
 /// The robot log behind `source`, if it is one.

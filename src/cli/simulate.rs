@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use crate::formats::SensorPreset;
-use crate::sim::{write_sequence_with, Realism, Scenario, SimConfig, WriteOptions};
+use crate::sim::{Realism, Scenario, SimConfig};
 
 /// The kind of street to drive through.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -116,14 +116,7 @@ pub fn run_simulate(args: &SimulateArgs) -> crate::Result<()> {
             }
         }
     };
-    let points = if crate::robotlog::is_mcap_path(&args.out) {
-        crate::robotlog::write_simulated_log(&args.out, &cfg, args.force, progress)?
-    } else {
-        let opts = WriteOptions {
-            overwrite: args.force,
-        };
-        write_sequence_with(&args.out, &cfg, &opts, progress)?.points
-    };
+    let points = crate::robotlog::write_simulation(&args.out, &cfg, args.force, progress)?;
     if !args.quiet {
         let n = points.len().max(1);
         let mean = points.iter().sum::<usize>() / n;

@@ -29,8 +29,8 @@ pub use pointcloud2::{CloudError, Datatype, Encoding, PointCloud2, PointField};
 pub use predict::{predict_log, scan_input, window_count, LogSummary};
 pub use read::{ChannelRec, Loc, MessageRec, SchemaRec, Visit, WalkEnd, MAX_RECORD_BYTES};
 pub use write::{
-    encode_xyz_cdr, encode_xyzi_cdr, write_simulated_log, LogWriter, POINTCLOUD2_DEFINITION,
-    PREDICTION_TOPIC_PREFIX, SIM_EPOCH_NS, SIM_FRAME, SIM_TOPIC,
+    encode_xyz_cdr, encode_xyzi_cdr, write_simulated_log, write_simulation, LogWriter,
+    POINTCLOUD2_DEFINITION, PREDICTION_TOPIC_PREFIX, SIM_EPOCH_NS, SIM_FRAME, SIM_TOPIC,
 };
 
 use crate::data::Scan;

@@ -278,6 +278,25 @@ pub const SIM_FRAME: &str = "velodyne";
 /// same seed gives the same bytes.
 pub const SIM_EPOCH_NS: u64 = 1_700_000_000_000_000_000;
 
+/// Simulates `cfg` into `out` as `atppnet simulate --out` does: an `out` ending in
+/// `.mcap` ([`super::is_mcap_path`]) is a log ([`write_simulated_log`]), anything else a
+/// KITTI sequence folder ([`crate::sim::write_sequence_with`]). `overwrite` replaces an
+/// existing output. Returns the points per scan. The one place that rule lives (the CLI
+/// and the Python package call it).
+pub fn write_simulation(
+    out: &Path,
+    cfg: &crate::sim::SimConfig,
+    overwrite: bool,
+    progress: impl FnMut(usize, usize),
+) -> Result<Vec<usize>> {
+    if super::is_mcap_path(out) {
+        write_simulated_log(out, cfg, overwrite, progress)
+    } else {
+        let opts = crate::sim::WriteOptions { overwrite };
+        crate::sim::write_sequence_with(out, cfg, &opts, progress).map(|i| i.points)
+    }
+}
+
 /// Simulates `cfg` and writes it as a ROS 2 MCAP log at `path` (`atppnet simulate --out
 /// drive.mcap`): each scan a PointCloud2 `(x, y, z, intensity)` on [`SIM_TOPIC`] in
 /// [`SIM_FRAME`], stamped [`SIM_EPOCH_NS`] plus `k / rate_hz`. An existing file is an
