@@ -34,6 +34,7 @@ from ._native import (
     predict_log,
     project,
     reproject,
+    roofline,
     simulate,
 )
 
@@ -51,5 +52,6 @@ __all__ = [
     "predict_log",
     "project",
     "reproject",
+    "roofline",
     "simulate",
 ]

@@ -25,6 +25,27 @@ fn adapters<'py>(py: Python<'py>, backend: Option<&str>) -> PyResult<Vec<Bound<'
     list.iter().map(|i| context::adapter_dict(py, i)).collect()
 }
 
+/// The adapter's measured roofline (`atppnet bench --roofline`): a dict with
+/// `fma_f32_gflops`, `mul_add_f32_gflops`, `fma_f16_gflops`, `mul_add_f16_gflops`
+/// (None without SHADER_F16), `copy_gbps`, `copy_bytes`, `adapter`. A few seconds on a
+/// software adapter; the GIL is released meanwhile.
+#[pyfunction]
+fn roofline<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+    let ctx = context::get(py, &context::Request::default())?;
+    let r = py
+        .detach(|| atppnet::gpu::roofline::measure(&ctx))
+        .map_err(convert::err)?;
+    let d = PyDict::new(py);
+    d.set_item("adapter", &r.adapter)?;
+    d.set_item("fma_f32_gflops", r.fma_f32_gflops)?;
+    d.set_item("mul_add_f32_gflops", r.mul_add_f32_gflops)?;
+    d.set_item("fma_f16_gflops", r.fma_f16_gflops)?;
+    d.set_item("mul_add_f16_gflops", r.mul_add_f16_gflops)?;
+    d.set_item("copy_gbps", r.copy_gbps)?;
+    d.set_item("copy_bytes", r.copy_bytes)?;
+    Ok(d)
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<context::PyContext>()?;
@@ -34,6 +55,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<logs::PyRobotLog>()?;
     m.add_class::<odometry::PyOdometry>()?;
     m.add_function(wrap_pyfunction!(adapters, m)?)?;
+    m.add_function(wrap_pyfunction!(roofline, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::project, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::reproject, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::chamfer_distance, m)?)?;

@@ -3,6 +3,7 @@ exceptions with the engine's messages."""
 
 from __future__ import annotations
 
+import json
 import pydoc
 
 import numpy as np
@@ -113,3 +114,17 @@ def test_help_explains_shapes(aw):
     assert "[b, M, C, H, W]" in text and "[b, N, H, W]" in text and "float32" in text
     assert "[n, 4]" in pydoc.render_doc(aw.StreamPredictor, renderer=pydoc.plaintext)
     assert "per_point" in (aw.chamfer_distance.__doc__ or "")
+
+
+def test_roofline_matches_the_cli(aw, cli):
+    # The same measurement as `atppnet bench --roofline --json`: the same keys, rates
+    # that are rates (numbers differ run to run: it is a benchmark, not a golden).
+    r = aw.roofline()
+    out = cli("bench", "--roofline", "--json")
+    assert out.returncode == 0, out.stderr
+    js = json.loads(out.stdout)
+    assert set(r) <= set(js), set(r) - set(js)
+    assert r["adapter"] == js["adapter"] == aw.Context().name
+    for d in (r, js):
+        assert d["fma_f32_gflops"] > 0 and d["mul_add_f32_gflops"] > 0 and d["copy_gbps"] > 0
+        assert (d["fma_f16_gflops"] is None) == (d["mul_add_f16_gflops"] is None)

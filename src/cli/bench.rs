@@ -49,9 +49,15 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 120_000)]
     pub points: usize,
     /// Also time every dispatch on its own and print the time per kernel and stage
-    /// (host-timed, each with one submission's overhead; JSON field `kernels`).
+    /// (host-timed, each with one submission's overhead; JSON field `kernels`), with
+    /// each kernel's share of the adapter's roofline (measured in the same run, see
+    /// --roofline).
     #[arg(long)]
     pub kernels: bool,
+    /// Measure the adapter's roofline instead: multiply-add GFLOP/s with and without
+    /// WGSL fma(), at f32 and f16, and storage-copy bandwidth.
+    #[arg(long)]
+    pub roofline: bool,
     #[command(flatten)]
     pub kernel: KernelArgs,
     #[command(flatten)]
@@ -120,6 +126,9 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     if a.odometry {
         return super::bench_odometry::run(a);
     }
+    if a.roofline {
+        return super::bench_roofline::run(a);
+    }
     if a.iters == 0 {
         return Err(Error::Config("--iters must be at least 1".into()));
     }
@@ -139,15 +148,17 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     }
     let past = random_frames(a.batch * model.n_past(), &sensor);
     let fwd = time_forwards(a, &mut sess, &past)?;
-    let kernels = if a.kernels {
-        sess.profile_kernels(&past)?
+    let (kernels, roof) = if a.kernels {
+        let k = sess.profile_kernels(&past)?;
+        (k, Some(crate::gpu::roofline::measure(&ctx)?))
     } else {
-        Vec::new()
+        (Vec::new(), None)
     };
+    let k = (kernels.as_slice(), roof.as_ref());
     if a.json {
-        print_forward_json(a, &ctx, &sess, &fwd, &kernels, tuning);
+        print_forward_json(a, &ctx, &sess, &fwd, k, tuning);
     } else {
-        print_forward_table(a, &ctx, &sess, &fwd, &kernels);
+        print_forward_table(a, &ctx, &sess, &fwd, k);
     }
     Ok(())
 }
@@ -270,7 +281,7 @@ fn print_forward_json(
     ctx: &crate::Context,
     sess: &Session,
     f: &ForwardTimes,
-    kernels: &[crate::plan::KernelTime],
+    (kernels, roof): Kernels<'_>,
     tuning: crate::Tuning,
 ) {
     let q = f.quantiles();
@@ -304,10 +315,8 @@ fn print_forward_json(
         "dispatches": sess.dispatch_count(),
         "stage_timing": stage_label(f.gpu_ts),
         "stages": st,
-        "kernels": kernels.iter().map(|k| serde_json::json!({
-            "stage": k.stage, "kernel": k.kernel, "dispatches": k.count,
-            "ms": k.ms, "gflop": k.flops as f64 / 1e9,
-        })).collect::<Vec<_>>(),
+        "kernels": super::bench_roofline::kernels_json(kernels, roof, sess.precision()),
+        "roofline": roof,
         "weights": weights_name(a),
     });
     merge(&mut js, extra);
@@ -332,7 +341,7 @@ fn print_forward_table(
     ctx: &crate::Context,
     sess: &Session,
     f: &ForwardTimes,
-    kernels: &[crate::plan::KernelTime],
+    (kernels, roof): Kernels<'_>,
 ) {
     let info = ctx.info();
     let q = f.quantiles();
@@ -363,20 +372,14 @@ fn print_forward_table(
         sess.dispatch_count()
     );
     print_stages(&f.stages, f.gpu_ts);
-    if !kernels.is_empty() {
-        println!("kernels (host timing, one submission per dispatch)");
-        for k in kernels {
-            println!(
-                "  {:<10} {:<32} {:>5} x {:>9.1} ms {:>7.2} GFLOP/s",
-                k.stage,
-                k.kernel,
-                k.count,
-                k.ms,
-                k.flops as f64 / 1e6 / k.ms.max(1e-9)
-            );
-        }
-    }
+    super::bench_roofline::print_kernels(kernels, roof, sess.precision());
 }
+
+/// `bench --kernels`' per-kernel times and the roofline they are a share of.
+type Kernels<'a> = (
+    &'a [crate::plan::KernelTime],
+    Option<&'a crate::gpu::roofline::Roofline>,
+);
 
 fn print_stages(stages: &[(String, f64)], gpu_ts: bool) {
     let how = ["host timing, one submission per stage", "GPU timestamps"];

@@ -4,6 +4,7 @@
 
 mod bench;
 mod bench_odometry;
+mod bench_roofline;
 mod demo;
 mod device_json;
 mod eval;

@@ -7,6 +7,7 @@
 mod buffers;
 mod context;
 mod readback;
+pub mod roofline;
 pub mod shaders;
 
 pub use buffers::{dispatch_once, storage_buffer, uniform_buffer};

@@ -64,7 +64,8 @@ macro_rules! registry {
 }
 
 /// `(file name under shaders/, WGSL source)` for every shader file: the kernel files,
-/// then the files they include, then the metrics' Chamfer kernels.
+/// then the files they include, then the metrics' Chamfer kernels and the roofline
+/// micro-benchmark.
 pub const ALL: &[(&str, &str)] = registry![
     "conv.wgsl",
     "conv_tiled.wgsl",
@@ -90,6 +91,7 @@ pub const ALL: &[(&str, &str)] = registry![
     "precision_f16.wgsl",
     "chamfer_grid.wgsl",
     "chamfer_brute.wgsl",
+    "roofline.wgsl",
 ];
 
 /// A line `//! include <file>` in a shader is replaced by `shaders/<file>` (one level:
