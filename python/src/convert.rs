@@ -164,6 +164,18 @@ pub fn sensor_dict<'py>(py: Python<'py>, s: &SensorConfig) -> PyResult<Bound<'py
     Ok(d)
 }
 
+/// A serialisable engine value (a summary, a measurement) as plain Python objects, with
+/// the same keys as the CLI's `--json` (it is the same serialisation).
+pub fn json_to_py<'py, T: serde::Serialize>(
+    py: Python<'py>,
+    v: &T,
+    what: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    let text = serde_json::to_string(v)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("{what}: {e}")))?;
+    py.import("json")?.call_method1("loads", (text,))
+}
+
 /// A YAML value as plain Python objects (dicts, lists, str, int, float, bool, None).
 pub fn yaml_to_py<'py>(py: Python<'py>, v: &serde_norway::Value) -> PyResult<Bound<'py, PyAny>> {
     use serde_norway::Value as V;

@@ -30,20 +30,12 @@ fn adapters<'py>(py: Python<'py>, backend: Option<&str>) -> PyResult<Vec<Bound<'
 /// (None without SHADER_F16), `copy_gbps`, `copy_bytes`, `adapter`. A few seconds on a
 /// software adapter; the GIL is released meanwhile.
 #[pyfunction]
-fn roofline<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+fn roofline<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
     let ctx = context::get(py, &context::Request::default())?;
     let r = py
         .detach(|| atppnet::gpu::roofline::measure(&ctx))
         .map_err(convert::err)?;
-    let d = PyDict::new(py);
-    d.set_item("adapter", &r.adapter)?;
-    d.set_item("fma_f32_gflops", r.fma_f32_gflops)?;
-    d.set_item("mul_add_f32_gflops", r.mul_add_f32_gflops)?;
-    d.set_item("fma_f16_gflops", r.fma_f16_gflops)?;
-    d.set_item("mul_add_f16_gflops", r.mul_add_f16_gflops)?;
-    d.set_item("copy_gbps", r.copy_gbps)?;
-    d.set_item("copy_bytes", r.copy_bytes)?;
-    Ok(d)
+    convert::json_to_py(py, &r, "roofline")
 }
 
 #[pymodule]

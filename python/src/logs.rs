@@ -149,9 +149,7 @@ pub fn predict_log<'py>(
             .ok_or_else(|| PyRuntimeError::new_err("stream is closed"))?;
         robotlog::predict_log(s, &log.log, &out, &copy, |_| {}).map_err(err)
     })?;
-    let text = serde_json::to_string(&summary)
-        .map_err(|e| PyRuntimeError::new_err(format!("summary: {e}")))?;
-    py.import("json")?.call_method1("loads", (text,))
+    crate::convert::json_to_py(py, &summary, "summary")
 }
 
 /// `simulate(out, seed=0, frames=150, scenario="city", sensor="kitti", realism="real",
