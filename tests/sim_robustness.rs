@@ -3,7 +3,11 @@
 
 use atppnet::sim::{Scenario, Shape, SimConfig, Simulator};
 
-/// Horizontal clearance between the sensor (origin) and a solid's footprint, metres.
+/// Height in the sensor frame below which a solid cannot touch a car body.
+const BODY_LOW: f64 = -1.3;
+
+/// Horizontal clearance between the sensor (origin) and a solid's footprint above
+/// [`BODY_LOW`], metres (a verge hummock is a big sphere mostly under the ground).
 fn clearance(shape: &Shape) -> f64 {
     match *shape {
         Shape::Box {
@@ -20,7 +24,11 @@ fn clearance(shape: &Shape) -> f64 {
         Shape::Cylinder { center, radius, .. } | Shape::Cone { center, radius, .. } => {
             (center[0].hypot(center[1]) - radius).max(0.0)
         }
-        Shape::Sphere { center, radius } => (center[0].hypot(center[1]) - radius).max(0.0),
+        Shape::Sphere { center, radius } => {
+            let below = (BODY_LOW - center[2]).max(0.0);
+            let r = (radius * radius - below * below).max(0.0).sqrt();
+            (center[0].hypot(center[1]) - r).max(0.0)
+        }
     }
 }
 
@@ -49,12 +57,19 @@ fn the_ego_lane_stays_clear_over_long_drives() {
                     let low = match p.shape {
                         Shape::Box { z, .. }
                         | Shape::Cylinder { z, .. }
-                        | Shape::Cone { z, .. } => z[1] < -1.3,
-                        Shape::Sphere { center, radius } => center[2] + radius < -1.3,
+                        | Shape::Cone { z, .. } => z[1] < BODY_LOW,
+                        Shape::Sphere { center, radius } => center[2] + radius < BODY_LOW,
+                    };
+                    // Nor do those wholly above it (an overpass deck 5 .. 6.5 m up).
+                    let high = match p.shape {
+                        Shape::Box { z, .. }
+                        | Shape::Cylinder { z, .. }
+                        | Shape::Cone { z, .. } => z[0] > 1.0,
+                        Shape::Sphere { center, radius } => center[2] - radius > 1.0,
                     };
                     let c = clearance(&p.shape);
                     assert!(
-                        low || c > 0.9,
+                        low || high || c > 0.9,
                         "{scenario} seed {seed} frame {frame}: {:?} is {c} m from the sensor",
                         p.shape
                     );

@@ -49,6 +49,13 @@ pub const PITCH_VIBRATION_DEG: f64 = 0.15;
 /// Standard deviation of the car's roll vibration per scan, degrees.
 pub const ROLL_VIBRATION_DEG: f64 = 0.08;
 
+/// On the realistic model a highway drive starts on an on-ramp at this speed (m/s)...
+/// KISS-ICP's first registrations start from a zero-velocity guess, which at cruise
+/// speed (2.3 m per scan) they never recover from (weights/README.md).
+pub const HIGHWAY_ENTRY_SPEED: (f64, f64) = (9.0, 11.0);
+/// ...and merges accelerating at this rate (m/s^2) up to its cruise speed.
+pub const HIGHWAY_ENTRY_ACC: (f64, f64) = (1.3, 1.7);
+
 /// Longest sequence the simulator will generate (10 000 s at 10 Hz): bounds the memory
 /// the road and the street take.
 pub const MAX_FRAMES: usize = 100_000;
@@ -61,7 +68,9 @@ pub enum Scenario {
     #[default]
     City,
     /// Divided highway: three lanes each way, median barrier, guard rails, noise walls,
-    /// roadside trees, trucks; gentle curves, 22-30 m/s.
+    /// roadside trees, trucks; gentle curves, 22-30 m/s. On the realistic model also a
+    /// verge with shrubs, signs and overpasses, and the drive merges in from an on-ramp
+    /// ([`HIGHWAY_ENTRY_SPEED`]).
     Highway,
     /// Nothing but the flat ground: for calibration and tests.
     Open,
@@ -268,7 +277,22 @@ impl Simulator {
         let mut rng = SplitMix64::stream(cfg.seed, "road");
         let road = Road::generate(&mut rng, &profile, -reach - 100.0, s_far);
         let mut rng = SplitMix64::stream(cfg.seed, "ego");
-        let track = trajectory::drive(&mut rng, &profile, &road, cfg.frames, cfg.sensor.rate_hz);
+        let launch =
+            (cfg.scenario == Scenario::Highway && cfg.realism == Realism::Real).then(|| {
+                let mut rng = SplitMix64::stream(cfg.seed, "launch");
+                trajectory::Launch {
+                    v0: rng.range(HIGHWAY_ENTRY_SPEED.0, HIGHWAY_ENTRY_SPEED.1),
+                    acc: rng.range(HIGHWAY_ENTRY_ACC.0, HIGHWAY_ENTRY_ACC.1),
+                }
+            });
+        let track = trajectory::drive(
+            &mut rng,
+            &profile,
+            &road,
+            cfg.frames,
+            cfg.sensor.rate_hz,
+            launch,
+        );
         let s_end = track.s.last().copied().unwrap_or(0.0);
         let terrain = (cfg.realism == Realism::Real)
             .then(|| Terrain::generate(cfg.seed, layout.crown_half_width));
@@ -335,8 +359,16 @@ impl Simulator {
         let forward = g[0] * cs + g[1] * sn;
         let left = -g[0] * sn + g[1] * cs + t.crown_slope(lat);
         let h = rng::hash3(self.cfg.seed, 0x76_6962_7261_7465, frame as u64); // "vibrate"
+        let t = frame as f64 / self.cfg.sensor.rate_hz;
+        let sway = self.cfg.scenario == Scenario::Highway;
         let vib = |a: u64, std_deg: f64| {
-            std_deg.to_radians() * rng::normal_from_bits(rng::hash3(h, a, 0), rng::hash3(h, a, 1))
+            let white = rng::normal_from_bits(rng::hash3(h, a, 0), rng::hash3(h, a, 1));
+            let x = if sway {
+                body_sway(self.cfg.seed, a, t) + SWAY_WHITE * white
+            } else {
+                white
+            };
+            std_deg.to_radians() * x
         };
         [
             -forward.atan() + vib(1, PITCH_VIBRATION_DEG),
@@ -440,6 +472,28 @@ impl Simulator {
             self.cfg.threads,
         ))
     }
+}
+
+/// Share of white per-scan noise in the highway's vibration (the rest is [`body_sway`]).
+const SWAY_WHITE: f64 = 0.15;
+/// Frequencies of the body's pitch and roll modes on its suspension, Hz.
+const SWAY_HZ: (f64, f64) = (0.8, 1.6);
+/// Sinusoids summed per axis.
+const SWAY_MODES: u64 = 3;
+
+/// The car body's slow sway about `axis` at time `t` (unit variance): a few sinusoids
+/// at [`SWAY_HZ`] with phases fixed per drive. On the highway the vibration follows it:
+/// independent per-scan tilts of 0.2 deg made the ground rings jump by tens of
+/// centimetres between scans, which KISS-ICP's first registrations took for motion.
+fn body_sway(seed: u64, axis: u64, t: f64) -> f64 {
+    let sum: f64 = (0..SWAY_MODES)
+        .map(|i| {
+            let u = |j: u64| rng::unit_f64(rng::hash3(seed, 0x5151 + axis, 2 * i + j));
+            let f = SWAY_HZ.0 + (SWAY_HZ.1 - SWAY_HZ.0) * u(0);
+            (std::f64::consts::TAU * (f * t + u(1))).sin()
+        })
+        .sum();
+    sum * (2.0 / SWAY_MODES as f64).sqrt()
 }
 
 fn mat_mul(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {

@@ -248,13 +248,23 @@ pub(crate) fn max_speed(p: &RoadProfile) -> f64 {
     p.speed.1
 }
 
-/// Drives `frames` frames at `rate_hz` along `road` starting at `s = 0`.
+/// A start from an on-ramp: the car enters at `v0` (m/s) and accelerates at `acc`
+/// (m/s^2, instead of the profile's bound) until it reaches the target speed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Launch {
+    pub v0: f64,
+    pub acc: f64,
+}
+
+/// Drives `frames` frames at `rate_hz` along `road` starting at `s = 0`, at the first
+/// target speed or, with a `launch`, from its entry speed.
 pub(crate) fn drive(
     rng: &mut SplitMix64,
     p: &RoadProfile,
     road: &Road,
     frames: usize,
     rate_hz: f64,
+    launch: Option<Launch>,
 ) -> EgoTrack {
     let duration = frames as f64 / rate_hz;
     // Speed knots: (time, target speed). The first is never a stop so scan 0 moves.
@@ -309,7 +319,8 @@ pub(crate) fn drive(
     let steps_per_frame = ((1.0 / rate_hz) / dt).round().max(1.0) as usize;
     let dt = 1.0 / rate_hz / steps_per_frame as f64;
     let mut s = 0.0;
-    let mut v = target(0.0).min(vlim_at(0.0));
+    let mut v = launch.map_or(target(0.0), |l| l.v0).min(vlim_at(0.0));
+    let mut launching = launch;
     let mut track = EgoTrack {
         s: Vec::with_capacity(frames),
         v: Vec::with_capacity(frames),
@@ -320,7 +331,14 @@ pub(crate) fn drive(
         track.v.push(v);
         for _ in 0..steps_per_frame {
             let want = target(time);
-            v += (want - v).clamp(-p.dec * dt, p.acc * dt);
+            let acc = match launching {
+                Some(l) if v < want => l.acc,
+                _ => {
+                    launching = None;
+                    p.acc
+                }
+            };
+            v += (want - v).clamp(-p.dec * dt, acc * dt);
             v = v.min(vlim_at(s)).max(0.0);
             s += v * dt;
             time += dt;
@@ -373,7 +391,7 @@ mod tests {
         let p = profile();
         let mut rng = SplitMix64::new(5);
         let road = Road::generate(&mut rng, &p, -100.0, 3000.0);
-        let track = drive(&mut rng, &p, &road, 600, 10.0);
+        let track = drive(&mut rng, &p, &road, 600, 10.0, None);
         for w in track.v.windows(2) {
             let a = (w[1] - w[0]) * 10.0;
             assert!(a <= p.acc + 1e-6 && a >= -p.dec - 1e-6, "accel {a}");
@@ -383,5 +401,26 @@ mod tests {
             assert!(lat <= p.lat_acc * 1.05 + 1e-6, "lateral {lat} at {s}");
         }
         assert!(track.s.windows(2).all(|w| w[1] >= w[0]));
+    }
+
+    #[test]
+    fn launch_enters_at_its_speed_and_merges_at_its_rate() {
+        let p = RoadProfile {
+            turn_prob: 0.0,
+            speed: (22.0, 30.0),
+            stop_prob: 0.0,
+            acc: 1.0,
+            ..profile()
+        };
+        let mut rng = SplitMix64::new(9);
+        let road = Road::generate(&mut rng, &p, -100.0, 3000.0);
+        let launch = Launch { v0: 10.0, acc: 1.5 };
+        let track = drive(&mut rng, &p, &road, 200, 10.0, Some(launch));
+        assert_eq!(track.v[0], 10.0);
+        let a: Vec<f64> = track.v.windows(2).map(|w| (w[1] - w[0]) * 10.0).collect();
+        // Faster than the profile's bound while merging, never faster than the launch's.
+        assert!(a[..20].iter().all(|&a| a > 1.4 && a <= 1.5 + 1e-9), "{a:?}");
+        assert!(a.iter().all(|&a| a <= 1.5 + 1e-9));
+        assert!(track.v[199] > 21.0, "still merging at {} m/s", track.v[199]);
     }
 }

@@ -421,6 +421,7 @@ pub(crate) fn local_terrain(
     }
 }
 
+mod roadside;
 mod street;
 mod terrain;
 pub(crate) use street::build_world;

@@ -2,7 +2,7 @@
 //! poles, trees, parked cars) and the moving agents, built from the primitives of
 //! [`super`].
 
-use super::{stand_on, Agent, Layout, Prim, Shape, Terrain, World};
+use super::{roadside, stand_on, Agent, Layout, Prim, Shape, Terrain, World};
 use crate::rng::SplitMix64;
 use crate::sim::trajectory::Road;
 use crate::sim::Scenario;
@@ -239,6 +239,10 @@ pub(crate) fn build_world(
         }
         Scenario::Highway => {
             highway_statics(seed, road, layout, s0, s1, piece, &mut statics);
+            if terrain.is_some() {
+                roadside::verge(seed, road, s0, s1, &mut statics);
+                roadside::structures(seed, road, s0, s1, &mut statics);
+            }
             traffic(seed, layout, s0, s1, duration, true, &mut agents);
         }
     }
