@@ -3,6 +3,7 @@
 //! barrier look the same for kilometres: a grass verge with hummocks, bushes, signs on
 //! posts and now and then an overpass.
 
+use super::street::{boxp, on_road};
 use super::{Prim, Shape};
 use crate::rng::SplitMix64;
 use crate::sim::trajectory::Road;
@@ -15,13 +16,7 @@ const VERGE_OUT: f64 = 40.0;
 /// Puts `parts` (road frame at arc length `s`, `lateral` metres left, x along the road)
 /// into the world.
 fn put(out: &mut Vec<Prim>, road: &Road, s: f64, lateral: f64, yaw: f64, parts: &[Prim]) {
-    let p = road.offset(s, lateral);
-    out.extend(parts.iter().map(|q| {
-        Prim::new(
-            q.shape.from_frame([p.x, p.y, 0.0], p.heading + yaw),
-            q.albedo,
-        )
-    }));
+    out.extend(on_road(road, s, lateral, yaw, parts));
 }
 
 fn sphere(z: f64, radius: f64, albedo: f32) -> Prim {
@@ -122,14 +117,8 @@ pub(super) fn structures(seed: u64, road: &Road, s0: f64, s1: f64, out: &mut Vec
             let bottom = rng.range(1.2, 2.5);
             let top = bottom + rng.range(1.0, 2.5);
             let albedo = rng.range(0.5, 0.95) as f32;
-            let board = Shape::Box {
-                center: [0.0, 0.0],
-                yaw: 0.0,
-                half: [0.04, half],
-                z: [bottom, top],
-            };
             let parts = [
-                Prim::new(board, albedo),
+                boxp(0.0, 0.0, 0.04, half, bottom, top, albedo),
                 post(0.08, -half * 0.7, 0.06, top, 0.5),
                 post(0.08, half * 0.7, 0.06, top, 0.5),
             ];
@@ -144,24 +133,11 @@ pub(super) fn structures(seed: u64, road: &Road, s0: f64, s1: f64, out: &mut Vec
         let bottom = rng.range(5.0, 6.5);
         let albedo = rng.range(0.3, 0.6) as f32;
         let pier_x = depth / 2.0 - 1.0;
-        let mut parts = vec![Prim::new(
-            Shape::Box {
-                center: [0.0, 0.0],
-                yaw: 0.0,
-                half: [depth / 2.0, 60.0],
-                z: [bottom, bottom + rng.range(1.0, 1.8)],
-            },
-            albedo,
-        )];
+        let top = bottom + rng.range(1.0, 1.8);
+        let mut parts = vec![boxp(0.0, 0.0, depth / 2.0, 60.0, bottom, top, albedo)];
         for y in [-17.5, 0.0, 17.5] {
             for x in [-pier_x, pier_x] {
-                let pier = Shape::Box {
-                    center: [x, y],
-                    yaw: 0.0,
-                    half: [0.5, 0.5],
-                    z: [0.0, bottom],
-                };
-                parts.push(Prim::new(pier, albedo));
+                parts.push(boxp(x, y, 0.5, 0.5, 0.0, bottom, albedo));
             }
         }
         put(out, road, s, 0.0, 0.0, &parts);

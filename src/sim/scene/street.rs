@@ -19,16 +19,7 @@ impl Placer<'_> {
     /// Adds a group of parts given in the road frame at arc length `s` / offset `lateral`,
     /// all or nothing, and only if every part keeps `margin` metres beyond `clear`.
     fn place(&mut self, s: f64, lateral: f64, yaw_extra: f64, parts: &[Prim], margin: f64) -> bool {
-        let p = self.road.offset(s, lateral);
-        let placed: Vec<Prim> = parts
-            .iter()
-            .map(|q| {
-                Prim::new(
-                    q.shape.from_frame([p.x, p.y, 0.0], p.heading + yaw_extra),
-                    q.albedo,
-                )
-            })
-            .collect();
+        let placed: Vec<Prim> = on_road(self.road, s, lateral, yaw_extra, parts).collect();
         let need = self.clear + margin;
         for q in &placed {
             let r = q.shape.footprint_radius();
@@ -43,7 +34,27 @@ impl Placer<'_> {
     }
 }
 
-fn boxp(cx: f64, cy: f64, hx: f64, hy: f64, z0: f64, z1: f64, albedo: f32) -> Prim {
+/// `parts`, given in the road frame (x along the road, y to the left), moved into the
+/// world at arc length `s`, `lateral` metres left of the centre line, turned by
+/// `yaw_extra` beyond the road's heading.
+pub(super) fn on_road<'a>(
+    road: &Road,
+    s: f64,
+    lateral: f64,
+    yaw_extra: f64,
+    parts: &'a [Prim],
+) -> impl Iterator<Item = Prim> + 'a {
+    let p = road.offset(s, lateral);
+    parts.iter().map(move |q| {
+        Prim::new(
+            q.shape.from_frame([p.x, p.y, 0.0], p.heading + yaw_extra),
+            q.albedo,
+        )
+    })
+}
+
+/// An upright box centred at `(cx, cy)`, half extents `hx`, `hy`, from `z0` to `z1`.
+pub(super) fn boxp(cx: f64, cy: f64, hx: f64, hy: f64, z0: f64, z1: f64, albedo: f32) -> Prim {
     Prim::new(
         Shape::Box {
             center: [cx, cy],
