@@ -32,68 +32,67 @@ fn flat(wid: vec3<u32>, lid: u32) -> u32 {
 // 64 floating-point operations per iteration. a <- a * m + c with m < 1 converges to
 // c / (1 - m) = 1, so f16 neither overflows nor goes denormal; m and c depend on the
 // invocation so nothing folds to a constant. One store per invocation keeps it live.
-fn seeds(i: u32) -> array<vec4<st>, 3> {
+struct Chains {
+    m: vec4<st>,
+    c: vec4<st>,
+    a0: vec4<st>,
+    a1: vec4<st>,
+    a2: vec4<st>,
+    a3: vec4<st>,
+    a4: vec4<st>,
+    a5: vec4<st>,
+    a6: vec4<st>,
+    a7: vec4<st>,
+}
+
+// Invocation i's multiplier, offset and eight starting values (both entries start the
+// same; tests/smoke_gpu.rs writes this out again on the CPU).
+fn start(i: u32) -> Chains {
     let u = f32(i & 1023u) * (1.0 / 1024.0);
     let m = vec4<st>(vec4<f32>(0.999, 0.998, 0.997, 0.996) - u * 1e-3);
     let c = vec4<st>(1.0) - m;
     let a = vec4<st>(vec4<f32>(u, u * 0.5, u * 0.25, u * 0.125));
-    return array<vec4<st>, 3>(m, c, a);
+    return Chains(m, c, a, a + c, a - c, a * m, a + m, a * c, m, c);
+}
+
+// The one store that keeps every chain live: the sum of its 32 lanes.
+fn finish(i: u32, x: Chains) {
+    let t = (x.a0 + x.a1) + (x.a2 + x.a3) + (x.a4 + x.a5) + (x.a6 + x.a7);
+    sink[i] = t.x + t.y + t.z + t.w;
 }
 
 @compute @workgroup_size(64)
 fn mad_fma(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let i = flat(wid, lid);
-    let s = seeds(i);
-    let m = s[0];
-    let c = s[1];
-    var a0 = s[2];
-    var a1 = s[2] + c;
-    var a2 = s[2] - c;
-    var a3 = s[2] * m;
-    var a4 = s[2] + m;
-    var a5 = s[2] * c;
-    var a6 = m;
-    var a7 = c;
+    var x = start(i);
     for (var k = 0u; k < roof.iters; k++) {
-        a0 = fma(a0, m, c);
-        a1 = fma(a1, m, c);
-        a2 = fma(a2, m, c);
-        a3 = fma(a3, m, c);
-        a4 = fma(a4, m, c);
-        a5 = fma(a5, m, c);
-        a6 = fma(a6, m, c);
-        a7 = fma(a7, m, c);
+        x.a0 = fma(x.a0, x.m, x.c);
+        x.a1 = fma(x.a1, x.m, x.c);
+        x.a2 = fma(x.a2, x.m, x.c);
+        x.a3 = fma(x.a3, x.m, x.c);
+        x.a4 = fma(x.a4, x.m, x.c);
+        x.a5 = fma(x.a5, x.m, x.c);
+        x.a6 = fma(x.a6, x.m, x.c);
+        x.a7 = fma(x.a7, x.m, x.c);
     }
-    let t = (a0 + a1) + (a2 + a3) + (a4 + a5) + (a6 + a7);
-    sink[i] = t.x + t.y + t.z + t.w;
+    finish(i, x);
 }
 
 @compute @workgroup_size(64)
 fn mad_mul_add(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let i = flat(wid, lid);
-    let s = seeds(i);
-    let m = s[0];
-    let c = s[1];
-    var a0 = s[2];
-    var a1 = s[2] + c;
-    var a2 = s[2] - c;
-    var a3 = s[2] * m;
-    var a4 = s[2] + m;
-    var a5 = s[2] * c;
-    var a6 = m;
-    var a7 = c;
+    var x = start(i);
     for (var k = 0u; k < roof.iters; k++) {
-        a0 = a0 * m + c;
-        a1 = a1 * m + c;
-        a2 = a2 * m + c;
-        a3 = a3 * m + c;
-        a4 = a4 * m + c;
-        a5 = a5 * m + c;
-        a6 = a6 * m + c;
-        a7 = a7 * m + c;
+        x.a0 = x.a0 * x.m + x.c;
+        x.a1 = x.a1 * x.m + x.c;
+        x.a2 = x.a2 * x.m + x.c;
+        x.a3 = x.a3 * x.m + x.c;
+        x.a4 = x.a4 * x.m + x.c;
+        x.a5 = x.a5 * x.m + x.c;
+        x.a6 = x.a6 * x.m + x.c;
+        x.a7 = x.a7 * x.m + x.c;
     }
-    let t = (a0 + a1) + (a2 + a3) + (a4 + a5) + (a6 + a7);
-    sink[i] = t.x + t.y + t.z + t.w;
+    finish(i, x);
 }
 
 // dst = src over `n` vec4s, grid-stride: bytes moved = 32 per element (16 read, 16
