@@ -255,11 +255,32 @@ fn external(tool: &str, args: &[&str], file: &Path, bytes: &[u8]) -> Option<bool
     Some(out.status.success())
 }
 
+/// `spirv-val` on a SPIR-V module, for the Vulkan 1.1 that wgpu's Vulkan backend asks for.
+fn spirv_val(file: &Path, spv: &[u8]) -> Option<bool> {
+    external("spirv-val", &["--target-env", "vulkan1.1"], file, spv)
+}
+
+/// `glslangValidator` on a GLSL text (the stage from the `.comp` file name).
+fn glslang(file: &Path, text: &str) -> Option<bool> {
+    external("glslangValidator", &[], file, text.as_bytes())
+}
+
+/// `ATPPNET_REQUIRE_SHADER_TOOLS=1` (set by `.ci/run`): a missing validator fails.
+fn tools_required() -> bool {
+    std::env::var("ATPPNET_REQUIRE_SHADER_TOOLS").is_ok_and(|v| v == "1")
+}
+
+/// A fresh scratch folder for the validators' input files.
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("atppnet-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
 #[test]
 fn every_kernel_variant_translates_for_every_backend() {
-    let require = std::env::var("ATPPNET_REQUIRE_SHADER_TOOLS").is_ok_and(|v| v == "1");
-    let dir = std::env::temp_dir().join(format!("atppnet-shader-backends-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let require = tools_required();
+    let dir = scratch("shader-backends");
     let vs = variants();
     let mut failures = Vec::new();
     let mut tools: BTreeMap<&str, (usize, bool)> = BTreeMap::new();
@@ -272,7 +293,7 @@ fn every_kernel_variant_translates_for_every_backend() {
         match spirv(&m, &i, entry) {
             Ok(bytes) => {
                 let f = dir.join(format!("{n}.spv"));
-                let ok = external("spirv-val", &["--target-env", "vulkan1.1"], &f, &bytes);
+                let ok = spirv_val(&f, &bytes);
                 let e = tools.entry("spirv-val").or_insert((0, false));
                 match ok {
                     Some(true) => e.0 += 1,
@@ -294,7 +315,7 @@ fn every_kernel_variant_translates_for_every_backend() {
             match glsl(&m, &i, entry) {
                 Ok(text) => {
                     let f = dir.join(format!("{n}.comp"));
-                    let ok = external("glslangValidator", &[], &f, text.as_bytes());
+                    let ok = glslang(&f, &text);
                     let e = tools.entry("glslangValidator").or_insert((0, false));
                     match ok {
                         Some(true) => e.0 += 1,
@@ -340,9 +361,8 @@ fn a_broken_translation_is_rejected() {
     // whose id bound is 1 (every id out of range), glslangValidator a GLSL ES text that
     // uses an undeclared name. And naga's GLSL ES writer refuses the f16 forms (GLSL ES
     // 3.1 has no 16-bit floats), the reason the test sends only f32 variants to it.
-    let require = std::env::var("ATPPNET_REQUIRE_SHADER_TOOLS").is_ok_and(|v| v == "1");
-    let dir = std::env::temp_dir().join(format!("atppnet-shader-broken-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let require = tools_required();
+    let dir = scratch("shader-broken");
     let vs = variants();
     let v = vs
         .iter()
@@ -352,11 +372,11 @@ fn a_broken_translation_is_rejected() {
 
     let mut spv = spirv(&m, &i, v.1).expect("SPIR-V");
     let f = dir.join("ok.spv");
-    if let Some(ok) = external("spirv-val", &["--target-env", "vulkan1.1"], &f, &spv) {
+    if let Some(ok) = spirv_val(&f, &spv) {
         assert!(ok, "spirv-val rejected the unbroken module");
         spv[12..16].copy_from_slice(&1u32.to_le_bytes());
         let f = dir.join("broken.spv");
-        let ok = external("spirv-val", &["--target-env", "vulkan1.1"], &f, &spv);
+        let ok = spirv_val(&f, &spv);
         assert_eq!(
             ok,
             Some(false),
@@ -368,11 +388,11 @@ fn a_broken_translation_is_rejected() {
 
     let text = glsl(&m, &i, v.1).expect("GLSL ES");
     let f = dir.join("ok.comp");
-    if let Some(ok) = external("glslangValidator", &[], &f, text.as_bytes()) {
+    if let Some(ok) = glslang(&f, &text) {
         assert!(ok, "glslangValidator rejected the unbroken shader");
         let broken = format!("{text}\nvoid atppnet_broken() {{ undeclared_name = 1.0; }}\n");
         let f = dir.join("broken.comp");
-        let ok = external("glslangValidator", &[], &f, broken.as_bytes());
+        let ok = glslang(&f, &broken);
         assert_eq!(
             ok,
             Some(false),
