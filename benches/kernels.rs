@@ -93,6 +93,7 @@ impl Kind {
             conv_pixels: px,
             subgroups: matches!(self, Kind::Sg),
             gemm: false,
+            winograd: atppnet::plan::tuning::Winograd::Off,
         }
     }
 }
@@ -128,6 +129,7 @@ fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, ki
                 tiled: None,
             },
             tiled: None,
+            wino: None,
         };
         wts.extend_from_slice(&raw);
     }

@@ -159,7 +159,7 @@ fn demo_windows_0_is_refused_by_the_parser() {
 
 #[test]
 fn value_enums_list_their_values() {
-    let cases: [(&[&str], &[&str]); 4] = [
+    let cases: [(&[&str], &[&str]); 5] = [
         (
             &["demo", "--scenario", "moon"],
             &["city", "highway", "open"],
@@ -175,6 +175,10 @@ fn value_enums_list_their_values() {
         (
             &["bench", "--tuning", "fast"],
             &["auto", "gpu", "cpu", "cpu-nosg"],
+        ),
+        (
+            &["predict", "--winograd", "f3"],
+            &["auto", "off", "f2", "f4"],
         ),
     ];
     for (args, values) in cases {

@@ -186,3 +186,35 @@ fn unmatched_adapter_name_is_an_error_not_a_panic() {
     assert!(err.contains("no-such-adapter-xyz"), "{err}");
     assert!(!out.exists());
 }
+
+/// `--winograd f4` names a transform no form has: an error that says so (not the direct
+/// forms in silence), no output; `f2` runs (its values: tests/golden_net.rs).
+#[test]
+fn winograd_f4_is_refused_and_f2_runs() {
+    let d = tmpdir("winograd");
+    let (w, inp) = common::m3_cli_fixtures(&d);
+    let out = d.join("out.safetensors");
+    let run = |mode: &str| {
+        Command::new(env!("CARGO_BIN_EXE_atppnet"))
+            .args(["predict", "--winograd", mode, "--weights"])
+            .arg(&w)
+            .arg("--input")
+            .arg(&inp)
+            .arg("--output")
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let o = run("f4");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("winograd f4") && err.contains("no kernel form yet"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let o = run("f2");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.exists());
+}

@@ -11,13 +11,15 @@ mod common;
 use std::path::Path;
 
 use atppnet::plan::network::{self, BuildOptions};
+use atppnet::plan::tuning::Winograd;
 use atppnet::plan::Plan;
 use atppnet::tensors::TensorFile;
 use atppnet::{Precision, Session, SessionOptions, Tuning};
 
 /// The forms every case runs under: the adapter's own choice (lavapipe: the CPU forms
-/// with subgroup rows), the CPU forms without subgroups (llvmpipe-GL's), and the GPU
-/// forms under `wgpu::Limits::default()` at f32 and at f16.
+/// with subgroup rows), the same with the Winograd F(2x2,3x3) cells forced (the models
+/// are loaded with their weights), the CPU forms without subgroups (llvmpipe-GL's), and
+/// the GPU forms under `wgpu::Limits::default()` at f32 and at f16.
 fn forms() -> Vec<(
     &'static str,
     &'static atppnet::Context,
@@ -26,8 +28,18 @@ fn forms() -> Vec<(
 )> {
     let cpu = Tuning::for_device_type(wgpu::DeviceType::Cpu);
     let dl = common::ctx_default_limits();
+    let winograd = Tuning {
+        winograd: Winograd::F2,
+        ..Tuning::for_context(common::ctx())
+    };
     vec![
         ("auto", common::ctx(), None, Precision::F32),
+        (
+            "cpu-winograd",
+            common::ctx(),
+            Some(winograd),
+            Precision::F32,
+        ),
         ("cpu-nosg", common::ctx(), Some(cpu), Precision::F32),
         ("gpu", dl, Some(Tuning::gpu()), Precision::F32),
         ("gpu-f16", dl, Some(Tuning::gpu()), Precision::F16),
@@ -80,11 +92,9 @@ fn run_forms(name: &str, model: &atppnet::Model, io: &TensorFile, f16: (f64, f64
 #[test]
 fn demo_trained_weights_fp64() {
     let path = common::root().join(atppnet::demo::DEFAULT_WEIGHTS);
-    let model = atppnet::Model::from_file(
-        &TensorFile::read(&path).unwrap(),
-        &atppnet::ModelOptions::default(),
-    )
-    .unwrap();
+    let model =
+        atppnet::Model::from_file(&TensorFile::read(&path).unwrap(), &common::with_winograd())
+            .unwrap();
     let io = TensorFile::read(&common::root().join("tests/golden/net/demo_trained.io.safetensors"))
         .unwrap();
     run_forms("demo_trained", &model, &io, F16_TRAINED);

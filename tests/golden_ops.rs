@@ -7,12 +7,13 @@
 mod common;
 
 use atppnet::model::params::{
-    pack_conv_tiled, pack_lstm, transpose_io, AttentionW, Branch3dW, ConvW, LstmW,
+    pack_conv_tiled, pack_lstm, pack_lstm_wino, transpose_io, AttentionW, Branch3dW, ConvW, LstmW,
 };
 use atppnet::model::schema::attention_parts;
 use atppnet::plan::graph::{Graph, Precision, Tuning};
 use atppnet::plan::network::{self, at, whole, AttScratch};
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
+use atppnet::plan::tuning::Winograd;
 use atppnet::plan::Plan;
 use atppnet::tensors::{Tensor, TensorFile};
 
@@ -416,8 +417,12 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
     let (n, cx, hh, ww) = (x.shape[0], x.shape[1], x.shape[2], x.shape[3]);
     let hid = h.shape[1];
     let mut pack = Pack { data: Vec::new() };
-    let cw = pack_lstm(&mut pack.data, &w.data, &b.data, hid, cx + hid);
+    let mut cw = pack_lstm(&mut pack.data, &w.data, &b.data, hid, cx + hid);
     assert!(cw.tiled.is_some(), "the tiled kernel is the one under test");
+    if tuning.winograd == Winograd::F2 {
+        cw.wino = pack_lstm_wino(&mut pack.data, &w.data, &b.data, hid, cx + hid);
+        assert!(cw.wino.is_some(), "{name}: a Winograd block fits");
+    }
     let mut g = Graph {
         tuning,
         ..Graph::default()
@@ -439,9 +444,12 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
     };
     ops::lstm(&mut g, io, &cw, n, hid, hh, ww);
     let sg = tuning.lstm_pixels == 4 && tuning.subgroups && ww % 4 == 0;
-    if hh * ww * n >= ops::SMALL_PIXELS || sg {
+    let wino = tuning.winograd_form() == Winograd::F2 && tuning.subgroups;
+    if hh * ww * n >= ops::SMALL_PIXELS || sg || wino {
         let (hb, nblk) = cw.tiled.as_ref().map_or((0, 0), |t| (t.0, t.1.len()));
+        let wino = tuning.winograd_form() == Winograd::F2 && tuning.subgroups;
         let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
+            _ if wino && cw.wino.is_some() && tuning.lstm_pixels == 4 => "lstm_wino2",
             (4, true) => match ops::sg_windows(hb, nblk) {
                 8 => "lstm_sg_w8",
                 4 => "lstm_sg_w4",
@@ -470,6 +478,31 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
     );
     check(&format!("{name}.h"), &r[0], &f.f32("h_out").unwrap());
     check(&format!("{name}.c"), &r[1], &f.f32("c_out").unwrap());
+}
+
+/// The Winograd form (`lstm_wino2`, forced: `auto` keeps it off) on the subgroup
+/// adapter, against the same PyTorch cells: odd heights and widths (7x37: a partial last
+/// tile in both directions), a 1x1 image (one tile, three of its four outputs outside),
+/// two frames of 2x8, 17 hidden channels in blocks of 2 (the last partial), 116 input
+/// channels. Tolerance TOL: the transforms add O(1e-6) rounding on O(1) data.
+#[test]
+fn lstm_cell_winograd_f2() {
+    let t = Tuning {
+        winograd: Winograd::F2,
+        ..Tuning::for_context(common::ctx())
+    };
+    assert!(t.subgroups, "subgroup CPU adapter expected (lavapipe)");
+    for name in [
+        "lstm_7x37",
+        "lstm_1x1",
+        "lstm_c5",
+        "lstm_2x8_small",
+        "lstm_4x64_c17",
+        "lstm_4x64_hb3",
+        "lstm_8x36",
+    ] {
+        lstm_case_tuned(name, t);
+    }
 }
 
 #[test]
@@ -596,6 +629,7 @@ fn lstm_weights(f: &TensorFile, pack: &mut Pack, plain: bool) -> LstmW {
         LstmW {
             conv: ConvW::from_shape(off, Some(bias), &w.shape, false),
             tiled: None,
+            wino: None,
         }
     } else {
         pack_lstm(&mut pack.data, &w.data, &b.data, hid, cin)

@@ -15,7 +15,8 @@
 //!
 //! The variants come from the planner itself: graphs built (no GPU needed) for the demo
 //! checkpoint at the demo, nuScenes and KITTI sizes, batch 1 and 4, under every tuning
-//! (`gpu`, the one-pixel forms, `cpu-nosg`, `cpu` with subgroups) and precision (f16
+//! (`gpu`, the one-pixel forms, `cpu-nosg`, `cpu` with subgroups, `cpu` with the Winograd
+//! forms) and precision (f16
 //! forces the GPU forms, as `Tuning::for_plan` does), whole and split as the streaming
 //! predictor builds them; then the metrics' Chamfer kernels and the roofline's. A form in
 //! `KernelForm::ALL` that no such graph dispatches is translated with its WGSL default
@@ -28,7 +29,8 @@ use std::process::Command;
 use atppnet::gpu::shaders;
 use atppnet::plan::kernels::KernelForm;
 use atppnet::plan::network::{self, BuildOptions};
-use atppnet::{Model, Precision, Tuning};
+use atppnet::plan::tuning::Winograd;
+use atppnet::{Model, ModelOptions, Precision, Tuning};
 use naga::back::PipelineConstants;
 use naga::ShaderStage;
 
@@ -47,11 +49,16 @@ fn tunings() -> Vec<(&'static str, Tuning)> {
         subgroups: true,
         ..cpu
     };
+    let cpu_winograd = Tuning {
+        winograd: Winograd::F2,
+        ..cpu_sg
+    };
     vec![
         ("gpu", Tuning::gpu()),
         ("one-pixel", Tuning::one_pixel()),
         ("cpu-nosg", cpu),
         ("cpu", cpu_sg),
+        ("cpu-winograd", cpu_winograd),
     ]
 }
 
@@ -91,7 +98,13 @@ fn plan_variants(model: &Model) -> BTreeSet<Variant> {
 
 fn variants() -> Vec<Variant> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let model = Model::load(&root.join("weights/atppnet_sim_16x512.safetensors")).unwrap();
+    // With the Winograd forms' weights, so `cpu-winograd` plans dispatch them.
+    let opts = ModelOptions {
+        winograd: true,
+        ..ModelOptions::default()
+    };
+    let path = root.join("weights/atppnet_sim_16x512.safetensors");
+    let model = Model::load_with(&path, &opts).unwrap();
     let mut out: Vec<Variant> = plan_variants(&model).into_iter().collect();
     for (f, e, ..) in &out {
         assert!(

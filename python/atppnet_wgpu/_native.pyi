@@ -15,6 +15,7 @@ F32 = npt.NDArray[np.float32]
 SensorLike = Union[str, dict[str, Any], None]
 Tuning = Literal["auto", "gpu", "cpu", "cpu-nosg"]
 Precision = Literal["f32", "f16"]
+Winograd = Literal["auto", "off", "f2", "f4"]
 
 class Context:
     """The process's GPU context (one per process)."""
@@ -38,7 +39,10 @@ class Context:
 class Model:
     """A loaded ATPPNet checkpoint."""
     @staticmethod
-    def load(path: Union[str, PathLike[str]], sensor: SensorLike = None) -> Model: ...
+    def load(
+        path: Union[str, PathLike[str]], sensor: SensorLike = None, winograd: bool = False
+    ) -> Model:
+        """winograd=True also packs the Winograd forms' weights (Session(winograd="f2"))."""
     @property
     def arch(self) -> dict[str, Any]: ...
     @property
@@ -66,6 +70,7 @@ class Session:
         adapter: Optional[str] = None,
         channels: Optional[int] = None,
         max_chunk: Optional[int] = None,
+        winograd: Winograd = "auto",
     ) -> None: ...
     def predict(self, past: ArrayLike) -> tuple[F32, F32]:
         """past [b, M, C, H, W] (1 <= b <= batch) -> (rv, mask_logits), float32 [b, N, H, W]."""
@@ -95,6 +100,7 @@ class StreamPredictor:
         tuning: Tuning = "auto",
         precision: Precision = "f32",
         adapter: Optional[str] = None,
+        winograd: Winograd = "auto",
     ) -> None: ...
     def push(self, scan: ArrayLike, stamp: Optional[int] = None) -> Optional[list[F32]]: ...
     def reset(self) -> None: ...

@@ -8,7 +8,7 @@ use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use atppnet::plan::tuning::TuningChoice;
+use atppnet::plan::tuning::{TuningChoice, Winograd};
 use atppnet::{ModelOptions, Precision, SessionOptions};
 
 use crate::context::{self, Request};
@@ -30,13 +30,21 @@ pub struct PyModel {
 #[pymethods]
 impl PyModel {
     #[staticmethod]
-    #[pyo3(signature = (path, sensor=None))]
-    fn load(py: Python<'_>, path: PathBuf, sensor: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+    #[pyo3(signature = (path, sensor=None, winograd=false))]
+    fn load(
+        py: Python<'_>,
+        path: PathBuf,
+        sensor: Option<&Bound<'_, PyAny>>,
+        winograd: bool,
+    ) -> PyResult<Self> {
         let over = sensor
             .filter(|s| !s.is_none())
             .map(|s| crate::convert::sensor(Some(s), &atppnet::SensorConfig::kitti()))
             .transpose()?;
-        let opts = ModelOptions { sensor: over };
+        let opts = ModelOptions {
+            sensor: over,
+            winograd,
+        };
         let p = path.clone();
         let model = py
             .detach(move || atppnet::Model::load_with(&p, &opts))
@@ -109,13 +117,18 @@ impl PyModel {
     }
 }
 
-/// Kernel choices and precision from the CLI's strings, resolved on `ctx`.
+/// Kernel choices (`--tuning`, `--winograd`) and precision from the CLI's strings,
+/// resolved on `ctx`.
 pub fn kernel_options(
     ctx: &atppnet::Context,
     tuning: &str,
+    winograd: &str,
     precision: &str,
 ) -> PyResult<(atppnet::Tuning, Precision)> {
-    let t = TuningChoice::parse(tuning).map_err(err)?.resolve(ctx);
+    let t = atppnet::Tuning {
+        winograd: Winograd::parse(winograd).map_err(err)?,
+        ..TuningChoice::parse(tuning).map_err(err)?.resolve(ctx)
+    };
     let p = Precision::parse(precision).map_err(err)?;
     Ok((t, p))
 }
@@ -123,9 +136,10 @@ pub fn kernel_options(
 /// A model planned for `batch` samples of `height x width` range images on the GPU.
 ///
 /// `Session(model, batch, height, width, *, tuning="auto", precision="f32",
-/// adapter=None, channels=None, max_chunk=None)`: buffers and pipelines are made once
+/// adapter=None, channels=None, max_chunk=None, winograd="auto")`: buffers and pipelines are made once
 /// here; every `predict` replays them. tuning and precision take the CLI's strings
-/// (`--tuning auto|gpu|cpu|cpu-nosg`, `--precision f32|f16`); adapter is a substring of
+/// (`--tuning auto|gpu|cpu|cpu-nosg`, `--precision f32|f16`, `--winograd
+/// auto|off|f2|f4`: f2 needs the model loaded with `winograd=True`); adapter is a substring of
 /// the adapter name (it must match the process's context if one is open); channels is
 /// C of the input (default: the model's in_channels; the reference loader's 4 = range,
 /// x, y, z work too, the network reads channel 0).
@@ -154,7 +168,7 @@ fn closed() -> PyErr {
 #[pymethods]
 impl PySession {
     #[new]
-    #[pyo3(signature = (model, batch, height, width, *, tuning="auto", precision="f32", adapter=None, channels=None, max_chunk=None))]
+    #[pyo3(signature = (model, batch, height, width, *, tuning="auto", precision="f32", adapter=None, channels=None, max_chunk=None, winograd="auto"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -167,9 +181,10 @@ impl PySession {
         adapter: Option<String>,
         channels: Option<usize>,
         max_chunk: Option<usize>,
+        winograd: &str,
     ) -> PyResult<Self> {
         let ctx = context::get(py, &Request::adapter(adapter))?;
-        let (tuning, precision) = kernel_options(&ctx, tuning, precision)?;
+        let (tuning, precision) = kernel_options(&ctx, tuning, winograd, precision)?;
         let opts = SessionOptions {
             channels,
             max_chunk,

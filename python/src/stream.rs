@@ -56,7 +56,7 @@ impl PyStream {
 #[pymethods]
 impl PyStream {
     #[new]
-    #[pyo3(signature = (model, sensor=None, *, tuning="auto", precision="f32", adapter=None))]
+    #[pyo3(signature = (model, sensor=None, *, tuning="auto", precision="f32", adapter=None, winograd="auto"))]
     fn new(
         py: Python<'_>,
         model: &PyModel,
@@ -64,10 +64,11 @@ impl PyStream {
         tuning: &str,
         precision: &str,
         adapter: Option<String>,
+        winograd: &str,
     ) -> PyResult<Self> {
         let cfg = crate::convert::sensor(sensor, model.model.sensor())?;
         let ctx = context::get(py, &Request::adapter(adapter))?;
-        let (tuning, precision) = kernel_options(&ctx, tuning, precision)?;
+        let (tuning, precision) = kernel_options(&ctx, tuning, winograd, precision)?;
         let opts = StreamOptions {
             tuning: Some(tuning),
             precision,

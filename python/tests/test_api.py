@@ -78,6 +78,12 @@ def test_bad_input_raises_the_engine_message(aw, session, f16_model, f16_io, tmp
         aw.Session(f16_model, 1, 16, 128, tuning="fast")
     with pytest.raises(ValueError, match="unknown precision `f8`"):
         aw.Session(f16_model, 1, 16, 128, precision="f8")
+    with pytest.raises(ValueError, match="unknown winograd `f3`"):
+        aw.Session(f16_model, 1, 16, 128, winograd="f3")
+    with pytest.raises(ValueError, match="winograd f4 .* has no kernel form yet"):
+        aw.Session(f16_model, 1, 16, 128, winograd="f4")
+    with pytest.raises(ValueError, match="winograd f2 needs the Winograd weights"):
+        aw.Session(f16_model, 1, 16, 128, winograd="f2")
     with pytest.raises(FileNotFoundError, match="missing.safetensors"):
         aw.Model.load(tmp_path / "missing.safetensors")
     junk = tmp_path / "junk.safetensors"

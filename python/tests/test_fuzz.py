@@ -69,7 +69,8 @@ def test_fuzz_every_function(aw, f16_model, tmp_path):
         call("Model.load", aw.Model.load, str(junk), sensors[r.integers(len(sensors))])
         call("Session", aw.Session, f16_model, int(r.integers(-2, 3)), int(r.choice([0, 7, 16, -1])),
              int(r.choice([0, 100, 128])), tuning=str(r.choice(["auto", "x"])),
-             precision=str(r.choice(["f32", "f64"])), channels=int(r.integers(0, 3)) or None)
+             precision=str(r.choice(["f32", "f64"])), channels=int(r.integers(0, 3)) or None,
+             winograd=str(r.choice(["auto", "off", "f2", "f4", "f9"])))
         call("adapters", aw.adapters, str(r.choice(["vulkan", "gl", "zz", ""])) if r.integers(2) else None)
         call("Context", aw.Context, adapter=str(r.choice(["llvmpipe", "lava", "none"])))
         call("StreamPredictor", aw.StreamPredictor, f16_model, sensors[r.integers(len(sensors))],

@@ -39,6 +39,25 @@ def test_f16_case_equals_cli(aw, cli, tmp_path, f16_model, f16_io, tuning, preci
         assert np.abs(ml - f16_io["mask_logits"]).max() <= 0.02
 
 
+def test_winograd_equals_cli(aw, cli, tmp_path, f16_io):
+    """The Winograd F(2x2,3x3) cells, forced (`winograd="f2"`, the model loaded with
+    their weights): the CLI's bits, and issue #2's tolerances of the PyTorch output."""
+    past = f16_io["past"]
+    want = cli_predict(cli, tmp_path, F16_WEIGHTS, past, "--winograd", "f2")
+    b, m, c, h, w = past.shape
+    model = aw.Model.load(F16_WEIGHTS, winograd=True)
+    s = aw.Session(model, b, h, w, channels=c, winograd="f2")
+    rv, ml = s.predict(past)
+    np.testing.assert_array_equal(bits(rv), bits(want["rv"]))
+    np.testing.assert_array_equal(bits(ml), bits(want["mask_logits"]))
+    d = np.abs(rv - f16_io["rv"])
+    assert d.max() <= 0.05 and d.mean() <= 2e-3, (d.max(), d.mean())
+    assert np.abs(ml - f16_io["mask_logits"]).max() <= 0.02
+    # Not the direct forms' bits: the other form ran.
+    direct, _ = aw.Session(model, b, h, w, channels=c).predict(past)
+    assert not np.array_equal(bits(rv), bits(direct))
+
+
 def test_fewer_samples_are_padded(aw, f16_model, f16_io):
     """One sample in a batch-2 session is padded (empty frames, as the CLI's last batch)
     and gives the bits that sample has next to any other sample."""

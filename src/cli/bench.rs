@@ -172,17 +172,22 @@ fn bench_model(a: &BenchArgs) -> Result<(Model, SensorConfig)> {
     if let Some(w) = a.width {
         sensor.width = w;
     }
+    let opts = ModelOptions {
+        sensor: Some(sensor.clone()),
+        winograd: a.kernel.winograd_weights(),
+    };
     let model = match &a.weights {
-        Some(p) => Model::load_with(
-            p,
-            &ModelOptions {
-                sensor: Some(sensor.clone()),
-            },
-        )?,
+        Some(p) => Model::load_with(p, &opts)?,
         None => {
             let bytes = random_checkpoint(&ArchSpec::kitti(), &sensor, 7)?;
             let f = TensorFile::from_bytes(&bytes, std::path::Path::new("<random KITTI weights>"))?;
-            Model::from_file(&f, &ModelOptions::default())?
+            Model::from_file(
+                &f,
+                &ModelOptions {
+                    sensor: None,
+                    ..opts
+                },
+            )?
         }
     };
     Ok((model, sensor))
@@ -299,7 +304,7 @@ fn print_forward_json(
         "width": w,
         "batch": a.batch,
         "chunk": sess.chunk(),
-        "tuning": {"name": a.kernel.tuning.name(), "gemm": tuning.gemm, "lstm_pixels": tuning.lstm_pixels, "conv_pixels": tuning.conv_pixels, "subgroups": tuning.subgroups},
+        "tuning": {"name": a.kernel.tuning.name(), "gemm": tuning.gemm, "lstm_pixels": tuning.lstm_pixels, "conv_pixels": tuning.conv_pixels, "subgroups": tuning.subgroups, "winograd": tuning.winograd_form().name()},
         "precision": sess.precision().name(),
         "limits": limits_json(a.gpu.limits.choice(), ctx),
         "dispatches_per_stage": sess
@@ -310,6 +315,8 @@ fn print_forward_json(
         "iters": a.iters,
         "latency_ms": {"median": q.median, "p95": q.p95, "all": f.lat},
         "gflop_per_sample": flops / 1e9 / a.batch as f64,
+        "gmult_dense_per_sample": flops / 2e9 / a.batch as f64,
+        "gmult_per_sample": sess.mults() as f64 / 1e9 / a.batch as f64,
         "gflops": flops / 1e9 / (q.median / 1e3),
         "gpu_memory_bytes": sess.gpu_bytes(),
         "dispatches": sess.dispatch_count(),
@@ -362,9 +369,11 @@ fn print_forward_table(
         q.median, q.p95, a.iters
     );
     println!(
-        "work           {:.2} GFLOP/sample, {:.2} GFLOP/s",
+        "work           {:.2} GFLOP/sample, {:.2} GFLOP/s; {:.2} G multiplies/sample (winograd {})",
         flops / 1e9 / a.batch as f64,
-        flops / 1e9 / (q.median / 1e3)
+        flops / 1e9 / (q.median / 1e3),
+        sess.mults() as f64 / 1e9 / a.batch as f64,
+        a.kernel.tuning(ctx).winograd_form().name()
     );
     println!(
         "GPU memory     {:.1} MiB, {} dispatches",

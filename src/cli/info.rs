@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use super::{GpuArgs, SensorArgs, TuningArg};
+use super::{GpuArgs, SensorArgs, TuningArg, WinogradArg};
 use crate::error::Result;
 use crate::model::Model;
 use crate::plan::network;
@@ -23,6 +23,9 @@ pub struct InfoArgs {
     /// `cpu-nosg` need no GPU.
     #[arg(long, value_enum, default_value_t = TuningArg::Auto)]
     pub tuning: TuningArg,
+    /// Winograd forms the multiplication count is given for (as `bench --winograd`).
+    #[arg(long, value_enum, default_value_t = WinogradArg::Auto)]
+    pub winograd: WinogradArg,
     #[command(flatten)]
     pub gpu: GpuArgs,
 }
@@ -50,6 +53,14 @@ fn print_plan(model: &Model, a: &InfoArgs) {
         return;
     }
     let (t, from) = tuning(a);
+    let t = Tuning {
+        winograd: a.winograd.choice(),
+        ..t
+    };
+    if let Err(e) = t.check_winograd() {
+        println!("multiplies      n/a: {e}");
+        return;
+    }
     let (g, _) = network::build_tuned(model, 1, arch.in_channels, s.height, s.width, t);
     let layout = crate::plan::graph::assign_buffers(&g);
     let act: u64 = layout.sizes.iter().map(|&n| n as u64).sum();
@@ -58,6 +69,12 @@ fn print_plan(model: &Model, a: &InfoArgs) {
         g.flops() as f64 / 1e9,
         s.height,
         s.width
+    );
+    println!(
+        "multiplies      {:.2} G/sample ({:.2} G dense; winograd {})",
+        g.mults() as f64 / 1e9,
+        g.flops() as f64 / 2e9,
+        t.winograd_form().name()
     );
     println!("dispatches      {} (tuning {from})", g.ops.len());
     println!(
@@ -69,7 +86,7 @@ fn print_plan(model: &Model, a: &InfoArgs) {
 
 /// Runs `info`.
 pub fn run(a: &InfoArgs) -> Result<()> {
-    let model = super::predict::load_model(&a.weights, &a.sensor)?;
+    let model = super::predict::load_model(&a.weights, &a.sensor, a.winograd == WinogradArg::F2)?;
     let arch = model.arch();
     let s = model.sensor();
     println!("checkpoint      {}", a.weights.display());

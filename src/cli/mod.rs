@@ -117,13 +117,59 @@ pub struct KernelArgs {
     /// tolerance against the f64 reference README "Command line" states).
     #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
     pub precision: PrecisionArg,
+    /// Winograd forms for the 3x3 convs: `auto` (by adapter: F(2x2,3x3) for the CPU
+    /// forms' Conv-LSTM cells), `off` (the direct forms), `f2` (F(2x2,3x3) wherever a
+    /// form has it) or `f4` (F(4x4,3x3): no form has it yet, an error).
+    #[arg(long, value_enum, default_value_t = WinogradArg::Auto)]
+    pub winograd: WinogradArg,
+}
+
+/// `--winograd` values (see [`crate::plan::tuning::Winograd`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ValueEnum)]
+pub enum WinogradArg {
+    /// By adapter.
+    #[default]
+    Auto,
+    /// The direct forms only.
+    Off,
+    /// F(2x2,3x3) where a form has it.
+    F2,
+    /// F(4x4,3x3) (no form yet).
+    F4,
+}
+
+impl WinogradArg {
+    /// The library's choice this flag value names.
+    pub fn choice(self) -> crate::plan::tuning::Winograd {
+        use crate::plan::tuning::Winograd as W;
+        match self {
+            Self::Auto => W::Auto,
+            Self::Off => W::Off,
+            Self::F2 => W::F2,
+            Self::F4 => W::F4,
+        }
+    }
 }
 
 impl KernelArgs {
+    /// Whether the model must be loaded with the Winograd forms' weights
+    /// ([`crate::ModelOptions::winograd`]): when `--winograd f2` forces them.
+    pub fn winograd_weights(&self) -> bool {
+        self.winograd == WinogradArg::F2
+    }
+
+    /// The tuning these flags mean on `ctx` (`--tuning` with `--winograd`).
+    pub fn tuning(&self, ctx: &Context) -> crate::Tuning {
+        crate::Tuning {
+            winograd: self.winograd.choice(),
+            ..self.tuning.resolve(ctx)
+        }
+    }
+
     /// The session options these flags mean on `ctx`.
     pub fn session_options(&self, ctx: &Context) -> crate::SessionOptions {
         crate::SessionOptions {
-            tuning: Some(self.tuning.resolve(ctx)),
+            tuning: Some(self.tuning(ctx)),
             precision: self.precision.precision(),
             ..Default::default()
         }

@@ -73,13 +73,23 @@ pub struct PredictArgs {
 }
 
 /// Loads a model applying CLI sensor overrides.
-pub fn load_model(weights: &std::path::Path, sensor: &SensorArgs) -> Result<Model> {
-    let base = Model::load(weights)?;
+pub fn load_model(weights: &std::path::Path, sensor: &SensorArgs, winograd: bool) -> Result<Model> {
+    let plain = ModelOptions {
+        winograd,
+        ..ModelOptions::default()
+    };
+    let base = Model::load_with(weights, &plain)?;
     if !sensor.any() {
         return Ok(base);
     }
     let s = sensor.apply(base.sensor())?;
-    Model::load_with(weights, &ModelOptions { sensor: Some(s) })
+    Model::load_with(
+        weights,
+        &ModelOptions {
+            sensor: Some(s),
+            winograd,
+        },
+    )
 }
 
 /// Runs `predict`.
@@ -101,9 +111,12 @@ pub fn run(a: &PredictArgs) -> Result<()> {
     };
     match (&a.scans, &a.out, &a.input, &a.output) {
         (Some(scans), Some(out), _, _) => run_scans(a, &weights, scans, out),
-        (_, _, Some(input), Some(output)) => {
-            run_tensor(a, &load_model(&weights, &a.sensor)?, input, output)
-        }
+        (_, _, Some(input), Some(output)) => run_tensor(
+            a,
+            &load_model(&weights, &a.sensor, a.kernel.winograd_weights())?,
+            input,
+            output,
+        ),
         _ => Err(Error::Input(
             "predict needs --input and --output, or --scans and --out".into(),
         )),
@@ -136,7 +149,7 @@ fn run_scans(a: &PredictArgs, weights: &Path, scans: &Path, out: &Path) -> Resul
             source.describe()
         )));
     }
-    let model = &load_model(weights, &a.sensor)?;
+    let model = &load_model(weights, &a.sensor, a.kernel.winograd_weights())?;
     let m = model.n_past();
     let windows = source.windows(m).len();
     if windows == 0 {
@@ -152,7 +165,7 @@ fn run_scans(a: &PredictArgs, weights: &Path, scans: &Path, out: &Path) -> Resul
     }
     let ctx = a.gpu.context()?;
     let opts = crate::StreamOptions {
-        tuning: Some(a.kernel.tuning.resolve(&ctx)),
+        tuning: Some(a.kernel.tuning(&ctx)),
         precision: a.kernel.precision.precision(),
         ..Default::default()
     };

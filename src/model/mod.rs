@@ -23,6 +23,11 @@ use crate::tensors::TensorFile;
 pub struct ModelOptions {
     /// Replace the sensor configuration entirely (e.g. from CLI flags).
     pub sensor: Option<SensorConfig>,
+    /// Also pack the weights of the Winograd forms (`--winograd f2`; see
+    /// [`crate::plan::tuning::Winograd`]), which a session that forces them needs: the
+    /// Conv-LSTM cells' transformed filters, 16/9 of their weights again (+16.4 MiB for
+    /// the KITTI architecture). Off by default, as no adapter picks them by default.
+    pub winograd: bool,
 }
 
 struct Inner {
@@ -83,7 +88,7 @@ impl Model {
             sensor = s.clone();
         }
         sensor.validate()?;
-        let params = Params::load(f, &arch)?;
+        let params = Params::load_with(f, &arch, opts.winograd)?;
         let used = params_names(f, &arch);
         let unknown: Vec<&str> = f
             .names()

@@ -115,6 +115,10 @@ pub struct LstmW {
     /// Tiled layout for `lstm_tiled.wgsl`: hidden channels per block and each block's
     /// offset (floats, 64-aligned) in the packed data.
     pub tiled: Option<(usize, Vec<u32>)>,
+    /// Winograd F(2x2,3x3) layout for `lstm_wino.wgsl` ([`pack_lstm_wino`]): hidden
+    /// channels per block and each block's offset (floats, 64-aligned); `None` when no
+    /// block of one channel fits a 64 KiB uniform window.
+    pub wino: Option<(usize, Vec<u32>)>,
 }
 
 /// The floats between consecutive LSTM blocks when they are evenly spaced (the
@@ -170,6 +174,7 @@ pub fn pack_lstm(data: &mut Vec<f32>, w: &[f32], b: &[f32], c: usize, cin: usize
         return LstmW {
             conv: conv(off, Some(bias)),
             tiled: None,
+            wino: None,
         };
     };
     let mut offs = Vec::new();
@@ -200,7 +205,81 @@ pub fn pack_lstm(data: &mut Vec<f32>, w: &[f32], b: &[f32], c: usize, cin: usize
     LstmW {
         conv: conv(0, None),
         tiled: Some((hb, offs)),
+        wino: None,
     }
+}
+
+/// Winograd F(2x2,3x3)'s filter transform `G g G^T` of one 3x3 kernel `g` (row-major),
+/// in f64: `G = [1 0 0; 1/2 1/2 1/2; 1/2 -1/2 1/2; 0 0 1]` (Lavin & Gray 2016). The
+/// 4 x 4 result row-major.
+pub fn wino2_filter(g: &[f32]) -> [f64; 16] {
+    const G: [[f64; 3]; 4] = [
+        [1.0, 0.0, 0.0],
+        [0.5, 0.5, 0.5],
+        [0.5, -0.5, 0.5],
+        [0.0, 0.0, 1.0],
+    ];
+    let mut gg = [[0f64; 3]; 4];
+    for (r, gr) in G.iter().enumerate() {
+        for c in 0..3 {
+            gg[r][c] = (0..3).map(|k| gr[k] * g[k * 3 + c] as f64).sum();
+        }
+    }
+    let mut u = [0f64; 16];
+    for r in 0..4 {
+        for (s, gs) in G.iter().enumerate() {
+            u[r * 4 + s] = (0..3).map(|k| gg[r][k] * gs[k]).sum();
+        }
+    }
+    u
+}
+
+/// Hidden channels per Winograd block for `cin` input channels: 2 when such a block
+/// fits one uniform window, else 1, else `None`.
+pub fn lstm_wino_block(cin: usize) -> Option<usize> {
+    [2, 1]
+        .into_iter()
+        .find(|&hb| (cin * 16 * hb + hb) * 4 <= UNIFORM_WINDOW_FLOATS)
+}
+
+/// Packs a Conv-LSTM conv for `lstm_wino.wgsl`: blocks of `hb` ([`lstm_wino_block`])
+/// hidden channels, each `[cin][r][hb][s] x (i, f, g, o)` of the transformed filters
+/// `U = G g G^T` ([`wino2_filter`], computed in f64, stored as f32), then `hb` bias
+/// quadruples; 256-byte aligned. `None` (nothing written) when no block fits.
+pub fn pack_lstm_wino(
+    data: &mut Vec<f32>,
+    w: &[f32],
+    b: &[f32],
+    c: usize,
+    cin: usize,
+) -> Option<(usize, Vec<u32>)> {
+    let hb = lstm_wino_block(cin)?;
+    let mut offs = Vec::new();
+    for ch0 in (0..c).step_by(hb) {
+        while data.len() % UNIFORM_ALIGN_FLOATS != 0 {
+            data.push(0.0);
+        }
+        offs.push(data.len() as u32);
+        let start = data.len();
+        data.resize(start + (cin * 16 * hb + hb) * 4, 0.0);
+        for j in (0..hb).filter(|j| ch0 + j < c) {
+            let ch = ch0 + j;
+            for gate in 0..4 {
+                for ci in 0..cin {
+                    let k = ((gate * c + ch) * cin + ci) * 9;
+                    let u = wino2_filter(&w[k..k + 9]);
+                    for r in 0..4 {
+                        for s in 0..4 {
+                            let i = (((ci * 4 + r) * hb + j) * 4 + s) * 4 + gate;
+                            data[start + i] = u[r * 4 + s] as f32;
+                        }
+                    }
+                }
+                data[start + (cin * 16 * hb + j) * 4 + gate] = b[gate * c + ch];
+            }
+        }
+    }
+    Some((hb, offs))
 }
 
 /// A transposed conv's `[in, out, taps]` weights as `[out, in, taps]`.

@@ -10,7 +10,7 @@ use crate::model::arch::Architecture;
 use crate::tensors::TensorFile;
 
 pub use super::pack::{
-    lstm_block, pack_conv_tiled, pack_lstm, transpose_io, ConvW, LstmW, TiledConv,
+    lstm_block, pack_conv_tiled, pack_lstm, pack_lstm_wino, transpose_io, ConvW, LstmW, TiledConv,
     UNIFORM_ALIGN_FLOATS, UNIFORM_WINDOW_FLOATS,
 };
 
@@ -132,6 +132,8 @@ pub struct Params {
 struct Packer<'a> {
     f: &'a TensorFile,
     data: Vec<f32>,
+    /// Also pack the Conv-LSTM cells' Winograd blocks ([`pack_lstm_wino`]).
+    winograd: bool,
 }
 
 impl Packer<'_> {
@@ -221,7 +223,11 @@ impl Packer<'_> {
         let w = self.tensor(&part.weight, &part.shape)?;
         let b = self.tensor(&part.bias_name(), &[part.shape[0]])?;
         let (c, cin) = (part.shape[0] / 4, part.shape[1]);
-        Ok(pack_lstm(&mut self.data, &w, &b, c, cin))
+        let mut lw = pack_lstm(&mut self.data, &w, &b, c, cin);
+        if self.winograd && lw.tiled.is_some() {
+            lw.wino = pack_lstm_wino(&mut self.data, &w, &b, c, cin);
+        }
+        Ok(lw)
     }
 
     fn convs<const N: usize>(&mut self, parts: &[Part; N]) -> Result<[ConvW; N]> {
@@ -247,10 +253,18 @@ impl Packer<'_> {
 impl Params {
     /// Reads, checks and folds every parameter of `arch` from `f`.
     pub fn load(f: &TensorFile, arch: &Architecture) -> Result<Self> {
+        Self::load_with(f, arch, false)
+    }
+
+    /// [`Params::load`], with the Conv-LSTM cells' Winograd F(2x2,3x3) blocks packed
+    /// too when `winograd` (the `lstm_wino2` form's weights; 16/9 of the cells'
+    /// weights again, +16.4 MiB for the KITTI architecture).
+    pub fn load_with(f: &TensorFile, arch: &Architecture, winograd: bool) -> Result<Self> {
         let schema = Schema::of(arch);
         let mut p = Packer {
             f,
             data: Vec::new(),
+            winograd,
         };
         let input = p.conv(&schema.input)?;
         let mut down = Vec::new();

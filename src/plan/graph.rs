@@ -56,8 +56,11 @@ pub struct OpDesc {
     pub groups: [u32; 3],
     /// Stage name (for per-stage timing).
     pub stage: String,
-    /// Floating-point operations (2 per multiply-add).
+    /// Floating-point operations (2 per multiply-add), of the dense op whatever the form.
     pub flops: u64,
+    /// Multiplications the form performs (`flops / 2` for the direct forms, 4/9 of that
+    /// for Winograd F(2x2,3x3); see `KernelForm::mults`).
+    pub mults: u64,
     /// WGSL `override` constants the pipeline is specialised with.
     pub constants: Vec<(&'static str, u64)>,
 }
@@ -144,6 +147,11 @@ impl Graph {
     /// Total floating-point operations.
     pub fn flops(&self) -> u64 {
         self.ops.iter().map(|o| o.flops).sum()
+    }
+
+    /// Total multiplications of the forms chosen (see [`OpDesc::mults`]).
+    pub fn mults(&self) -> u64 {
+        self.ops.iter().map(|o| o.mults).sum()
     }
 }
 

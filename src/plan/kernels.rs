@@ -15,7 +15,7 @@ use bytemuck::Pod;
 
 use super::graph::{OpDesc, Res};
 use super::ops::conv::ConvGeom;
-use super::tuning::Tuning;
+use super::tuning::{Tuning, Winograd};
 use crate::model::pack::{lstm_block_stride, ConvW, LstmW};
 
 /// A Rust mirror of a WGSL uniform struct: same field names, same order, same offsets.
@@ -84,6 +84,9 @@ pub enum Packing {
     /// Either LSTM packing read from storage: the blocks when the cell has them, else
     /// the checkpoint layout (`lstm_gemm`, which takes every cell).
     LstmAnyStorage,
+    /// Winograd F(2x2,3x3) blocks of transformed filters in 64 KiB uniform windows
+    /// (`LstmW::wino`), one window per dispatch.
+    LstmWino,
 }
 
 /// One kernel's contract.
@@ -134,6 +137,8 @@ forms! {
     // Conv-LSTM cells.
     LstmCell, LstmTiled, LstmTiledSmall, LstmTiled4, LstmSgW1, LstmSgW2, LstmSgW4, LstmSgW8,
     LstmGemm, LstmGemmPre,
+    // Winograd F(2x2,3x3) forms.
+    LstmWino2,
     // Reductions, attention, heads.
     InstanceNorm, InstanceNormSeq, PlaneMean, PlaneMeanSeq, WindowInit, AttChanGate,
     AttCombine, Heads,
@@ -188,6 +193,7 @@ const LSTM_PRE: [(&str, u32); 5] = [
     ("pre", 8),
 ];
 const LSTM_WINDOW: [(&str, u32); 8] = cat(LSTM_IO, [("wb", 6), ("wbs", 8)]);
+const LSTM_WINO: [(&str, u32); 7] = cat(LSTM_IO, [("wb", 6)]);
 const LSTM_SG: [(&str, u32); 14] = cat(
     LSTM_IO,
     [
@@ -226,13 +232,17 @@ impl KernelForm {
         match self {
             ConvTiled4 | ConvSg4 | Conv1Sg4 | Conv1Sg8 | ConvtTiled4 | LstmTiled4 | LstmSgW1
             | LstmSgW2 | LstmSgW4 | LstmSgW8 => 4,
+            // Two 2x2 tiles side by side.
+            LstmWino2 => 8,
             _ => 1,
         }
     }
 
-    /// Whether the form spreads weights over a subgroup (`conv_sg.wgsl`, `lstm_sg.wgsl`).
+    /// Whether the form spreads weights over a subgroup (`conv_sg.wgsl`, `lstm_sg.wgsl`,
+    /// `lstm_wino.wgsl`).
     pub fn subgroup(self) -> bool {
-        self.desc().file.ends_with("_sg.wgsl")
+        let f = self.desc().file;
+        f.ends_with("_sg.wgsl") || f.ends_with("_wino.wgsl")
     }
 
     /// One dispatch of this form: `params` is its uniform struct, `bindings` its
@@ -270,6 +280,17 @@ impl KernelForm {
             stage: String::new(),
             constants,
             flops,
+            mults: self.mults(flops),
+        }
+    }
+
+    /// Multiplications this form performs for an op of `flops` dense FLOPs: one per
+    /// multiply-add, 16 per 2x2 output tile and channel pair instead of 36 for
+    /// Winograd F(2x2,3x3) (its input and output transforms are additions).
+    pub fn mults(self, flops: u64) -> u64 {
+        match self {
+            KernelForm::LstmWino2 => flops / 2 * 4 / 9,
+            _ => flops / 2,
         }
     }
 }
@@ -310,7 +331,7 @@ const GEMM: &[&str] = &["WM", "WN"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 29] = {
+const DESCS: [(KernelForm, KernelDesc); 30] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -335,6 +356,7 @@ const DESCS: [(KernelForm, KernelDesc); 29] = {
         (K::LstmSgW8, row("lstm_sg.wgsl", "lstm_sg_w8", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
         (K::LstmGemm, row("lstm_gemm.wgsl", "lstm_gemm", LSTM, 7, &LSTM_GEMM, GEMM, P::LstmAnyStorage)),
         (K::LstmGemmPre, row("lstm_gemm.wgsl", "lstm_gemm_pre", LSTM, 7, &LSTM_PRE, GEMM, P::LstmAnyStorage)),
+        (K::LstmWino2, row("lstm_wino.wgsl", "lstm_wino2", LSTM, 7, &LSTM_WINO, SG, P::LstmWino)),
         (K::InstanceNorm, row("norm.wgsl", "instance_norm", STAT, 2, &[("buf", 0)], &[], P::None)),
         (K::InstanceNormSeq, row("norm.wgsl", "instance_norm_seq", STAT, 2, &[("buf", 0)], &[], P::None)),
         (K::PlaneMean, row("norm.wgsl", "plane_mean", STAT, 2, &[("buf", 0), ("dst", 1)], &[], P::None)),
@@ -486,6 +508,11 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
             // per-lane gathers on CPU adapters (nuScenes level 2, 4x16: 1514 ms of a
             // 2712 ms forward on lavapipe). They need w % 4 == 0 (4 pixels of a row).
             let sg = lstm4 && t.subgroups && width % 4 == 0;
+            // Winograd's form takes any width (partial tiles are masked) where the
+            // transformed block fits a window.
+            if lstm4 && t.subgroups && w.wino.is_some() && t.winograd_form() == Winograd::F2 {
+                return K::LstmWino2;
+            }
             if !sg && pixels < SMALL_PIXELS && lstm_block_stride(blocks).is_some() {
                 return K::LstmTiledSmall;
             }

@@ -103,6 +103,7 @@ pub struct Plan {
     inputs: Vec<(usize, usize, usize)>,
     gpu_bytes: u64,
     flops: u64,
+    mults: u64,
     timestamps: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
     /// `(tensor, buffer)` of every pinned tensor, for [`Plan::pinned_buffer`].
     pinned: Vec<(usize, usize)>,
@@ -183,6 +184,7 @@ impl Plan {
                 .collect(),
             gpu_bytes,
             flops: graph.flops(),
+            mults: graph.mults(),
             timestamps,
             pinned: (0..graph.tensors.len())
                 .filter(|&t| graph.tensors[t].pinned)
@@ -199,6 +201,11 @@ impl Plan {
     /// Floating-point operations of one run.
     pub fn flops(&self) -> u64 {
         self.flops
+    }
+
+    /// Multiplications of one run, of the forms chosen ([`graph::Graph::mults`]).
+    pub fn mults(&self) -> u64 {
+        self.mults
     }
 
     /// Number of dispatches per run.

@@ -70,6 +70,51 @@ impl TuningChoice {
     }
 }
 
+/// Winograd minimal filtering for the 3x3 stride-1 convs (`--winograd`): which
+/// transform the forms that have one use. Forms without a Winograd variant (the GPU
+/// forms today, level 2's cells whose transformed block does not fit a window) run their
+/// direct form whatever this says.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Winograd {
+    /// What the adapter gets by default ([`Tuning::for_device`]).
+    #[default]
+    Auto,
+    /// The direct forms only.
+    Off,
+    /// F(2x2,3x3): 16 multiplications per 2x2 output tile and channel pair, not 36.
+    F2,
+    /// F(4x4,3x3): 36 per 4x4 tile, not 144. No form has it yet: planning with it is an
+    /// error that says so.
+    F4,
+}
+
+impl Winograd {
+    /// Every choice, in the order the help text lists them.
+    pub const ALL: [Self; 4] = [Self::Auto, Self::Off, Self::F2, Self::F4];
+
+    /// The name as typed: `auto`, `off`, `f2`, `f4`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Off => "off",
+            Self::F2 => "f2",
+            Self::F4 => "f4",
+        }
+    }
+
+    /// The choice named `name` (one of [`Winograd::name`]'s), else an error listing them.
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|c| c.name() == name)
+            .ok_or_else(|| {
+                Error::Input(format!(
+                    "unknown winograd `{name}` (expected auto, off, f2 or f4)"
+                ))
+            })
+    }
+}
+
 /// Adapter-dependent kernel choices the planner makes; they change speed, not results.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Tuning {
@@ -88,6 +133,9 @@ pub struct Tuning {
     /// storage, one dispatch per op and time step (`shaders/*_gemm.wgsl`). When set, the
     /// pixel and subgroup fields are not used for the ops that have a GEMM form.
     pub gemm: bool,
+    /// The Winograd forms to use where an op has one ([`Winograd`]; `Auto` as resolved
+    /// by [`Tuning::winograd_form`]).
+    pub winograd: Winograd,
 }
 
 impl Default for Tuning {
@@ -105,6 +153,7 @@ impl Tuning {
             conv_pixels: 1,
             subgroups: false,
             gemm: true,
+            winograd: Winograd::Auto,
         }
     }
 
@@ -136,6 +185,21 @@ impl Tuning {
         }
     }
 
+    /// The Winograd transform the forms that have one use: `winograd` itself, `Auto`
+    /// resolved per adapter: off everywhere today. The one Winograd form,
+    /// `lstm_wino2` (subgroup CPU adapters), ran nuScenes level 0 in 1852 ms against
+    /// `lstm_sg_w4`'s 752 ms on lavapipe (`bench --kernels --winograd f2|off`): lavapipe
+    /// pays about 50 cycles per 8-lane storage load, and a 2x2 tile holds 16 transform-
+    /// domain accumulators per channel where the direct form holds 4 per pixel, so an
+    /// invocation covers 2 hidden channels instead of 16 and loads each input 8 times as
+    /// often (ARCHITECTURE.md "Winograd on lavapipe").
+    pub fn winograd_form(&self) -> Winograd {
+        match self.winograd {
+            Winograd::Auto => Winograd::Off,
+            w => w,
+        }
+    }
+
     /// The choices for an adapter of this type. CPU adapters (lavapipe, llvmpipe) get
     /// the CPU forms, 4 pixels per invocation: there a uniform read costs an 8-lane
     /// gather, and sharing it across 4 pixels ran the KITTI cells 1.25-2.1x faster
@@ -149,6 +213,7 @@ impl Tuning {
                 conv_pixels: 4,
                 subgroups: false,
                 gemm: false,
+                winograd: Winograd::Auto,
             },
             _ => Self::default(),
         }
@@ -190,6 +255,18 @@ impl Tuning {
             }
             t.gemm = true;
         }
+        t.check_winograd()?;
         Ok(t)
+    }
+
+    /// An error for a Winograd choice no form implements (`f4`: F(4x4,3x3) has no
+    /// kernel form yet).
+    pub fn check_winograd(&self) -> Result<()> {
+        if self.winograd == Winograd::F4 {
+            return Err(Error::Input(
+                "winograd f4 (F(4x4,3x3)) has no kernel form yet; use auto, off or f2".into(),
+            ));
+        }
+        Ok(())
     }
 }

@@ -146,6 +146,14 @@ pub fn expand_weights(path: &Path) -> Vec<u8> {
 
 /// A committed golden network case: its model (generated tensors filled in) and its io
 /// file (`past`, `rv`, `mask_logits`).
+/// Model options that also pack the Winograd forms' weights, so a golden can run them.
+pub fn with_winograd() -> atppnet::ModelOptions {
+    atppnet::ModelOptions {
+        winograd: true,
+        ..atppnet::ModelOptions::default()
+    }
+}
+
 pub fn golden_case(name: &str) -> (atppnet::Model, atppnet::tensors::TensorFile) {
     use atppnet::tensors::TensorFile;
     let dir = root().join("tests/golden/net");
@@ -153,7 +161,7 @@ pub fn golden_case(name: &str) -> (atppnet::Model, atppnet::tensors::TensorFile)
     let bytes = expand_weights(&wpath);
     let model = atppnet::Model::from_file(
         &TensorFile::from_bytes(&bytes, &wpath).unwrap(),
-        &atppnet::ModelOptions::default(),
+        &with_winograd(),
     )
     .unwrap();
     let io = TensorFile::read(&dir.join(format!("{name}.io.safetensors"))).unwrap();

@@ -100,6 +100,10 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
         g.push(gemm(KernelForm::LstmGemm, p, w, bind, per_ch * hid as u64));
         return;
     }
+    if let (KernelForm::LstmWino2, Some((hb, blocks))) = (form, &w.wino) {
+        wino(g, p, bind, *hb, blocks, per_ch);
+        return;
+    }
     let Some((hb, blocks)) = w.tiled.as_ref().filter(|_| form != KernelForm::LstmCell) else {
         let mut bind = bind;
         bind.push(("wts", Res::Weights));
@@ -311,6 +315,34 @@ fn windows(
             bind.push(("wbs", Res::Weights));
         }
         let n = (per * hb).min(hid - per * k * hb);
+        g.push(form.dispatch(&q, &bind, groups, constants.clone(), per_ch * n as u64));
+    }
+}
+
+/// The Winograd form (`lstm_wino2`): one dispatch per block of `hb` channels, one
+/// invocation per two 2x2 output tiles side by side.
+fn wino(
+    g: &mut Graph,
+    p: LstmP,
+    io: Vec<(&'static str, Res)>,
+    hb: usize,
+    blocks: &[u32],
+    per_ch: u64,
+) {
+    let form = KernelForm::LstmWino2;
+    let (h, w, hid) = (p.h as usize, p.w as usize, p.hid as usize);
+    let inv = h.div_ceil(2) * w.div_ceil(4);
+    let wg = workgroup_for(inv * 4);
+    let groups = [inv.div_ceil(wg) as u32, 1, p.frames];
+    let constants = vec![("HB", hb as u64), ("WG", wg as u64)];
+    for (k, &off) in blocks.iter().enumerate() {
+        let q = LstmP {
+            ch0: (k * hb) as u32,
+            ..p
+        };
+        let mut bind = io.clone();
+        bind.push(("wb", Res::WeightsUniform(off)));
+        let n = hb.min(hid - k * hb);
         g.push(form.dispatch(&q, &bind, groups, constants.clone(), per_ch * n as u64));
     }
 }
