@@ -19,11 +19,6 @@ override WG: u32 = 64u;
 @group(0) @binding(3) var<uniform> wb: array<vec4<f32>, 4096>;
 @group(0) @binding(5) var<uniform> wb1: array<vec4<f32>, 4096>;
 
-// One input channel's row against the block's window (conv_sg4).
-fn chan_row(wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
-    apply_window(0u, wb[min(wi + lane, 4095u)], wb[min(wi + 8u + lane, 4095u)], lo, e4, e5);
-}
-
 // Bias, activation and stores of one pixel's 4 x HB output channels (z_j: channels
 // co0 + 4j .. +3).
 fn conv_store(f: u32, pix: u32, npix: u32, co0: u32, z0: vec4<f32>, z1: vec4<f32>, z2: vec4<f32>, z3: vec4<f32>) {
@@ -42,19 +37,97 @@ fn conv_store(f: u32, pix: u32, npix: u32, co0: u32, z0: vec4<f32>, z1: vec4<f32
     }
 }
 
+// Output rows per conv_sg4 invocation (1, 2 or 4, not 3; accumulators 4r .. 4r+HB-1 hold row
+// r): each input row loaded feeds up to 3 output rows, so ROWS = 4 loads 6 rows for 4
+// where ROWS = 1 loads 3 for 1. On lavapipe a storage load costs about 19 cycles per
+// invocation (`bench --roofline`), which bounds this kernel.
+override ROWS: u32 = 1u;
+
+// The 3 tap rows' weights of one input channel (row ky: lane loads l0[ky], l1[ky]).
+struct RowW {
+    a0: vec4<f32>,
+    b0: vec4<f32>,
+    a1: vec4<f32>,
+    b1: vec4<f32>,
+    a2: vec4<f32>,
+    b2: vec4<f32>,
+}
+
+fn row_w(wi: u32) -> RowW {
+    let s = 3u * HB;
+    let i = wi + lane;
+    return RowW(wb[min(i, 4095u)], wb[min(i + 8u, 4095u)], wb[min(i + s, 4095u)],
+                wb[min(i + s + 8u, 4095u)], wb[min(i + 2u * s, 4095u)], wb[min(i + 2u * s + 8u, 4095u)]);
+}
+
+// Where an invocation's rows start: its first output row, its 4 pixels' column and
+// neighbours (wrapped or clamped), whether the neighbours are read (circular, or inside).
+struct ConvAt {
+    oy: i32,
+    x0: u32,
+    xl: u32,
+    xr: u32,
+    use_l: bool,
+    use_r: bool,
+}
+
+// Input row k of an invocation's ROWS + 2 (k = 0: the row above its first output row).
+fn conv_row(a: bool, g: ConvAt, o: u32, relu6: bool, k: i32) -> Row6 {
+    let iy = g.oy - 1 + k;
+    let vy = iy >= 0 && iy < i32(p.hout);
+    let row = u32(clamp(iy, 0, i32(p.hout) - 1)) * p.wout;
+    let mrow = select(0.0, 1.0, vy);
+    let m = vec4<f32>(select(0.0, mrow, g.use_l), mrow, mrow, mrow);
+    let mr = select(0.0, mrow, g.use_r);
+    return row6(a, o + row, g.x0, g.xl, g.xr, relu6, m, mr);
+}
+
+// Output row r (accumulators 4r ..) += its 3 input rows t0..t2 against the tap rows'
+// weights (r a constant at every call site: written out, as a loop over r would index
+// the accumulators at run time).
+fn conv_out_row(s0: u32, w: RowW, t0: Row6, t1: Row6, t2: Row6) {
+    apply_window(s0, w.a0, w.b0, t0.lo, t0.e4, t0.e5);
+    apply_window(s0, w.a1, w.b1, t1.lo, t1.e4, t1.e5);
+    apply_window(s0, w.a2, w.b2, t2.lo, t2.e4, t2.e5);
+}
+
+// One input channel (plane at `o` of src_a when `a`, a constant at each call site, else
+// src_b): its ROWS + 2 rows into the accumulators, weights from vec4 wi.
+fn conv_chan(a: bool, g: ConvAt, o: u32, relu6: bool, wi: u32) {
+    let w = row_w(wi);
+    let r0 = conv_row(a, g, o, relu6, 0);
+    let r1 = conv_row(a, g, o, relu6, 1);
+    let r2 = conv_row(a, g, o, relu6, 2);
+    conv_out_row(0u, w, r0, r1, r2);
+    if (ROWS > 1u) {
+        let r3 = conv_row(a, g, o, relu6, 3);
+        conv_out_row(4u, w, r1, r2, r3);
+        if (ROWS > 2u) {
+            let r4 = conv_row(a, g, o, relu6, 4);
+            let r5 = conv_row(a, g, o, relu6, 5);
+            conv_out_row(8u, w, r2, r3, r4);
+            conv_out_row(12u, w, r3, r4, r5);
+        }
+    }
+}
+
 // 3x3 stride-1 pad-1 conv (circular or zero in W, zero in H), 2D (tin = 1), output
-// width a multiple of 4 (the planner checks): 4 pixels of one row x 4*HB channels.
+// width a multiple of 4 (the planner checks): 4 pixels of ROWS rows x 4*HB channels.
 @compute @workgroup_size(WG)
 fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
             @builtin(subgroup_invocation_id) sid: u32) {
     lane = sid & 7u;
     let w = p.wout;
     let npix = p.hout * w;
-    let pix_raw = (wid.x * WG + lid) * 4u;
-    let pix = min(pix_raw, npix - 4u);
+    let tiles_x = w / 4u;
+    let tiles = ((p.hout + ROWS - 1u) / ROWS) * tiles_x;
+    // Invocations past the last tile compute it again and store nothing; none returns
+    // early, as every lane of a subgroup takes part in the broadcasts.
+    let t_raw = wid.x * WG + lid;
+    let t = min(t_raw, tiles - 1u);
     let f = wid.z;
-    let oy = i32(pix / w);
-    let x0 = pix % w;
+    let oy = i32((t / tiles_x) * ROWS);
+    let x0 = (t % tiles_x) * 4u;
     let circ = p.circular != 0u;
     let left = x0 > 0u;
     let right = x0 + 4u < w;
@@ -64,34 +137,34 @@ fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
         xl = select(w - 1u, x0 - 1u, left);
         xr = select(0u, x0 + 4u, right);
     }
-    clear_acc(4u);
+    clear_acc(4u * ROWS);
     let hw = npix;
-    for (var ky = 0; ky < 3; ky++) {
-        let iy = oy + ky - 1;
-        let vy = iy >= 0 && iy < i32(p.hout);
-        let row = u32(clamp(iy, 0, i32(p.hout) - 1)) * w;
-        let mrow = select(0.0, 1.0, vy);
-        let ml = select(0.0, mrow, left || circ);
-        let mr = select(0.0, mrow, right || circ);
-        let m = vec4<f32>(ml, mrow, mrow, mrow);
-        let tap0 = u32(ky * 3);
-        let ab = p.a_off + f * p.a_fs + row;
-        for (var ci = 0u; ci < p.a_ch; ci++) {
-            let r = row6(true, ab + ci * hw, x0, xl, xr, p.relu6_a != 0u, m, mr);
-            chan_row((ci * 9u + tap0) * HB, r.lo, r.e4, r.e5);
-        }
-        let bb = p.b_off + f * p.b_fs + row;
-        for (var ci = 0u; ci < p.b_ch; ci++) {
-            let r = row6(false, bb + ci * hw, x0, xl, xr, p.relu6_b != 0u, m, mr);
-            chan_row(((p.a_ch + ci) * 9u + tap0) * HB, r.lo, r.e4, r.e5);
-        }
+    let ab = p.a_off + f * p.a_fs;
+    let bb = p.b_off + f * p.b_fs;
+    let g = ConvAt(oy, x0, xl, xr, left || circ, right || circ);
+    for (var ci = 0u; ci < p.a_ch; ci++) {
+        conv_chan(true, g, ab + ci * hw, p.relu6_a != 0u, ci * 9u * HB);
     }
-    if (pix_raw >= npix) {
+    for (var ci = 0u; ci < p.b_ch; ci++) {
+        conv_chan(false, g, bb + ci * hw, p.relu6_b != 0u, (p.a_ch + ci) * 9u * HB);
+    }
+    let chans = p.a_ch + p.b_ch;
+    if (t_raw >= tiles) {
         return;
     }
-    let bias0 = (p.a_ch + p.b_ch) * 9u * HB;
-    conv_out4(f, pix, npix, p.co0, wb[bias0], wb[bias0 + 1u], wb[bias0 + 2u], wb[bias0 + 3u],
-              acc0, acc1, acc2, acc3);
+    let bias0 = chans * 9u * HB;
+    let b = array<vec4<f32>, 4>(wb[bias0], wb[bias0 + 1u], wb[bias0 + 2u], wb[bias0 + 3u]);
+    let pix = u32(oy) * w + x0;
+    conv_out4(f, pix, npix, p.co0, b[0], b[1], b[2], b[3], acc0, acc1, acc2, acc3);
+    if (ROWS > 1u && u32(oy) + 1u < p.hout) {
+        conv_out4(f, pix + w, npix, p.co0, b[0], b[1], b[2], b[3], acc4, acc5, acc6, acc7);
+    }
+    if (ROWS > 2u && u32(oy) + 2u < p.hout) {
+        conv_out4(f, pix + 2u * w, npix, p.co0, b[0], b[1], b[2], b[3], acc8, acc9, acc10, acc11);
+    }
+    if (ROWS > 3u && u32(oy) + 3u < p.hout) {
+        conv_out4(f, pix + 3u * w, npix, p.co0, b[0], b[1], b[2], b[3], acc12, acc13, acc14, acc15);
+    }
 }
 
 // Bias, activation and stores of the 4 pixels x channels co0 .. co0 + 4*HB - 1

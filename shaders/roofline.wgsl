@@ -2,8 +2,10 @@
 // The adapter's roofline (`gpu::roofline`, `atppnet bench --roofline`): the multiply-add
 // rate it can reach at the activation type `st` (f32, or f16 at Precision::F16), once with
 // WGSL `fma()` and once as a separate multiply and add (which the driver may or may not
-// contract into one instruction: the point of measuring both), and the storage-buffer
-// bandwidth of a plain copy. Not a kernel of the network: no KernelForm row.
+// contract into one instruction: the point of measuring both), the rate of a loop that
+// writes its accumulators once per multiply-add, the cost of storage loads, and the
+// storage-buffer bandwidth of a plain copy. Not a kernel of the network: no KernelForm
+// row.
 
 struct Roof {
     // Elements (vec4) of `src` / `dst` for `copy`.
@@ -61,8 +63,56 @@ fn finish(i: u32, x: Chains) {
     sink[i] = t.x + t.y + t.z + t.w;
 }
 
+// Four multiply-adds per chain between writes of the loop-carried values: on lavapipe
+// every write of a value carried around a loop is a masked blend and, past the 16 AVX
+// registers, a spill, so one multiply-add per write (`mad_single`) measures that
+// overhead as much as the arithmetic (34.5 against 89 GFLOP/s on this project's
+// machine). These two are the rate a kernel can reach; `mad_single` what a loop that
+// updates its accumulators once per multiply-add gets.
+fn step4_fma(a: vec4<st>, m: vec4<st>, c: vec4<st>) -> vec4<st> {
+    return fma(fma(fma(fma(a, m, c), m, c), m, c), m, c);
+}
+
+fn step4_mul_add(a: vec4<st>, m: vec4<st>, c: vec4<st>) -> vec4<st> {
+    return (((a * m + c) * m + c) * m + c) * m + c;
+}
+
 @compute @workgroup_size(64)
 fn mad_fma(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let i = flat(wid, lid);
+    var x = start(i);
+    for (var k = 0u; k < roof.iters / 4u; k++) {
+        x.a0 = step4_fma(x.a0, x.m, x.c);
+        x.a1 = step4_fma(x.a1, x.m, x.c);
+        x.a2 = step4_fma(x.a2, x.m, x.c);
+        x.a3 = step4_fma(x.a3, x.m, x.c);
+        x.a4 = step4_fma(x.a4, x.m, x.c);
+        x.a5 = step4_fma(x.a5, x.m, x.c);
+        x.a6 = step4_fma(x.a6, x.m, x.c);
+        x.a7 = step4_fma(x.a7, x.m, x.c);
+    }
+    finish(i, x);
+}
+
+@compute @workgroup_size(64)
+fn mad_mul_add(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let i = flat(wid, lid);
+    var x = start(i);
+    for (var k = 0u; k < roof.iters / 4u; k++) {
+        x.a0 = step4_mul_add(x.a0, x.m, x.c);
+        x.a1 = step4_mul_add(x.a1, x.m, x.c);
+        x.a2 = step4_mul_add(x.a2, x.m, x.c);
+        x.a3 = step4_mul_add(x.a3, x.m, x.c);
+        x.a4 = step4_mul_add(x.a4, x.m, x.c);
+        x.a5 = step4_mul_add(x.a5, x.m, x.c);
+        x.a6 = step4_mul_add(x.a6, x.m, x.c);
+        x.a7 = step4_mul_add(x.a7, x.m, x.c);
+    }
+    finish(i, x);
+}
+
+@compute @workgroup_size(64)
+fn mad_single(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let i = flat(wid, lid);
     var x = start(i);
     for (var k = 0u; k < roof.iters; k++) {
@@ -78,21 +128,43 @@ fn mad_fma(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_inde
     finish(i, x);
 }
 
+// Storage loads, `roof.iters` per invocation from a 1 MiB window of `src` (cache
+// resident), summed so none is dead: a scalar and a vec4 per load at an address that
+// differs per invocation, and a vec4 at one the whole workgroup shares (uniform). On
+// lavapipe every one is a loop over the 8 lanes with a bounds check each (Mesa 22.3's
+// emit_load_mem has no uniform-address path), which is what bounds the CPU forms.
+fn load_addr(base: u32, k: u32) -> u32 {
+    return (base * 977u + k * 64u) & 65535u;
+}
+
 @compute @workgroup_size(64)
-fn mad_mul_add(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+fn load_scalar(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let i = flat(wid, lid);
-    var x = start(i);
+    var a = 0.0;
     for (var k = 0u; k < roof.iters; k++) {
-        x.a0 = x.a0 * x.m + x.c;
-        x.a1 = x.a1 * x.m + x.c;
-        x.a2 = x.a2 * x.m + x.c;
-        x.a3 = x.a3 * x.m + x.c;
-        x.a4 = x.a4 * x.m + x.c;
-        x.a5 = x.a5 * x.m + x.c;
-        x.a6 = x.a6 * x.m + x.c;
-        x.a7 = x.a7 * x.m + x.c;
+        a += src[load_addr(i, k)].x;
     }
-    finish(i, x);
+    sink[i] = st(a);
+}
+
+@compute @workgroup_size(64)
+fn load_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let i = flat(wid, lid);
+    var a = vec4<f32>(0.0);
+    for (var k = 0u; k < roof.iters; k++) {
+        a += src[load_addr(i, k)];
+    }
+    sink[i] = st(a.x + a.y + a.z + a.w);
+}
+
+@compute @workgroup_size(64)
+fn load_uniform(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let i = flat(wid, lid);
+    var a = vec4<f32>(0.0);
+    for (var k = 0u; k < roof.iters; k++) {
+        a += src[load_addr(wid.x, k)];
+    }
+    sink[i] = st(a.x + a.y + a.z + a.w);
 }
 
 // dst = src over `n` vec4s, grid-stride: bytes moved = 32 per element (16 read, 16

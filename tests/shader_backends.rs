@@ -139,8 +139,12 @@ fn variants() -> Vec<Variant> {
     for p in ["f32", "f16"] {
         out.push(("roofline.wgsl", "mad_fma", p, Vec::new()));
         out.push(("roofline.wgsl", "mad_mul_add", p, Vec::new()));
+        out.push(("roofline.wgsl", "mad_single", p, Vec::new()));
     }
     out.push(("roofline.wgsl", "stream_copy", "f32", Vec::new()));
+    for e in ["load_scalar", "load_vec4", "load_uniform"] {
+        out.push(("roofline.wgsl", e, "f32", Vec::new()));
+    }
     out
 }
 

@@ -83,7 +83,7 @@ fn roofline_kernels_do_the_work_they_count() {
         }
         chains.iter().flatten().sum()
     };
-    for entry in ["mad_fma", "mad_mul_add"] {
+    for entry in ["mad_fma", "mad_mul_add", "mad_single"] {
         let got = roofline::mad_values(&ctx, entry, 20).unwrap();
         assert_eq!(got.len(), 20 * 64);
         for (i, g) in got.iter().enumerate().step_by(97) {
@@ -96,7 +96,15 @@ fn roofline_kernels_do_the_work_they_count() {
     }
     let r = roofline::measure(&ctx).unwrap();
     eprintln!("{r:?}");
-    for v in [r.fma_f32_gflops, r.mul_add_f32_gflops, r.copy_gbps] {
+    for v in [
+        r.fma_f32_gflops,
+        r.mul_add_f32_gflops,
+        r.fma_single_f32_gflops,
+        r.load_scalar_gps,
+        r.load_vec4_gps,
+        r.load_uniform_gps,
+        r.copy_gbps,
+    ] {
         assert!(v.is_finite() && v > 0.0, "{r:?}");
     }
     assert_eq!(r.fma_f16_gflops.is_some(), ctx.has_f16(), "{r:?}");

@@ -133,4 +133,5 @@ def test_roofline_matches_the_cli(aw, cli):
     assert r["adapter"] == js["adapter"] == aw.Context().name
     for d in (r, js):
         assert d["fma_f32_gflops"] > 0 and d["mul_add_f32_gflops"] > 0 and d["copy_gbps"] > 0
+        assert d["fma_single_f32_gflops"] > 0 and d["load_scalar_gps"] > 0 and d["load_vec4_gps"] > 0
         assert (d["fma_f16_gflops"] is None) == (d["mul_add_f16_gflops"] is None)

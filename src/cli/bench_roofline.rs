@@ -37,6 +37,14 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     println!("  f16 fma()    {}", opt(r.fma_f16_gflops));
     println!("  f16 a*b+c    {}", opt(r.mul_add_f16_gflops));
     println!(
+        "  f32 single   {:.1} (one multiply-add per loop-carried write; the above chain four)",
+        r.fma_single_f32_gflops
+    );
+    println!(
+        "loads          G per second, per invocation: scalar {:.3}, vec4 {:.3}, vec4 at a uniform address {:.3}",
+        r.load_scalar_gps, r.load_vec4_gps, r.load_uniform_gps
+    );
+    println!(
         "bandwidth      {:.1} GB/s (storage copy, {:.0} MiB read + written per dispatch)",
         r.copy_gbps,
         r.copy_bytes as f64 / 1048576.0

@@ -20,6 +20,11 @@ use crate::error::Result;
 pub const ITERS: u32 = 1024;
 /// Workgroups per multiply-add dispatch (64 invocations each): 4.3 GFLOP per dispatch.
 const MAD_GROUPS: u32 = 1024;
+/// Workgroups per load dispatch (64 invocations, [`ITERS`] loads each).
+const LOAD_GROUPS: u32 = 256;
+/// vec4s of `src` the load kernels read from (1 MiB: cache resident; `load_addr` masks
+/// with it).
+const LOAD_WINDOW: u32 = 65536;
 /// Timed submissions; the median is reported.
 pub const RUNS: usize = 5;
 /// A timed submission is lengthened (more dispatches) until it takes this long.
@@ -40,6 +45,17 @@ pub struct Roofline {
     pub fma_f16_gflops: Option<f64>,
     /// f16 `a * b + c`, GFLOP/s (`None` without `SHADER_F16`).
     pub mul_add_f16_gflops: Option<f64>,
+    /// f32 `fma()` with one multiply-add per write of each loop-carried accumulator
+    /// (the others chain four), GFLOP/s: what a kernel loop that updates its
+    /// accumulators once per multiply-add is bounded by (lavapipe: 2.6x below the rest).
+    pub fma_single_f32_gflops: f64,
+    /// Scalar f32 storage loads at an address that differs per invocation, 1e9
+    /// invocation-loads per second.
+    pub load_scalar_gps: f64,
+    /// vec4 storage loads at an address that differs per invocation, 1e9 per second.
+    pub load_vec4_gps: f64,
+    /// vec4 storage loads at an address the workgroup shares (uniform), 1e9 per second.
+    pub load_uniform_gps: f64,
     /// Storage-buffer copy bandwidth, GB/s (bytes read plus bytes written, 1e9 per GB).
     pub copy_gbps: f64,
     /// Bytes the copy moved per dispatch.
@@ -76,6 +92,11 @@ pub fn measure(ctx: &Context) -> Result<Roofline> {
     let mul_add_f32 = mad("mad_mul_add", Precision::F32)?.unwrap_or(0.0);
     let fma_f16 = mad("mad_fma", Precision::F16)?;
     let mul_add_f16 = mad("mad_mul_add", Precision::F16)?;
+    let single = mad("mad_single", Precision::F32)?.unwrap_or(0.0);
+    let loads = |entry: &'static str| -> Result<f64> {
+        let s = time_kernel(ctx, entry, Precision::F32, LOAD_GROUPS, LOAD_WINDOW)?;
+        Ok(LOAD_GROUPS as f64 * 64.0 * ITERS as f64 / s / 1e9)
+    };
     // 64 MiB each way, or half the binding limit where that is lower.
     let max = ctx.limits().max_storage_buffer_binding_size;
     let bytes = (64u64 << 20).min(max / 2) & !15;
@@ -87,6 +108,10 @@ pub fn measure(ctx: &Context) -> Result<Roofline> {
         mul_add_f32_gflops: mul_add_f32,
         fma_f16_gflops: fma_f16,
         mul_add_f16_gflops: mul_add_f16,
+        fma_single_f32_gflops: single,
+        load_scalar_gps: loads("load_scalar")?,
+        load_vec4_gps: loads("load_vec4")?,
+        load_uniform_gps: loads("load_uniform")?,
         copy_gbps: 2.0 * bytes as f64 / s / 1e9,
         copy_bytes: 2 * bytes,
     })
@@ -119,7 +144,7 @@ fn time_kernel(
     Ok(times[RUNS / 2])
 }
 
-/// What one f32 multiply-add dispatch of `entry` (`mad_fma` or `mad_mul_add`) over
+/// What one f32 multiply-add dispatch of `entry` (`mad_fma`, `mad_mul_add`, `mad_single`) over
 /// `groups` workgroups stored: one value per invocation, the sum of its 32 lanes after
 /// [`ITERS`] iterations (tests compare it with the same recurrence on the CPU, which
 /// shows the loop ran and was not optimised away).
@@ -187,6 +212,7 @@ impl<'a> Kernel<'a> {
             .into_iter()
             .filter(|e| match self.entry {
                 "stream_copy" => e.binding != 1,
+                x if x.starts_with("load_") => e.binding <= 2,
                 _ => e.binding <= 1,
             })
             .collect();

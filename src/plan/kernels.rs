@@ -338,7 +338,7 @@ const DESCS: [(KernelForm, KernelDesc); 30] = {
         (K::Conv, row("conv.wgsl", "conv", CONV, 4, &CONV_STORAGE, &[], P::Storage)),
         (K::ConvTiled, row("conv_tiled.wgsl", "conv_tiled", CONV, 4, &CONV_WINDOW, &["NB"], P::ConvBlocks)),
         (K::ConvTiled4, row("conv_tiled.wgsl", "conv_tiled4", CONV, 4, &CONV_WINDOW, &["NB"], P::ConvBlocks)),
-        (K::ConvSg4, row("conv_sg.wgsl", "conv_sg4", CONV, 4, &CONV_WINDOW, SG, P::ConvBlocks)),
+        (K::ConvSg4, row("conv_sg.wgsl", "conv_sg4", CONV, 4, &CONV_WINDOW, &["HB", "WG", "ROWS"], P::ConvBlocks)),
         (K::Conv1Sg4, row("conv_sg.wgsl", "conv1_sg4", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
         (K::Conv1Sg8, row("conv_sg.wgsl", "conv1_sg8", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
         (K::Convt, row("convt.wgsl", "convt", CONVT, 3, &[("src", 0), ("dst", 1), ("wts", 2)], &[], P::Storage)),

@@ -182,6 +182,16 @@ pub fn conv(
     }
 }
 
+/// Output rows per `conv_sg4` invocation for an output of `h` rows: 4 (each loaded input
+/// row then feeds 3 output rows: 6 rows loaded per 4 instead of 3 per 1), fewer for
+/// images of fewer rows; 1 for the other forms.
+pub fn conv_rows(form: KernelForm, h: usize) -> usize {
+    match form {
+        KernelForm::ConvSg4 => [4, 2, 1].into_iter().find(|&r| r <= h).unwrap_or(1),
+        _ => 1,
+    }
+}
+
 /// The windowed forms: one dispatch per block of `4 * nb` output channels (two blocks
 /// for `conv1_sg8`; a partial last pair repeats the last block and stores nothing of it).
 fn blocks(
@@ -197,13 +207,22 @@ fn blocks(
     let nb = t.nb as usize;
     let per = form.windows();
     let win = |k: usize| Res::WeightsUniform(t.off + k.min(nblk - 1) as u32 * t.stride);
-    let (wg, constants) = if form.subgroup() {
-        let wg = workgroup_for(npix);
+    // conv_sg4's invocations: 4 pixels of `rows` output rows each (conv_rows).
+    let rows = conv_rows(form, p.hout as usize);
+    let inv = match form {
+        KernelForm::ConvSg4 => (p.hout as usize).div_ceil(rows) * (p.wout as usize / 4),
+        _ => npix.div_ceil(form.pixels()),
+    };
+    let (wg, mut constants) = if form.subgroup() {
+        let wg = workgroup_for(inv * 4);
         (wg, vec![("HB", nb as u64), ("WG", wg as u64)])
     } else {
         (64, vec![("NB", nb as u64)])
     };
-    let groups = [npix.div_ceil(wg * form.pixels()) as u32, 1, p.frames];
+    if form == KernelForm::ConvSg4 {
+        constants.push(("ROWS", rows as u64));
+    }
+    let groups = [inv.div_ceil(wg) as u32, 1, p.frames];
     let pair = form.desc().bindings.iter().any(|(n, _)| *n == "wb1");
     for k in (0..nblk).step_by(per) {
         let mut q = p;
