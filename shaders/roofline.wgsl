@@ -69,46 +69,41 @@ fn finish(i: u32, x: Chains) {
 // overhead as much as the arithmetic (34.5 against 89 GFLOP/s on this project's
 // machine). These two are the rate a kernel can reach; `mad_single` what a loop that
 // updates its accumulators once per multiply-add gets.
-fn step4_fma(a: vec4<st>, m: vec4<st>, c: vec4<st>) -> vec4<st> {
-    return fma(fma(fma(fma(a, m, c), m, c), m, c), m, c);
+// Four multiply-adds on one chain: WGSL `fma()` when `fused`, else `a*b+c` (a constant
+// at each call site).
+fn step4(a: vec4<st>, m: vec4<st>, c: vec4<st>, fused: bool) -> vec4<st> {
+    if (fused) {
+        return fma(fma(fma(fma(a, m, c), m, c), m, c), m, c);
+    }
+    return (((a * m + c) * m + c) * m + c) * m + c;
 }
 
-fn step4_mul_add(a: vec4<st>, m: vec4<st>, c: vec4<st>) -> vec4<st> {
-    return (((a * m + c) * m + c) * m + c) * m + c;
+// Invocation i's eight chains after ITERS multiply-adds each, four per write.
+fn mad4(i: u32, fused: bool) -> Chains {
+    var x = start(i);
+    for (var k = 0u; k < roof.iters / 4u; k++) {
+        x.a0 = step4(x.a0, x.m, x.c, fused);
+        x.a1 = step4(x.a1, x.m, x.c, fused);
+        x.a2 = step4(x.a2, x.m, x.c, fused);
+        x.a3 = step4(x.a3, x.m, x.c, fused);
+        x.a4 = step4(x.a4, x.m, x.c, fused);
+        x.a5 = step4(x.a5, x.m, x.c, fused);
+        x.a6 = step4(x.a6, x.m, x.c, fused);
+        x.a7 = step4(x.a7, x.m, x.c, fused);
+    }
+    return x;
 }
 
 @compute @workgroup_size(64)
 fn mad_fma(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let i = flat(wid, lid);
-    var x = start(i);
-    for (var k = 0u; k < roof.iters / 4u; k++) {
-        x.a0 = step4_fma(x.a0, x.m, x.c);
-        x.a1 = step4_fma(x.a1, x.m, x.c);
-        x.a2 = step4_fma(x.a2, x.m, x.c);
-        x.a3 = step4_fma(x.a3, x.m, x.c);
-        x.a4 = step4_fma(x.a4, x.m, x.c);
-        x.a5 = step4_fma(x.a5, x.m, x.c);
-        x.a6 = step4_fma(x.a6, x.m, x.c);
-        x.a7 = step4_fma(x.a7, x.m, x.c);
-    }
-    finish(i, x);
+    finish(i, mad4(i, true));
 }
 
 @compute @workgroup_size(64)
 fn mad_mul_add(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let i = flat(wid, lid);
-    var x = start(i);
-    for (var k = 0u; k < roof.iters / 4u; k++) {
-        x.a0 = step4_mul_add(x.a0, x.m, x.c);
-        x.a1 = step4_mul_add(x.a1, x.m, x.c);
-        x.a2 = step4_mul_add(x.a2, x.m, x.c);
-        x.a3 = step4_mul_add(x.a3, x.m, x.c);
-        x.a4 = step4_mul_add(x.a4, x.m, x.c);
-        x.a5 = step4_mul_add(x.a5, x.m, x.c);
-        x.a6 = step4_mul_add(x.a6, x.m, x.c);
-        x.a7 = step4_mul_add(x.a7, x.m, x.c);
-    }
-    finish(i, x);
+    finish(i, mad4(i, false));
 }
 
 @compute @workgroup_size(64)

@@ -17,8 +17,15 @@ fn tmpdir(name: &str) -> PathBuf {
 }
 
 fn predict(w: &Path, inp: &Path, out: &Path) -> (bool, String) {
+    predict_with(&[], w, inp, out)
+}
+
+/// `atppnet predict` with `flags` before the files.
+fn predict_with(flags: &[&str], w: &Path, inp: &Path, out: &Path) -> (bool, String) {
     let o = Command::new(env!("CARGO_BIN_EXE_atppnet"))
-        .args(["predict", "--weights"])
+        .arg("predict")
+        .args(flags)
+        .arg("--weights")
         .arg(w)
         .arg("--input")
         .arg(inp)
@@ -194,27 +201,14 @@ fn winograd_f4_is_refused_and_f2_runs() {
     let d = tmpdir("winograd");
     let (w, inp) = common::m3_cli_fixtures(&d);
     let out = d.join("out.safetensors");
-    let run = |mode: &str| {
-        Command::new(env!("CARGO_BIN_EXE_atppnet"))
-            .args(["predict", "--winograd", mode, "--weights"])
-            .arg(&w)
-            .arg("--input")
-            .arg(&inp)
-            .arg("--output")
-            .arg(&out)
-            .output()
-            .unwrap()
-    };
-    let o = run("f4");
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
-    assert!(!err.contains("panicked"), "{err}");
+    let (ok, err) = predict_with(&["--winograd", "f4"], &w, &inp, &out);
+    assert!(!ok);
     assert!(
         err.contains("winograd f4") && err.contains("no kernel form yet"),
         "{err}"
     );
     assert!(!out.exists());
-    let o = run("f2");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (ok, err) = predict_with(&["--winograd", "f2"], &w, &inp, &out);
+    assert!(ok, "{err}");
     assert!(out.exists());
 }

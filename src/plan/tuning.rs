@@ -35,14 +35,7 @@ impl TuningChoice {
 
     /// The choice named `name` (one of [`TuningChoice::name`]'s), else an error listing them.
     pub fn parse(name: &str) -> Result<Self> {
-        Self::ALL
-            .into_iter()
-            .find(|c| c.name() == name)
-            .ok_or_else(|| {
-                Error::Input(format!(
-                    "unknown tuning `{name}` (expected auto, gpu, cpu or cpu-nosg)"
-                ))
-            })
+        parse_named(&Self::ALL, Self::name, name, "tuning")
     }
 
     /// Whether the choice depends on the adapter (so naming it needs one).
@@ -104,15 +97,29 @@ impl Winograd {
 
     /// The choice named `name` (one of [`Winograd::name`]'s), else an error listing them.
     pub fn parse(name: &str) -> Result<Self> {
-        Self::ALL
-            .into_iter()
-            .find(|c| c.name() == name)
-            .ok_or_else(|| {
-                Error::Input(format!(
-                    "unknown winograd `{name}` (expected auto, off, f2 or f4)"
-                ))
-            })
+        parse_named(&Self::ALL, Self::name, name, "winograd")
     }
+}
+
+/// The value of `all` that `name_of` names `name`, else an error naming `what` and
+/// listing the names ("unknown tuning `x` (expected auto, gpu, cpu or cpu-nosg)").
+fn parse_named<T: Copy>(
+    all: &[T],
+    name_of: fn(T) -> &'static str,
+    name: &str,
+    what: &str,
+) -> Result<T> {
+    if let Some(v) = all.iter().copied().find(|&v| name_of(v) == name) {
+        return Ok(v);
+    }
+    let names: Vec<&str> = all.iter().map(|&v| name_of(v)).collect();
+    let list = match names.split_last() {
+        Some((last, rest)) if !rest.is_empty() => format!("{} or {last}", rest.join(", ")),
+        _ => names.join(""),
+    };
+    Err(Error::Input(format!(
+        "unknown {what} `{name}` (expected {list})"
+    )))
 }
 
 /// Adapter-dependent kernel choices the planner makes; they change speed, not results.
@@ -268,5 +275,30 @@ impl Tuning {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{TuningChoice, Winograd};
+
+    #[test]
+    fn choices_parse_their_names_and_list_them_when_unknown() {
+        for c in TuningChoice::ALL {
+            assert_eq!(TuningChoice::parse(c.name()).unwrap(), c);
+        }
+        for w in Winograd::ALL {
+            assert_eq!(Winograd::parse(w.name()).unwrap(), w);
+        }
+        let e = TuningChoice::parse("fast").unwrap_err().to_string();
+        assert!(
+            e.contains("unknown tuning `fast` (expected auto, gpu, cpu or cpu-nosg)"),
+            "{e}"
+        );
+        let e = Winograd::parse("f3").unwrap_err().to_string();
+        assert!(
+            e.contains("unknown winograd `f3` (expected auto, off, f2 or f4)"),
+            "{e}"
+        );
     }
 }
