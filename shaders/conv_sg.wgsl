@@ -43,7 +43,8 @@ fn conv_store(f: u32, pix: u32, npix: u32, co0: u32, z0: vec4<f32>, z1: vec4<f32
 // invocation (`bench --roofline`), which bounds this kernel.
 override ROWS: u32 = 1u;
 
-// The 3 tap rows' weights of one input channel (row ky: lane loads l0[ky], l1[ky]).
+// The 3 tap rows' weights of one input channel (row ky: the lane loads a_ky and b_ky,
+// apply_window's l0 and l1).
 struct RowW {
     a0: vec4<f32>,
     b0: vec4<f32>,
@@ -148,11 +149,10 @@ fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
     for (var ci = 0u; ci < p.b_ch; ci++) {
         conv_chan(false, g, bb + ci * hw, p.relu6_b != 0u, (p.a_ch + ci) * 9u * HB);
     }
-    let chans = p.a_ch + p.b_ch;
     if (t_raw >= tiles) {
         return;
     }
-    let bias0 = chans * 9u * HB;
+    let bias0 = (p.a_ch + p.b_ch) * 9u * HB;
     let b = array<vec4<f32>, 4>(wb[bias0], wb[bias0 + 1u], wb[bias0 + 2u], wb[bias0 + 3u]);
     let pix = u32(oy) * w + x0;
     conv_out4(f, pix, npix, p.co0, b[0], b[1], b[2], b[3], acc0, acc1, acc2, acc3);

@@ -118,7 +118,7 @@ impl Session {
         let cap = opts.max_chunk.unwrap_or(batch).min(batch);
         let max_binding = ctx.limits().max_storage_buffer_binding_size;
         let tuning = Tuning::for_plan(ctx, opts.tuning, opts.precision)?;
-        check_winograd(model, &tuning)?;
+        tuning.check_winograd_weights(model)?;
         let build = network::BuildOptions {
             tuning,
             precision: opts.precision,
@@ -445,27 +445,6 @@ fn check_outputs(outs: &[Vec<f32>]) -> Result<()> {
                 format!("the network produced {} at flat index {i} (overflow in the checkpoint's weights or input?)", o[i]),
             ));
         }
-    }
-    Ok(())
-}
-
-/// A session that forces the Winograd forms needs their weights: a model loaded without
-/// them ([`crate::ModelOptions::winograd`]) is an error that says so, not a silent
-/// fallback to the direct forms.
-fn check_winograd(model: &Model, tuning: &Tuning) -> Result<()> {
-    use crate::plan::tuning::Winograd;
-    let packed = model
-        .params()
-        .encoder
-        .iter()
-        .flatten()
-        .any(|c| c.wino.is_some());
-    if tuning.winograd == Winograd::F2 && !packed {
-        return Err(Error::Input(
-            "winograd f2 needs the Winograd weights: load the model with \
-             ModelOptions { winograd: true } (the CLI and Python do when asked for f2)"
-                .into(),
-        ));
     }
     Ok(())
 }

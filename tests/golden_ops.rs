@@ -447,7 +447,6 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
     let wino = tuning.winograd_form() == Winograd::F2 && tuning.subgroups;
     if hh * ww * n >= ops::SMALL_PIXELS || sg || wino {
         let (hb, nblk) = cw.tiled.as_ref().map_or((0, 0), |t| (t.0, t.1.len()));
-        let wino = tuning.winograd_form() == Winograd::F2 && tuning.subgroups;
         let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
             _ if wino && cw.wino.is_some() && tuning.lstm_pixels == 4 => "lstm_wino2",
             (4, true) => match ops::sg_windows(hb, nblk) {

@@ -241,3 +241,32 @@ fn bad_scans_are_errors_and_leave_the_window() {
     assert!(e.to_string().contains("NaN at flat index 5"), "{e}");
     assert_eq!(stream.len(), 1, "errors before GPU work keep the window");
 }
+
+/// Forcing the Winograd forms on a model loaded without their weights is an error for
+/// the streaming predictor as for a session (one check, `Tuning::check_winograd_weights`),
+/// not a silent run of the direct forms.
+#[test]
+fn winograd_without_its_weights_is_refused_by_stream_and_session() {
+    let model = Model::load(&common::root().join(atppnet::demo::DEFAULT_WEIGHTS)).unwrap();
+    let tuning = Tuning {
+        winograd: atppnet::plan::tuning::Winograd::F2,
+        ..Tuning::for_context(common::ctx())
+    };
+    let opts = StreamOptions {
+        tuning: Some(tuning),
+        ..StreamOptions::default()
+    };
+    let e = StreamPredictor::with_options(common::ctx(), &model, model.sensor(), &opts)
+        .err()
+        .expect("stream without the Winograd weights");
+    assert!(e.to_string().contains("needs the Winograd weights"), "{e}");
+    let s = model.sensor();
+    let sopts = SessionOptions {
+        tuning: Some(tuning),
+        ..SessionOptions::default()
+    };
+    let e = Session::with_options(common::ctx(), &model, 1, s.height, s.width, &sopts)
+        .err()
+        .expect("session without the Winograd weights");
+    assert!(e.to_string().contains("needs the Winograd weights"), "{e}");
+}

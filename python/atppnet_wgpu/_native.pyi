@@ -166,7 +166,8 @@ def simulate(
 ) -> list[int]: ...
 def adapters(backend: Optional[str] = None) -> list[dict[str, Any]]: ...
 def roofline() -> dict[str, Any]:
-    """The adapter's measured multiply-add GFLOP/s (fma() and a*b+c, f32 and f16) and copy GB/s."""
+    """The adapter's measured multiply-add GFLOP/s (fma() and a*b+c, f32 and f16; one per
+    loop-carried write), storage-load rates and copy GB/s (bench --roofline --json's keys)."""
 def project(points: ArrayLike, sensor: SensorLike = None) -> F32:
     """[n, 4] or [n, 5] points -> [5, H, W] (range, x, y, z, intensity)."""
 def reproject(rv: ArrayLike, mask_logits: Optional[ArrayLike] = None, sensor: SensorLike = None) -> F32:

@@ -158,7 +158,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     if a.json {
         print_forward_json(a, &ctx, &sess, &fwd, k, tuning);
     } else {
-        print_forward_table(a, &ctx, &sess, &fwd, k);
+        print_forward_table(a, &ctx, &sess, &fwd, k, tuning);
     }
     Ok(())
 }
@@ -349,6 +349,7 @@ fn print_forward_table(
     sess: &Session,
     f: &ForwardTimes,
     (kernels, roof): Kernels<'_>,
+    tuning: crate::Tuning,
 ) {
     let info = ctx.info();
     let q = f.quantiles();
@@ -373,7 +374,7 @@ fn print_forward_table(
         flops / 1e9 / a.batch as f64,
         flops / 1e9 / (q.median / 1e3),
         sess.mults() as f64 / 1e9 / a.batch as f64,
-        a.kernel.tuning(ctx).winograd_form().name()
+        tuning.winograd_form().name()
     );
     println!(
         "GPU memory     {:.1} MiB, {} dispatches",

@@ -86,7 +86,7 @@ fn print_plan(model: &Model, a: &InfoArgs) {
 
 /// Runs `info`.
 pub fn run(a: &InfoArgs) -> Result<()> {
-    let model = super::predict::load_model(&a.weights, &a.sensor, a.winograd == WinogradArg::F2)?;
+    let model = super::predict::load_model(&a.weights, &a.sensor, a.winograd.needs_weights())?;
     let arch = model.arch();
     let s = model.sensor();
     println!("checkpoint      {}", a.weights.display());

@@ -139,6 +139,12 @@ pub enum WinogradArg {
 }
 
 impl WinogradArg {
+    /// Whether a model must be loaded with the Winograd forms' weights
+    /// ([`crate::ModelOptions::winograd`]): when `f2` forces them.
+    pub fn needs_weights(self) -> bool {
+        self == Self::F2
+    }
+
     /// The library's choice this flag value names.
     pub fn choice(self) -> crate::plan::tuning::Winograd {
         use crate::plan::tuning::Winograd as W;
@@ -153,9 +159,9 @@ impl WinogradArg {
 
 impl KernelArgs {
     /// Whether the model must be loaded with the Winograd forms' weights
-    /// ([`crate::ModelOptions::winograd`]): when `--winograd f2` forces them.
+    /// ([`WinogradArg::needs_weights`]).
     pub fn winograd_weights(&self) -> bool {
-        self.winograd == WinogradArg::F2
+        self.winograd.needs_weights()
     }
 
     /// The tuning these flags mean on `ctx` (`--tuning` with `--winograd`).

@@ -226,7 +226,8 @@ impl KernelForm {
         }
     }
 
-    /// Pixels per invocation: 4 for the 4-pixel and subgroup forms, else 1.
+    /// Pixels per invocation: 4 for the 4-pixel and subgroup forms (conv_sg4: per output
+    /// row, `plan::ops::conv::conv_rows` rows), 8 for `lstm_wino2` (two 2x2 tiles), else 1.
     pub fn pixels(self) -> usize {
         use KernelForm::*;
         match self {

@@ -3,6 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::gpu::{Context, Precision};
+use crate::model::Model;
 
 /// A named kernel-form choice, as the command line's `--tuning` and the Python
 /// package's `tuning=` take it: resolved to a [`Tuning`] against an adapter.
@@ -196,10 +197,10 @@ impl Tuning {
     /// resolved per adapter: off everywhere today. The one Winograd form,
     /// `lstm_wino2` (subgroup CPU adapters), ran nuScenes level 0 in 1852 ms against
     /// `lstm_sg_w4`'s 752 ms on lavapipe (`bench --kernels --winograd f2|off`): lavapipe
-    /// pays about 50 cycles per 8-lane storage load, and a 2x2 tile holds 16 transform-
-    /// domain accumulators per channel where the direct form holds 4 per pixel, so an
-    /// invocation covers 2 hidden channels instead of 16 and loads each input 8 times as
-    /// often (ARCHITECTURE.md "Winograd on lavapipe").
+    /// pays about 19 cycles per invocation and loaded value (`bench --roofline`), and a
+    /// 2x2 tile holds 16 transform-domain accumulators per channel where the direct form
+    /// holds 4 per pixel, so an invocation covers 2 hidden channels instead of 16 and
+    /// loads each input 8 times as often (ARCHITECTURE.md "Winograd on lavapipe").
     pub fn winograd_form(&self) -> Winograd {
         match self.winograd {
             Winograd::Auto => Winograd::Off,
@@ -264,6 +265,22 @@ impl Tuning {
         }
         t.check_winograd()?;
         Ok(t)
+    }
+
+    /// A plan that forces the Winograd forms needs their weights: a model loaded without
+    /// them ([`crate::ModelOptions::winograd`]) is an error that says so, not a silent
+    /// fallback to the direct forms (`Session` and `StreamPredictor` both check).
+    pub fn check_winograd_weights(&self, model: &Model) -> Result<()> {
+        let params = model.params();
+        let mut cells = params.encoder.iter().chain(&params.decoder).flatten();
+        if self.winograd_form() == Winograd::F2 && !cells.any(|c| c.wino.is_some()) {
+            return Err(Error::Input(
+                "winograd f2 needs the Winograd weights: load the model with \
+                 ModelOptions { winograd: true } (the CLI and Python do when asked for f2)"
+                    .into(),
+            ));
+        }
+        Ok(())
     }
 
     /// An error for a Winograd choice no form implements (`f4`: F(4x4,3x3) has no

@@ -207,6 +207,7 @@ impl StreamPredictor {
         model.check_shape(1, m, channels, h, w)?;
         let precision = opts.precision;
         let tuning = Tuning::for_plan(ctx, opts.tuning, precision)?;
+        tuning.check_winograd_weights(model)?;
         let weights = &model.params().data;
         let eb = precision.bytes();
         let (eg, enc_io) = network::build_encoder(model, 1, channels, h, w, (tuning, precision));

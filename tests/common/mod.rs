@@ -144,8 +144,6 @@ pub fn expand_weights(path: &Path) -> Vec<u8> {
     safetensors::serialize(views, Some(meta)).unwrap()
 }
 
-/// A committed golden network case: its model (generated tensors filled in) and its io
-/// file (`past`, `rv`, `mask_logits`).
 /// Model options that also pack the Winograd forms' weights, so a golden can run them.
 pub fn with_winograd() -> atppnet::ModelOptions {
     atppnet::ModelOptions {
@@ -154,6 +152,8 @@ pub fn with_winograd() -> atppnet::ModelOptions {
     }
 }
 
+/// A committed golden network case: its model (generated tensors filled in, loaded with
+/// the Winograd weights too) and its io file (`past`, `rv`, `mask_logits`).
 pub fn golden_case(name: &str) -> (atppnet::Model, atppnet::tensors::TensorFile) {
     use atppnet::tensors::TensorFile;
     let dir = root().join("tests/golden/net");
