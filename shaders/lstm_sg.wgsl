@@ -1,7 +1,9 @@
 // The Conv-LSTM cell for CPU adapters with subgroups (lstm_sg_w1/2/4/8): 4 pixels of
 // one row per invocation, W blocks' 64 KiB uniform windows per dispatch, each laid out
 // [cin][tap][HB] x vec4 (the gates i, f, g, o of one hidden channel) then HB bias
-// vec4s. The row helpers and why they look as they do: row_common.wgsl.
+// vec4s. The input comes four channels to a texel from the texture lstm_pack.wgsl
+// writes before each step (why: there). The row helpers and why they look as they
+// do: row_common.wgsl.
 
 override HB: u32 = 4u;
 override WG: u32 = 64u;
@@ -11,6 +13,10 @@ override WG: u32 = 64u;
 //! include lstm_common.wgsl
 //! include math.wgsl
 //! include row_common.wgsl
+
+// The step's input channels, concat(relu6(a), relu6(b), h) four to a texel
+// (lstm_pack.wgsl writes it, and says why a texture).
+@group(0) @binding(15) var xt: texture_2d_array<f32>;
 
 // Window 0 (the first block of the dispatch) and windows 1-7 (entries reading fewer
 // windows get window 0 again there: win_load names all eight, so every entry's layout
@@ -115,37 +121,38 @@ fn cell_step(W: u32, wid: vec3<u32>, lid: u32, sid: u32) {
     let xl = select(0u, x0 - 1u, left);
     let xr = select(p.w - 1u, x0 + 4u, right);
     clear_acc(16u);
-    let cb = p.a_ch;
     let chh = p.a_ch + p.b_ch;
+    var cin = chh;
+    if (p.has_h != 0u) {
+        cin += p.hid;
+    }
+    let groups = (cin + 3u) / 4u;
+    let xq = vec4<i32>(i32(xl), i32(x0), i32(x0 + 1u), i32(x0 + 2u));
+    let x4 = i32(x0 + 3u);
+    let x5 = i32(xr);
     for (var ky = 0; ky < 3; ky++) {
         let iy = oy + ky - 1;
         let vy = iy >= 0 && iy < i32(p.h);
-        let row = u32(clamp(iy, 0, i32(p.h) - 1)) * p.w;
+        let row = clamp(iy, 0, i32(p.h) - 1);
         let mrow = select(0.0, 1.0, vy);
         let ml = select(0.0, mrow, left);
         let mr = select(0.0, mrow, right);
-        let m = vec4<f32>(ml, mrow, mrow, mrow);
         let tap0 = u32(ky * 3);
-        let ab = p.a_off + f * p.a_fs + row;
-        for (var ci = 0u; ci < p.a_ch; ci++) {
-            let r = row6(true, ab + ci * hw, x0, xl, xr, true, m, mr);
-            chan(W, (ci * 9u + tap0) * HB, r.lo, r.e4, r.e5);
-        }
-        let bb = p.b_off + f * p.b_fs + row;
-        for (var ci = 0u; ci < p.b_ch; ci++) {
-            let r = row6(false, bb + ci * hw, x0, xl, xr, true, m, mr);
-            chan(W, ((cb + ci) * 9u + tap0) * HB, r.lo, r.e4, r.e5);
-        }
-        if (p.has_h != 0u) {
-            let hb = p.h_off + f * p.h_fs + row;
-            for (var ci = 0u; ci < p.hid; ci++) {
-                let o = hb + ci * hw;
-                // (h is not clamped; read here, not through row6, which would put
-                // src_h into conv_sg4's bind group layout.)
-                let lo = vec4<f32>(src_h[o + xl], src_h[o + x0], src_h[o + x0 + 1u], src_h[o + x0 + 2u]) * m;
-                let e4 = src_h[o + x0 + 3u] * mrow;
-                let e5 = src_h[o + xr] * mr;
-                chan(W, ((chh + ci) * 9u + tap0) * HB, lo, e4, e5);
+        for (var g = 0u; g < groups; g++) {
+            // Six texels: the row's values at x0-1 .. x0+4 of channels 4g .. 4g+3.
+            let y = row + i32(p.h * g);
+            let t0 = textureLoad(xt, vec2<i32>(xq.x, y), f, 0) * ml;
+            let t1 = textureLoad(xt, vec2<i32>(xq.y, y), f, 0) * mrow;
+            let t2 = textureLoad(xt, vec2<i32>(xq.z, y), f, 0) * mrow;
+            let t3 = textureLoad(xt, vec2<i32>(xq.w, y), f, 0) * mrow;
+            let t4 = textureLoad(xt, vec2<i32>(x4, y), f, 0) * mrow;
+            let t5 = textureLoad(xt, vec2<i32>(x5, y), f, 0) * mr;
+            // Channel by channel in a loop (not unrolled: four copies of chan() make
+            // the loop body outgrow the instruction cache, level 0 1.2x slower).
+            let c = g * 4u;
+            for (var k = 0u; k < min(4u, cin - c); k++) {
+                let lo = vec4<f32>(t0[k], t1[k], t2[k], t3[k]);
+                chan(W, ((c + k) * 9u + tap0) * HB, lo, t4[k], t5[k]);
             }
         }
     }

@@ -3,7 +3,8 @@
 // rate it can reach at the activation type `st` (f32, or f16 at Precision::F16), once with
 // WGSL `fma()` and once as a separate multiply and add (which the driver may or may not
 // contract into one instruction: the point of measuring both), the rate of a loop that
-// writes its accumulators once per multiply-add, the cost of storage loads, and the
+// writes its accumulators once per multiply-add, the cost of storage loads and of
+// texel fetches, and the
 // storage-buffer bandwidth of a plain copy. Not a kernel of the network: no KernelForm
 // row.
 
@@ -21,6 +22,8 @@ struct Roof {
 @group(0) @binding(1) var<storage, read_write> sink: array<st>;
 @group(0) @binding(2) var<storage, read> src: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> dst: array<vec4<f32>>;
+// 256 x 256 rgba32float (1 MiB, cache resident, like the load kernels' window of src).
+@group(0) @binding(4) var tex: texture_2d<f32>;
 
 // Invocations per workgroup of every entry point here.
 const WG: u32 = 64u;
@@ -158,6 +161,20 @@ fn load_uniform(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     var a = vec4<f32>(0.0);
     for (var k = 0u; k < roof.iters; k++) {
         a += src[load_addr(wid.x, k)];
+    }
+    sink[i] = st(a.x + a.y + a.z + a.w);
+}
+
+// rgba32float texel fetches (textureLoad), at an address that differs per invocation:
+// on lavapipe a vectorised address computation and one gather per texel, not a loop
+// over the lanes (why the Conv-LSTM's input is a texture: shaders/lstm_pack.wgsl).
+@compute @workgroup_size(64)
+fn load_texel(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let i = flat(wid, lid);
+    var a = vec4<f32>(0.0);
+    for (var k = 0u; k < roof.iters; k++) {
+        let o = load_addr(i, k);
+        a += textureLoad(tex, vec2<u32>(o & 255u, o >> 8u), 0);
     }
     sink[i] = st(a.x + a.y + a.z + a.w);
 }

@@ -458,8 +458,13 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
             (4, false) => "lstm_tiled4",
             _ => "lstm_tiled",
         };
+        // The subgroup forms read a texture a pack dispatch writes first.
+        let packs = g.ops.iter().filter(|o| o.entry == "lstm_pack").count();
+        assert_eq!(packs, entry.starts_with("lstm_sg") as usize, "{name}: pack");
         assert!(
-            g.ops.iter().all(|o| o.entry == entry),
+            g.ops
+                .iter()
+                .all(|o| o.entry == entry || o.entry == "lstm_pack"),
             "{name}: kernel under test"
         );
     } else if cw.tiled.is_some() {

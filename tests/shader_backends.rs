@@ -142,7 +142,7 @@ fn variants() -> Vec<Variant> {
         out.push(("roofline.wgsl", "mad_single", p, Vec::new()));
     }
     out.push(("roofline.wgsl", "stream_copy", "f32", Vec::new()));
-    for e in ["load_scalar", "load_vec4", "load_uniform"] {
+    for e in ["load_scalar", "load_vec4", "load_uniform", "load_texel"] {
         out.push(("roofline.wgsl", e, "f32", Vec::new()));
     }
     out

@@ -103,6 +103,7 @@ fn roofline_kernels_do_the_work_they_count() {
         r.load_scalar_gps,
         r.load_vec4_gps,
         r.load_uniform_gps,
+        r.load_texel_gps,
         r.copy_gbps,
     ] {
         assert!(v.is_finite() && v > 0.0, "{r:?}");

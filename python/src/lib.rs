@@ -28,7 +28,7 @@ fn adapters<'py>(py: Python<'py>, backend: Option<&str>) -> PyResult<Vec<Bound<'
 /// The adapter's measured roofline (`atppnet bench --roofline`): a dict with
 /// `fma_f32_gflops`, `mul_add_f32_gflops`, `fma_f16_gflops`, `mul_add_f16_gflops`
 /// (None without SHADER_F16), `fma_single_f32_gflops`, `load_scalar_gps`,
-/// `load_vec4_gps`, `load_uniform_gps`, `copy_gbps`, `copy_bytes`, `adapter` (the keys of
+/// `load_vec4_gps`, `load_uniform_gps`, `load_texel_gps`, `copy_gbps`, `copy_bytes`, `adapter` (the keys of
 /// `bench --roofline --json`). A few seconds on a software adapter; the GIL is released
 /// meanwhile.
 #[pyfunction]

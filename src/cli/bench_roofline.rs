@@ -45,6 +45,10 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         r.load_scalar_gps, r.load_vec4_gps, r.load_uniform_gps
     );
     println!(
+        "texel fetches  G per second, per invocation: rgba32float {:.3} (4 floats each)",
+        r.load_texel_gps
+    );
+    println!(
         "bandwidth      {:.1} GB/s (storage copy, {:.0} MiB read + written per dispatch)",
         r.copy_gbps,
         r.copy_bytes as f64 / 1048576.0

@@ -56,6 +56,9 @@ pub struct Roofline {
     pub load_vec4_gps: f64,
     /// vec4 storage loads at an address the workgroup shares (uniform), 1e9 per second.
     pub load_uniform_gps: f64,
+    /// rgba32float texel fetches (`textureLoad`, 4 floats each) at an address that
+    /// differs per invocation, 1e9 per second.
+    pub load_texel_gps: f64,
     /// Storage-buffer copy bandwidth, GB/s (bytes read plus bytes written, 1e9 per GB).
     pub copy_gbps: f64,
     /// Bytes the copy moved per dispatch.
@@ -112,6 +115,7 @@ pub fn measure(ctx: &Context) -> Result<Roofline> {
         load_scalar_gps: loads("load_scalar")?,
         load_vec4_gps: loads("load_vec4")?,
         load_uniform_gps: loads("load_uniform")?,
+        load_texel_gps: loads("load_texel")?,
         copy_gbps: 2.0 * bytes as f64 / s / 1e9,
         copy_bytes: 2 * bytes,
     })
@@ -163,6 +167,8 @@ struct Kernel<'a> {
     sink: wgpu::Buffer,
     src: wgpu::Buffer,
     dst: wgpu::Buffer,
+    /// The texel fetches' 256 x 256 texture (zeros).
+    tex: wgpu::TextureView,
     gx: u32,
     gy: u32,
 }
@@ -192,6 +198,7 @@ impl<'a> Kernel<'a> {
             sink: storage_buffer(ctx, gx as u64 * gy as u64 * 64 * 4, "roofline sink")?,
             src: storage_buffer(ctx, len, "roofline src")?,
             dst: storage_buffer(ctx, len, "roofline dst")?,
+            tex: texel_texture(ctx),
             gx,
             gy,
         })
@@ -206,12 +213,17 @@ impl<'a> Kernel<'a> {
             bind(1, &self.sink),
             bind(2, &self.src),
             bind(3, &self.dst),
+            wgpu::BindGroupEntry {
+                binding: 4,
+                resource: wgpu::BindingResource::TextureView(&self.tex),
+            },
         ];
         // Only the bindings the entry point uses are in its derived layout.
         let used: Vec<_> = entries
             .into_iter()
             .filter(|e| match self.entry {
-                "stream_copy" => e.binding != 1,
+                "stream_copy" => matches!(e.binding, 0 | 2 | 3),
+                "load_texel" => matches!(e.binding, 0 | 1 | 4),
                 x if x.starts_with("load_") => e.binding <= 2,
                 _ => e.binding <= 1,
             })
@@ -224,6 +236,25 @@ impl<'a> Kernel<'a> {
         ctx.wait()?;
         Ok(t.elapsed().as_secs_f64())
     }
+}
+
+/// The 256 x 256 rgba32float texture `load_texel` reads (1 MiB, like the load window).
+fn texel_texture(ctx: &Context) -> wgpu::TextureView {
+    let t = ctx.device().create_texture(&wgpu::TextureDescriptor {
+        label: Some("roofline texels"),
+        size: wgpu::Extent3d {
+            width: 256,
+            height: 256,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba32Float,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING,
+        view_formats: &[],
+    });
+    t.create_view(&Default::default())
 }
 
 fn bind(binding: u32, b: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {

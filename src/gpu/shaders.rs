@@ -76,6 +76,7 @@ pub const ALL: &[(&str, &str)] = registry![
     "lstm.wgsl",
     "lstm_tiled.wgsl",
     "lstm_sg.wgsl",
+    "lstm_pack.wgsl",
     "lstm_wino.wgsl",
     "lstm_gemm.wgsl",
     "attention.wgsl",

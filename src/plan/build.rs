@@ -32,6 +32,31 @@ pub(super) fn check_sizes(
             });
         }
     }
+    for t in &graph.textures {
+        let dim = limits.max_texture_dimension_2d as u64;
+        let checks = [
+            (
+                "max_texture_dimension_2d",
+                dim,
+                t.width.max(t.height) as u64,
+            ),
+            (
+                "max_texture_array_layers",
+                limits.max_texture_array_layers as u64,
+                t.layers as u64,
+            ),
+        ];
+        for (limit, have, need) in checks {
+            if need > have {
+                return Err(Error::Limit {
+                    limit,
+                    have,
+                    need,
+                    what: format!("a {}x{}x{} texture", t.width, t.height, t.layers),
+                });
+            }
+        }
+    }
     let wbytes = padded_weight_floats(weight_floats) as u64 * 4;
     if wbytes > max_binding {
         return Err(Error::Limit {
@@ -77,6 +102,46 @@ pub(super) fn arena_buffers(
         .collect()
 }
 
+/// The graph's textures (rgba32float 2D arrays, sampled and written as storage), each
+/// with the one view both kinds of binding use.
+pub(super) fn textures(
+    device: &wgpu::Device,
+    graph: &Graph,
+) -> (Vec<wgpu::Texture>, Vec<wgpu::TextureView>) {
+    let textures: Vec<wgpu::Texture> = graph
+        .textures
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(&format!("texture{i}")),
+                size: wgpu::Extent3d {
+                    width: t.width,
+                    height: t.height,
+                    depth_or_array_layers: t.layers,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Rgba32Float,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::STORAGE_BINDING,
+                view_formats: &[],
+            })
+        })
+        .collect();
+    let views = textures
+        .iter()
+        .map(|t| {
+            t.create_view(&wgpu::TextureViewDescriptor {
+                // An array view even with one layer: the kernels declare arrays.
+                dimension: Some(wgpu::TextureViewDimension::D2Array),
+                ..Default::default()
+            })
+        })
+        .collect();
+    (textures, views)
+}
+
 /// The packed weights, zero-padded (see [`padded_weight_floats`]), bound both as
 /// storage and as uniform windows.
 pub(super) fn weights_buffer(device: &wgpu::Device, weights: &[f32]) -> wgpu::Buffer {
@@ -118,6 +183,8 @@ pub(super) struct Bound<'a> {
     pub weights: &'a wgpu::Buffer,
     /// All uniform blocks.
     pub uniforms: &'a wgpu::Buffer,
+    /// The graph's textures' views.
+    pub textures: &'a [wgpu::TextureView],
 }
 
 fn resource<'a>(b: &Bound<'a>, r: &Res) -> wgpu::BindingResource<'a> {
@@ -135,6 +202,7 @@ fn resource<'a>(b: &Bound<'a>, r: &Res) -> wgpu::BindingResource<'a> {
             offset: *off as u64 * 4,
             size: wgpu::BufferSize::new(UNIFORM_WINDOW_FLOATS as u64 * 4),
         }),
+        Res::Tex(i) => wgpu::BindingResource::TextureView(&b.textures[*i]),
     }
 }
 

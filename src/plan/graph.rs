@@ -18,6 +18,31 @@ pub enum Res {
     Weights,
     /// A 64 KiB uniform window of the parameter buffer starting at this float offset.
     WeightsUniform(u32),
+    /// A texture of [`Graph::textures`] (its whole array, one view for both its sampled
+    /// and its storage bindings).
+    Tex(TexId),
+}
+
+/// A texture of the graph (see [`Graph::texture`]).
+pub type TexId = usize;
+
+/// An rgba32float 2D array texture: `width x height`, `layers` layers (the Conv-LSTM
+/// cell steps' packed inputs, `shaders/lstm_pack.wgsl`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TexInfo {
+    /// Texels per row.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// Array layers.
+    pub layers: u32,
+}
+
+impl TexInfo {
+    /// Size in bytes (16 per texel).
+    pub fn bytes(&self) -> u64 {
+        self.width as u64 * self.height as u64 * self.layers as u64 * 16
+    }
 }
 
 /// A tensor's size and the span of dispatches that use it.
@@ -72,6 +97,9 @@ pub struct Graph {
     pub tensors: Vec<TensorInfo>,
     /// All dispatches in execution order.
     pub ops: Vec<OpDesc>,
+    /// All textures (one per distinct size: the ops that use one run one after another,
+    /// each writing it before reading it).
+    pub textures: Vec<TexInfo>,
     /// The stage new ops are tagged with.
     pub stage: String,
     /// Kernel choices for the adapter the graph is planned for.
@@ -128,6 +156,19 @@ impl Graph {
         let id = self.pinned(len, name);
         self.tensors[id].elem_bytes = 4;
         id
+    }
+
+    /// The texture of this size, made on first use and shared by every op that asks for
+    /// the same size (each op writes it before it reads it, and dispatches run in
+    /// order).
+    pub fn texture(&mut self, tex: TexInfo) -> TexId {
+        match self.textures.iter().position(|t| *t == tex) {
+            Some(i) => i,
+            None => {
+                self.textures.push(tex);
+                self.textures.len() - 1
+            }
+        }
     }
 
     /// Appends a dispatch and extends the lifetimes of the tensors it binds.

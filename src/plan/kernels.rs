@@ -13,7 +13,7 @@
 
 use bytemuck::Pod;
 
-use super::graph::{OpDesc, Res};
+use super::graph::{OpDesc, Res, TexInfo};
 use super::ops::conv::ConvGeom;
 use super::tuning::{Tuning, Winograd};
 use crate::model::pack::{lstm_block_stride, ConvW, LstmW};
@@ -137,6 +137,8 @@ forms! {
     // Conv-LSTM cells.
     LstmCell, LstmTiled, LstmTiledSmall, LstmTiled4, LstmSgW1, LstmSgW2, LstmSgW4, LstmSgW8,
     LstmGemm, LstmGemmPre,
+    // The subgroup cells' input texture.
+    LstmPack,
     // Winograd F(2x2,3x3) forms.
     LstmWino2,
     // Reductions, attention, heads.
@@ -194,9 +196,11 @@ const LSTM_PRE: [(&str, u32); 5] = [
 ];
 const LSTM_WINDOW: [(&str, u32); 8] = cat(LSTM_IO, [("wb", 6), ("wbs", 8)]);
 const LSTM_WINO: [(&str, u32); 7] = cat(LSTM_IO, [("wb", 6)]);
-const LSTM_SG: [(&str, u32); 14] = cat(
-    LSTM_IO,
+// The subgroup cells read their input from the texture `lstm_pack` writes.
+const LSTM_SG: [(&str, u32); 12] = cat(
+    [("cell", 3), ("out_h", 4), ("out_h2", 5)],
     [
+        ("xt", 15),
         ("wb", 6),
         ("wb1", 8),
         ("wb2", 9),
@@ -332,7 +336,7 @@ const GEMM: &[&str] = &["WM", "WN"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 30] = {
+const DESCS: [(KernelForm, KernelDesc); 31] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -357,6 +361,7 @@ const DESCS: [(KernelForm, KernelDesc); 30] = {
         (K::LstmSgW8, row("lstm_sg.wgsl", "lstm_sg_w8", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
         (K::LstmGemm, row("lstm_gemm.wgsl", "lstm_gemm", LSTM, 7, &LSTM_GEMM, GEMM, P::LstmAnyStorage)),
         (K::LstmGemmPre, row("lstm_gemm.wgsl", "lstm_gemm_pre", LSTM, 7, &LSTM_PRE, GEMM, P::LstmAnyStorage)),
+        (K::LstmPack, row("lstm_pack.wgsl", "lstm_pack", LSTM, 7, &[("src_a", 0), ("src_b", 1), ("src_h", 2), ("xt_out", 15)], &[], P::None)),
         (K::LstmWino2, row("lstm_wino.wgsl", "lstm_wino2", LSTM, 7, &LSTM_WINO, SG, P::LstmWino)),
         (K::InstanceNorm, row("norm.wgsl", "instance_norm", STAT, 2, &[("buf", 0)], &[], P::None)),
         (K::InstanceNormSeq, row("norm.wgsl", "instance_norm_seq", STAT, 2, &[("buf", 0)], &[], P::None)),
@@ -392,6 +397,8 @@ pub enum Op<'a> {
         pixels: usize,
         /// Image width.
         width: usize,
+        /// The texture the subgroup forms would read the step's input from.
+        texture: TexInfo,
     },
     /// An instance norm over planes of `hw` pixels.
     InstanceNorm {
@@ -435,6 +442,11 @@ pub fn hoist_lstm_input(t: &Tuning, w: &LstmW, pre_bytes: usize) -> bool {
         w,
         pixels: 0,
         width: 0,
+        texture: TexInfo {
+            width: 0,
+            height: 0,
+            layers: 0,
+        },
     };
     choose(&op, t) == KernelForm::LstmGemm && pre_bytes <= HOIST_BYTES
 }
@@ -500,7 +512,12 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
         {
             K::LstmGemm
         }
-        Op::Lstm { w, pixels, width } => {
+        Op::Lstm {
+            w,
+            pixels,
+            width,
+            texture,
+        } => {
             let Some((hb, blocks)) = &w.tiled else {
                 return K::LstmCell;
             };
@@ -508,7 +525,7 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
             // The subgroup row kernels take small images too: storage-mode weights are
             // per-lane gathers on CPU adapters (nuScenes level 2, 4x16: 1514 ms of a
             // 2712 ms forward on lavapipe). They need w % 4 == 0 (4 pixels of a row).
-            let sg = lstm4 && t.subgroups && width % 4 == 0;
+            let sg = lstm4 && t.subgroups && width % 4 == 0 && texture_fits(&texture);
             // Winograd's form takes any width (partial tiles are masked) where the
             // transformed block fits a window.
             if lstm4 && t.subgroups && w.wino.is_some() && t.winograd_form() == Winograd::F2 {
@@ -537,6 +554,23 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
     }
 }
 
+/// The texture a subgroup Conv-LSTM step reads its `cin` input channels from
+/// (`lstm_pack`): `w` texels wide, `h` rows per group of 4 channels, one layer per frame.
+pub fn lstm_texture(cin: usize, h: usize, w: usize, frames: usize) -> TexInfo {
+    TexInfo {
+        width: w as u32,
+        height: (h * cin.div_ceil(4)) as u32,
+        layers: frames as u32,
+    }
+}
+
+/// Whether `t` fits `wgpu::Limits::default()` (8192 texels a side, 256 layers), which
+/// every adapter offers: else the step takes a form without the texture.
+fn texture_fits(t: &TexInfo) -> bool {
+    let l = wgpu::Limits::default();
+    t.width.max(t.height) <= l.max_texture_dimension_2d && t.layers <= l.max_texture_array_layers
+}
+
 /// Whether a conv takes `conv_gemm_rows` under the GPU forms: 2D, 3x3, stride 1, no
 /// dilation (any padding, circular or zero).
 fn halo_patch(w: &ConvW, geom: &ConvGeom) -> bool {
@@ -548,13 +582,17 @@ fn halo_patch(w: &ConvW, geom: &ConvGeom) -> bool {
 }
 
 /// Windows per dispatch of the subgroup LSTM for `blocks` blocks of `hb` channels: the
-/// most of 8, 4, 2, 1 with at most 16 channels (the kernel's accumulators) and no more
-/// than there are blocks. More channels per loaded input row is the win while the
-/// accumulators last (level-0 cell: the second 8 channels cost 0.8 of the first).
+/// most of 8, 4, 2, 1 with at most 8 channels and no more than there are blocks. More
+/// channels per input row read is the win while the accumulators fit; since the input
+/// comes from a texture (`lstm_pack`) a read is cheap and the accumulators' spills
+/// decide. Measured (`benches/kernels.rs lstm sg4`, min of 4, lavapipe), KITTI level
+/// 0 / 1 / 2 cells: at most 16 channels 91.9 / 48.7 / 20.2 ms, 8 channels 87.0 / 42.8 /
+/// 20.5, 4 channels 82.7 / 42.7 / 21.3 (16 channels reading storage: 95.3 / 57.2 /
+/// 29.5). 8 keeps every entry in use (blocks of 4 or 3: 2 windows, of 2: 4, of 1: 8).
 pub fn sg_windows(hb: usize, blocks: usize) -> usize {
     [8, 4, 2, 1]
         .into_iter()
-        .find(|&w| w <= blocks && w * hb <= 16)
+        .find(|&w| w <= blocks && w * hb <= 8)
         .unwrap_or(1)
 }
 
@@ -575,6 +613,51 @@ pub fn workgroup_for(pixels: usize) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The subgroup cells read a texture: a step whose texture would pass
+    /// `wgpu::Limits::default()` (8192 texels a side, 256 layers) takes `lstm_tiled4`.
+    #[test]
+    fn lstm_texture_past_the_default_limits_takes_another_form() {
+        let mut t = Tuning::for_device_type(wgpu::DeviceType::Cpu);
+        t.subgroups = true;
+        let w = LstmW {
+            conv: ConvW {
+                off: 0,
+                bias: None,
+                cout: 64,
+                cin: 32,
+                kt: 1,
+                kh: 3,
+                kw: 3,
+                tiled: None,
+            },
+            tiled: Some((4, vec![0, 4096])),
+            wino: None,
+        };
+        let form = |cin: usize, h: usize, frames: usize| {
+            let op = Op::Lstm {
+                w: &w,
+                pixels: h * 64 * frames,
+                width: 64,
+                texture: lstm_texture(cin, h, 64, frames),
+            };
+            choose(&op, &t)
+        };
+        // 2 blocks of 4 channels: two windows per dispatch.
+        assert_eq!(form(32, 64, 1), KernelForm::LstmSgW2);
+        // 2048 groups of 4 channels x 4 rows: 8192 rows, the most.
+        assert_eq!(form(8192, 4, 256), KernelForm::LstmSgW2);
+        assert_eq!(form(8196, 4, 1), KernelForm::LstmTiled4);
+        assert_eq!(form(32, 64, 257), KernelForm::LstmTiled4);
+        assert_eq!(
+            lstm_texture(5, 3, 7, 2),
+            TexInfo {
+                width: 7,
+                height: 6,
+                layers: 2
+            }
+        );
+    }
 
     #[test]
     fn descriptor_rows_are_in_form_order() {

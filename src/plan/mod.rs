@@ -96,6 +96,7 @@ pub struct Plan {
     buffers: Vec<wgpu::Buffer>,
     _weights: wgpu::Buffer,
     _uniforms: wgpu::Buffer,
+    _textures: Vec<wgpu::Texture>,
     staging: wgpu::Buffer,
     /// `(buffer, bytes, element bytes)` of each output, in plan order.
     outputs: Vec<(usize, u64, usize)>,
@@ -128,6 +129,7 @@ impl Plan {
         let scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let buffers = build::arena_buffers(device, sizes, limits.max_buffer_size);
         let weights_buf = build::weights_buffer(device, weights);
+        let (textures, views) = build::textures(device, graph);
         let (ubytes, uoffs) = build::uniform_bytes(graph, &limits);
         let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("uniforms"),
@@ -140,6 +142,7 @@ impl Plan {
             bytes: &tensor_bytes,
             weights: &weights_buf,
             uniforms: &uniforms,
+            textures: &views,
         };
         let dispatches = graph
             .ops
@@ -167,8 +170,12 @@ impl Plan {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("allocating the plan's buffers: {e}")));
         }
-        let gpu_bytes =
-            sizes.iter().map(|&n| n as u64).sum::<u64>() + wbytes + ubytes.len() as u64 + out_total;
+        let tex_bytes: u64 = graph.textures.iter().map(|t| t.bytes()).sum();
+        let gpu_bytes = sizes.iter().map(|&n| n as u64).sum::<u64>()
+            + wbytes
+            + ubytes.len() as u64
+            + out_total
+            + tex_bytes;
         Ok(Self {
             ctx: ctx.clone(),
             dispatches,
@@ -176,6 +183,7 @@ impl Plan {
             buffers,
             _weights: weights_buf,
             _uniforms: uniforms,
+            _textures: textures,
             staging,
             outputs,
             inputs: inputs
@@ -193,7 +201,8 @@ impl Plan {
         })
     }
 
-    /// GPU memory held by the plan (arena buffers, weights, uniforms, staging), bytes.
+    /// GPU memory held by the plan (arena buffers, weights, uniforms, staging, textures),
+    /// bytes.
     pub fn gpu_bytes(&self) -> u64 {
         self.gpu_bytes
     }

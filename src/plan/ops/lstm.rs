@@ -6,8 +6,8 @@
 //! channel, weights from storage in either packing).
 
 use crate::model::pack::{lstm_block_stride, LstmW};
-use crate::plan::graph::{Graph, OpDesc, Res, Slice, TensorId};
-use crate::plan::kernels::{choose, uniform_struct, workgroup_for, KernelForm, Op};
+use crate::plan::graph::{Graph, OpDesc, Res, Slice, TensorId, TexInfo};
+use crate::plan::kernels::{choose, lstm_texture, uniform_struct, workgroup_for, KernelForm, Op};
 
 uniform_struct! {
     /// `struct Lstm` of shaders/lstm_common.wgsl (every LSTM kernel).
@@ -85,11 +85,13 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
     // Floating-point operations per hidden channel.
     let per_ch = 2 * (frames * 4 * h * ww * cin * 9) as u64;
     let pixels = h * ww * frames;
+    let texture = lstm_texture(cin, h, ww, frames);
     let form = choose(
         &Op::Lstm {
             w,
             pixels,
             width: ww,
+            texture,
         },
         &g.tuning,
     );
@@ -134,7 +136,32 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
         g.push(form.dispatch(&q, &bind, groups, constants, per_ch * hid as u64));
         return;
     }
+    let bind = if form.subgroup() {
+        sg_input(g, &p, bind, texture)
+    } else {
+        bind
+    };
     windows(g, form, p, bind, hb, blocks, per_ch);
+}
+
+/// The subgroup forms' input: an `lstm_pack` dispatch writing the step's input channels
+/// into `texture` (one invocation per texel); returns the cell's bindings, the texture
+/// in place of the three inputs.
+fn sg_input(
+    g: &mut Graph,
+    p: &LstmP,
+    io: Vec<(&'static str, Res)>,
+    texture: TexInfo,
+) -> Vec<(&'static str, Res)> {
+    let tex = Res::Tex(g.texture(texture));
+    let (inputs, mut cell): (Vec<_>, Vec<_>) =
+        io.into_iter().partition(|(n, _)| n.starts_with("src_"));
+    let mut pack = inputs;
+    pack.push(("xt_out", tex));
+    let groups = [p.w.div_ceil(64), p.h, texture.height / p.h.max(1)];
+    g.push(KernelForm::LstmPack.dispatch(p, &pack, groups, Vec::new(), 0));
+    cell.push(("xt", tex));
+    cell
 }
 
 /// The GPU form's workgroup, `(WM, WN)` invocations: WN hidden channels (4, 8 or 16:
