@@ -60,3 +60,37 @@ fn cell_out(pix: u32, f: u32, ch_first: u32, nch: u32,
         }
     }
 }
+
+// Group g of 4 channels of the subgroup cells' input texture (lstm_pack.wgsl writes
+// it, lstm_sg.wgsl reads it): the parts a, b and h (when has_h) each start a group, so
+// a group has one source. `part` 0 / 1 / 2, its first channel `c` within the part and
+// `cat` in concat(a, b, h) (the weights' channel), `n` channels (1 to 4).
+struct TexGroup {
+    part: u32,
+    c: u32,
+    cat: u32,
+    n: u32,
+}
+
+fn tex_group(g: u32) -> TexGroup {
+    let ga = (p.a_ch + 3u) / 4u;
+    let gb = (p.b_ch + 3u) / 4u;
+    if (g < ga) {
+        return TexGroup(0u, g * 4u, g * 4u, min(4u, p.a_ch - g * 4u));
+    }
+    if (g < ga + gb) {
+        let c = (g - ga) * 4u;
+        return TexGroup(1u, c, p.a_ch + c, min(4u, p.b_ch - c));
+    }
+    let c = (g - ga - gb) * 4u;
+    return TexGroup(2u, c, p.a_ch + p.b_ch + c, min(4u, p.hid - c));
+}
+
+// Groups of the texture (as plan::kernels::lstm_texture counts them).
+fn tex_groups() -> u32 {
+    var n = (p.a_ch + 3u) / 4u + (p.b_ch + 3u) / 4u;
+    if (p.has_h != 0u) {
+        n += (p.hid + 3u) / 4u;
+    }
+    return n;
+}

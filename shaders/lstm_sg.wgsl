@@ -14,8 +14,8 @@ override WG: u32 = 64u;
 //! include math.wgsl
 //! include row_common.wgsl
 
-// The step's input channels, concat(relu6(a), relu6(b), h) four to a texel
-// (lstm_pack.wgsl writes it, and says why a texture).
+// The step's input channels, relu6(a), relu6(b) and h four to a texel in groups
+// (lstm_common.wgsl's tex_group; lstm_pack.wgsl writes it, and says why a texture).
 @group(0) @binding(15) var xt: texture_2d_array<f32>;
 
 // Window 0 (the first block of the dispatch) and windows 1-7 (entries reading fewer
@@ -122,11 +122,7 @@ fn cell_step(W: u32, wid: vec3<u32>, lid: u32, sid: u32) {
     let xr = select(p.w - 1u, x0 + 4u, right);
     clear_acc(16u);
     let chh = p.a_ch + p.b_ch;
-    var cin = chh;
-    if (p.has_h != 0u) {
-        cin += p.hid;
-    }
-    let groups = (cin + 3u) / 4u;
+    let groups = tex_groups();
     let xq = vec4<i32>(i32(xl), i32(x0), i32(x0 + 1u), i32(x0 + 2u));
     let x4 = i32(x0 + 3u);
     let x5 = i32(xr);
@@ -149,10 +145,10 @@ fn cell_step(W: u32, wid: vec3<u32>, lid: u32, sid: u32) {
             let t5 = textureLoad(xt, vec2<i32>(x5, y), f, 0) * mr;
             // Channel by channel in a loop (not unrolled: four copies of chan() make
             // the loop body outgrow the instruction cache, level 0 1.2x slower).
-            let c = g * 4u;
-            for (var k = 0u; k < min(4u, cin - c); k++) {
+            let tg = tex_group(g);
+            for (var k = 0u; k < tg.n; k++) {
                 let lo = vec4<f32>(t0[k], t1[k], t2[k], t3[k]);
-                chan(W, ((c + k) * 9u + tap0) * HB, lo, t4[k], t5[k]);
+                chan(W, ((tg.cat + k) * 9u + tap0) * HB, lo, t4[k], t5[k]);
             }
         }
     }

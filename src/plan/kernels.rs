@@ -554,12 +554,15 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
     }
 }
 
-/// The texture a subgroup Conv-LSTM step reads its `cin` input channels from
-/// (`lstm_pack`): `w` texels wide, `h` rows per group of 4 channels, one layer per frame.
-pub fn lstm_texture(cin: usize, h: usize, w: usize, frames: usize) -> TexInfo {
+/// The texture a subgroup Conv-LSTM step reads its input channels from (`lstm_pack`):
+/// `w` texels wide, `h` rows per group of 4 channels, one layer per frame; each of the
+/// `parts` (the channel counts of a, b and h) starts a group of its own, so a group
+/// comes from one source.
+pub fn lstm_texture(parts: [usize; 3], h: usize, w: usize, frames: usize) -> TexInfo {
+    let groups: usize = parts.iter().map(|c| c.div_ceil(4)).sum();
     TexInfo {
         width: w as u32,
-        height: (h * cin.div_ceil(4)) as u32,
+        height: (h * groups) as u32,
         layers: frames as u32,
     }
 }
@@ -635,11 +638,12 @@ mod tests {
             wino: None,
         };
         let form = |cin: usize, h: usize, frames: usize| {
+            let parts = [cin, 0, 0];
             let op = Op::Lstm {
                 w: &w,
                 pixels: h * 64 * frames,
                 width: 64,
-                texture: lstm_texture(cin, h, 64, frames),
+                texture: lstm_texture(parts, h, 64, frames),
             };
             choose(&op, &t)
         };
@@ -649,11 +653,12 @@ mod tests {
         assert_eq!(form(8192, 4, 256), KernelForm::LstmSgW2);
         assert_eq!(form(8196, 4, 1), KernelForm::LstmTiled4);
         assert_eq!(form(32, 64, 257), KernelForm::LstmTiled4);
+        // Groups of 4 per part: 5 + 2 + 4 channels take 2 + 1 + 1.
         assert_eq!(
-            lstm_texture(5, 3, 7, 2),
+            lstm_texture([5, 2, 4], 3, 7, 2),
             TexInfo {
                 width: 7,
-                height: 6,
+                height: 12,
                 layers: 2
             }
         );

@@ -85,7 +85,8 @@ pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: 
     // Floating-point operations per hidden channel.
     let per_ch = 2 * (frames * 4 * h * ww * cin * 9) as u64;
     let pixels = h * ww * frames;
-    let texture = lstm_texture(cin, h, ww, frames);
+    let h_ch = if io.h.is_some() { hid } else { 0 };
+    let texture = lstm_texture([io.a_ch, p.b_ch as usize, h_ch], h, ww, frames);
     let form = choose(
         &Op::Lstm {
             w,
