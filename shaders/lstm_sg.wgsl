@@ -55,7 +55,7 @@ fn apply_w(w: u32, i0: u32, i1: u32, lo: vec4<f32>, e4: f32, e5: f32) {
 }
 
 // One input channel's row against W windows (W a constant per entry: 1, 2, 4 or 8;
-// W * HB <= 16 channels).
+// W * HB <= 8 channels, so accumulators 8 .. 15 go unused here).
 fn chan(W: u32, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
     let i0 = min(wi + lane, 4095u);
     let i1 = min(wi + 8u + lane, 4095u);
@@ -75,10 +75,10 @@ fn chan(W: u32, wi: u32, lo: vec4<f32>, e4: f32, e5: f32) {
     }
 }
 
-// Conv-LSTM cells: W blocks' windows per dispatch, W * HB hidden channels from ch0.
-// More channels per loaded input row is the win while the accumulators last (level-0
-// cell, 4 pixels x 16 channels: the second 8 channels cost 0.8 of the first), so the
-// planner takes the most windows with W * HB <= 16 (and W <= blocks).
+// Conv-LSTM cells: W blocks' windows per dispatch, W * HB hidden channels from ch0. The
+// planner takes the most windows with W * HB <= 8 (and W <= blocks): with the input
+// from a texture, more channels per invocation no longer pays for its accumulators'
+// spills (plan::kernels::sg_windows has the measurements).
 @compute @workgroup_size(WG)
 fn lstm_sg_w1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
               @builtin(subgroup_invocation_id) sid: u32) {

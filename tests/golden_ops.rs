@@ -546,10 +546,11 @@ fn lstm_cell_subgroup_rows_hb4() {
     lstm_case_tuned("lstm_8x36", t);
 }
 
-/// 17 hidden channels in blocks of 4: four windows per dispatch (`lstm_sg_w4`, 16
-/// channels per invocation), then one partial block.
+/// 17 hidden channels in blocks of 4: two windows per dispatch (`lstm_sg_w2`, 8
+/// channels per invocation), the last dispatch's second window repeating the partial
+/// fifth block and storing nothing of it.
 #[test]
-fn lstm_cell_subgroup_sixteen_channels() {
+fn lstm_cell_subgroup_partial_last_pair() {
     lstm_case_tuned("lstm_4x64_c17", Tuning::for_context(common::ctx()));
 }
 
@@ -571,8 +572,8 @@ fn lstm_cell_subgroup_rows_hb3() {
     lstm_case_tuned("lstm_4x64_hb3", Tuning::for_context(common::ctx()));
 }
 
-/// 159 input channels: two hidden channels per 64 KiB window, eight windows per
-/// dispatch (`lstm_sg_w8`; 17 = 16 + 1 hidden channels).
+/// 159 input channels: two hidden channels per 64 KiB window, four windows per
+/// dispatch (`lstm_sg_w4`; 17 = 8 + 8 + 1 hidden channels).
 #[test]
 fn lstm_cell_subgroup_four_windows() {
     lstm_case_tuned("lstm_4x64_hb2", Tuning::for_context(common::ctx()));
