@@ -28,7 +28,7 @@ pub type TexId = usize;
 
 /// An rgba32float 2D array texture: `width x height`, `layers` layers (the Conv-LSTM
 /// cell steps' packed inputs, `shaders/lstm_pack.wgsl`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TexInfo {
     /// Texels per row.
     pub width: u32,

@@ -442,11 +442,7 @@ pub fn hoist_lstm_input(t: &Tuning, w: &LstmW, pre_bytes: usize) -> bool {
         w,
         pixels: 0,
         width: 0,
-        texture: TexInfo {
-            width: 0,
-            height: 0,
-            layers: 0,
-        },
+        texture: TexInfo::default(),
     };
     choose(&op, t) == KernelForm::LstmGemm && pre_bytes <= HOIST_BYTES
 }

@@ -80,13 +80,18 @@ fn params(io: &LstmIo, w: &LstmW, frames: usize, hid: usize, h: usize, ww: usize
 /// form [`choose`] picks for the packing of `w` and the graph's tuning.
 pub fn lstm(g: &mut Graph, io: LstmIo, w: &LstmW, frames: usize, hid: usize, h: usize, ww: usize) {
     let p = params(&io, w, frames, hid, h, ww);
-    let cin = (p.a_ch + p.b_ch) as usize + if io.h.is_some() { hid } else { 0 };
+    // The step's input channels by part: a, b, and h where there is one.
+    let parts = [
+        io.a_ch,
+        p.b_ch as usize,
+        if io.h.is_some() { hid } else { 0 },
+    ];
+    let cin: usize = parts.iter().sum();
     let bind = io_bindings(&io);
     // Floating-point operations per hidden channel.
     let per_ch = 2 * (frames * 4 * h * ww * cin * 9) as u64;
     let pixels = h * ww * frames;
-    let h_ch = if io.h.is_some() { hid } else { 0 };
-    let texture = lstm_texture([io.a_ch, p.b_ch as usize, h_ch], h, ww, frames);
+    let texture = lstm_texture(parts, h, ww, frames);
     let form = choose(
         &Op::Lstm {
             w,
