@@ -12,7 +12,7 @@
 struct Att {
     frames: u32, batch: u32, c: u32, hw: u32,
     l_off: u32, o_off: u32, wc_off: u32, bc_off: u32,
-    s_off: u32, mc_off: u32, _p0: u32, _p1: u32,
+    s_off: u32, mc_off: u32, mg_off: u32, _p1: u32,
 }
 
 @group(0) @binding(0) var<storage, read_write> win: array<st>;
@@ -23,19 +23,25 @@ struct Att {
 var<workgroup> red: array<f32, 256>;
 var<workgroup> gate: array<f32, 1024>;
 
-// Channel gate Mc for one frame per workgroup: mean of j over hw (the 2C averages are
-// read from `dst` at s_off, produced by norm.wgsl's channel_mean), Conv1d 2C -> C,
+// Channel gate Mc for one frame per workgroup: mean of j over hw, Conv1d 2C -> C,
 // then normalisation across the C channels (InstanceNorm2d applied to a [B, C, 1]
-// tensor, i.e. one unbatched image), then ReLU. C <= 1024.
+// tensor, i.e. one unbatched image), then ReLU. C <= 1024. The 2C means are read from
+// `dst` (norm.wgsl's plane_mean): the W_l half at s_off, C per window frame f, the W_g
+// half at mg_off, C per batch element (the query's half is the same for every slot).
 @compute @workgroup_size(256)
 fn att_chan_gate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let f = wid.x;
     let c = p.c;
-    let mean_base = p.s_off + f * 2u * c;
+    let ml = p.s_off + f * c;
+    let mg = p.mg_off + (f % p.batch) * c;
     for (var o = lid; o < c; o += 256u) {
+        let wo = p.wc_off + o * 2u * c;
         var acc = wts[p.bc_off + o];
-        for (var i = 0u; i < 2u * c; i++) {
-            acc += wts[p.wc_off + o * 2u * c + i] * f32(dst[mean_base + i]);
+        for (var i = 0u; i < c; i++) {
+            acc += wts[wo + i] * f32(dst[ml + i]);
+        }
+        for (var i = 0u; i < c; i++) {
+            acc += wts[wo + c + i] * f32(dst[mg + i]);
         }
         gate[o] = acc;
     }
@@ -73,25 +79,53 @@ fn att_chan_gate(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     }
 }
 
-// context[b, c, p] = sum over slots of l * sigmoid(Mc[c] * Ms[p]); dispatch (hw/64, C, B).
-// Ms (one channel per frame) is read from `dst` at s_off, Mc at mc_off; the context is
-// written at o_off.
+// context[b, c, p] = sum over slots of l * sigmoid(Mc[c] * Ms[p]); dispatch
+// (hw / 256, C / 4, B). Ms (one channel per frame) is read from `dst` at s_off, Mc at
+// mc_off; the context is written at o_off. An invocation takes 4 pixels x 4 channels:
+// each slot's 4 Ms values then serve 4 channels and each Mc value 4 pixels (lavapipe
+// loads storage lane by lane, so 1.5 loads an output and slot instead of 3).
+fn att_term(o: u32, px: vec4<u32>, mc: f32, ms: vec4<f32>) -> vec4<f32> {
+    let l = vec4<f32>(f32(win[o + px.x]), f32(win[o + px.y]), f32(win[o + px.z]), f32(win[o + px.w]));
+    return l / (vec4<f32>(1.0) + exp(-mc * ms));
+}
+
+fn att_store(o: u32, p0: u32, a: vec4<f32>) {
+    dst[o + p0] = st(a.x);
+    if (p0 + 1u < p.hw) { dst[o + p0 + 1u] = st(a.y); }
+    if (p0 + 2u < p.hw) { dst[o + p0 + 2u] = st(a.z); }
+    if (p0 + 3u < p.hw) { dst[o + p0 + 3u] = st(a.w); }
+}
+
 @compute @workgroup_size(64)
 fn att_combine(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let pix = wid.x * 64u + lid;
-    if (pix >= p.hw) {
+    let p0 = (wid.x * 64u + lid) * 4u;
+    if (p0 >= p.hw) {
         return;
     }
-    let ch = wid.y;
+    let c0 = wid.y * 4u;
+    let nc = min(4u, p.c - c0);
     let b = wid.z;
     let slots = p.frames / p.batch;
-    var acc = 0.0;
+    // Pixels past the end read a clamped copy that is not stored.
+    let px = min(vec4<u32>(p0) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(p.hw - 1u));
+    var a0 = vec4<f32>(0.0);
+    var a1 = vec4<f32>(0.0);
+    var a2 = vec4<f32>(0.0);
+    var a3 = vec4<f32>(0.0);
     for (var s = 0u; s < slots; s++) {
         let f = s * p.batch + b;
-        let l = f32(win[p.l_off + (f * p.c + ch) * p.hw + pix]);
-        let mc = f32(dst[p.mc_off + f * p.c + ch]);
-        let ms = f32(dst[p.s_off + f * p.hw + pix]);
-        acc += l * sigmoid(mc * ms);
+        let mo = p.s_off + f * p.hw;
+        let ms = vec4<f32>(f32(dst[mo + px.x]), f32(dst[mo + px.y]), f32(dst[mo + px.z]), f32(dst[mo + px.w]));
+        let lo = p.l_off + (f * p.c + c0) * p.hw;
+        let mc = p.mc_off + f * p.c + c0;
+        a0 += att_term(lo, px, f32(dst[mc]), ms);
+        if (nc > 1u) { a1 += att_term(lo + p.hw, px, f32(dst[mc + 1u]), ms); }
+        if (nc > 2u) { a2 += att_term(lo + 2u * p.hw, px, f32(dst[mc + 2u]), ms); }
+        if (nc > 3u) { a3 += att_term(lo + 3u * p.hw, px, f32(dst[mc + 3u]), ms); }
     }
-    dst[p.o_off + (b * p.c + ch) * p.hw + pix] = st(acc);
+    let o = p.o_off + (b * p.c + c0) * p.hw;
+    att_store(o, p0, a0);
+    if (nc > 1u) { att_store(o + p.hw, p0, a1); }
+    if (nc > 2u) { att_store(o + 2u * p.hw, p0, a2); }
+    if (nc > 3u) { att_store(o + 3u * p.hw, p0, a3); }
 }

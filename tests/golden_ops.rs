@@ -10,7 +10,7 @@ use atppnet::model::params::{
     pack_conv_tiled, pack_lstm, pack_lstm_wino, transpose_io, AttentionW, Branch3dW, ConvW, LstmW,
 };
 use atppnet::model::schema::attention_parts;
-use atppnet::plan::graph::{Graph, Precision, Tuning};
+use atppnet::plan::graph::{Graph, Precision, Slice, Tuning};
 use atppnet::plan::network::{self, at, whole, AttScratch};
 use atppnet::plan::ops::{self, Act, ConvGeom, LstmIo, Src};
 use atppnet::plan::tuning::Winograd;
@@ -830,24 +830,34 @@ fn attention_case(name: &str) {
     // GPU choices and the adapter's own (lavapipe: the 1x1 subgroup convs and the
     // one-invocation-per-plane reductions).
     for tuning in [Tuning::default(), Tuning::for_context(common::ctx())] {
-        attention_run(
-            name,
-            &att,
-            &win,
-            &want,
-            (m, b, c, h, w),
-            (tuning, Precision::F32),
-            &pack,
-        );
+        // Each tuning twice: every slot computed (a decoder's step 0), and with one slot
+        // stale (a later step: the cached slots kept, the one written since recomputed).
+        for stale in [None, Some(m / 2)] {
+            attention_run(
+                name,
+                &att,
+                (&win, stale),
+                &want,
+                (m, b, c, h, w),
+                (tuning, Precision::F32),
+                &pack,
+            );
+        }
     }
     let f16 = (Tuning::gpu(), Precision::F16);
-    attention_run(name, &att, &win, &want, (m, b, c, h, w), f16, &pack);
+    attention_run(name, &att, (&win, None), &want, (m, b, c, h, w), f16, &pack);
 }
 
+/// One attention golden. With `stale = Some(s)` the window's slot s first holds other
+/// values (the slot's frames negated and shifted); the block runs on that window with
+/// every slot fresh, an identity conv then writes the true slot s into the window, and
+/// the block runs again with only slot s fresh ([`network::Fresh::Slot`]): the context
+/// must be the golden's, so the kept slots' `W_l l` and means are right and slot s's
+/// were recomputed.
 fn attention_run(
     name: &str,
     att: &AttentionW,
-    win: &[f32],
+    (win, stale): (&[f32], Option<usize>),
     want: &Tensor,
     (m, b, c, h, w): (usize, usize, usize, usize, usize),
     (tuning, precision): (Tuning, Precision),
@@ -862,32 +872,54 @@ fn attention_run(
         precision,
         ..Graph::default()
     };
-    let tw = g.pinned(win.len(), "window");
-    let scr = AttScratch::new(&mut g, m, b, c, h * w, "att");
-    network::attention(&mut g, att, &scr, whole(tw, chw), m * b * chw, h, w);
-    // Copy the context out through a 1x1 identity conv so it is a pinned output.
-    let out = g.pinned(b * chw, "context");
     let mut eye = vec![0f32; c * c];
     for i in 0..c {
         eye[i * c + i] = 1.0;
     }
     let id = Tensor::new(vec![c, c, 1, 1], eye).unwrap();
     let idw = pack.conv(&id, None, false);
-    ops::conv(
-        &mut g,
-        Src {
-            s: at(scr.scratch, scr.ctx_off, chw),
+    // A 1x1 identity conv copies `frames` frames (a pinned output needs a dispatch).
+    let copy = |g: &mut Graph, from: Slice, to: Slice, frames: usize| {
+        let s = Src {
+            s: from,
             ch: c,
             relu6: false,
-        },
-        None,
+        };
+        let geom = ConvGeom::same2d(frames, h, w, 0, false);
+        ops::conv(g, s, None, to, &idw, geom, Act::None);
+    };
+    let tw = g.pinned(win.len(), "window");
+    let scr = AttScratch::new(&mut g, m, b, c, h * w, "att");
+    let q_off = m * b * chw;
+    let mut inputs = Vec::new();
+    let mut input = win.to_vec();
+    let fresh = match stale {
+        None => network::Fresh::All,
+        Some(s) => {
+            let slot = s * b * chw..(s + 1) * b * chw;
+            let truth = g.pinned(b * chw, "slot");
+            for v in &mut input[slot.clone()] {
+                *v = 0.5 - *v;
+            }
+            inputs.push((truth, &win[slot]));
+            let all = network::Fresh::All;
+            network::attention(&mut g, att, &scr, whole(tw, chw), q_off, all, h, w);
+            copy(&mut g, whole(truth, chw), at(tw, s * b * chw, chw), b);
+            network::Fresh::Slot(s)
+        }
+    };
+    inputs.push((tw, &input));
+    network::attention(&mut g, att, &scr, whole(tw, chw), q_off, fresh, h, w);
+    let out = g.pinned(b * chw, "context");
+    copy(
+        &mut g,
+        at(scr.scratch, scr.ctx_off, chw),
         whole(out, chw),
-        &idw,
-        ConvGeom::same2d(b, h, w, 0, false),
-        Act::None,
+        b,
     );
-    let r = run(&g, &pack, &[(tw, win)], &[out]);
-    let what = format!("{name} ({tuning:?}, {precision:?})");
+    let r = run(&g, &pack, &inputs, &[out]);
+    let stale = stale.map_or(String::new(), |s| format!(", slot {s} stale"));
+    let what = format!("{name} ({tuning:?}, {precision:?}{stale})");
     if precision == Precision::F16 {
         // f16 window, scratch and context (u = 2^-11 each): the gates' instance norms
         // divide by a plane's spread, so a rounding of a value near its plane's mean

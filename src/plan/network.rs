@@ -9,7 +9,7 @@ mod attention;
 mod branch3d;
 mod level;
 
-pub use attention::{attention, AttScratch};
+pub use attention::{attention, AttScratch, Fresh};
 pub use branch3d::branch3d;
 use level::level;
 

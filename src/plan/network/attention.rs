@@ -5,20 +5,30 @@ use crate::model::params::AttentionW;
 use crate::plan::graph::{Graph, Slice, TensorId};
 use crate::plan::ops::{self, Act, AttDims, ConvGeom};
 
-/// Scratch tensors of one attention block: `j` (`[M*B, 2C, hw]`), the two spatial-gate
-/// planes, and one tensor holding the channel means, Mc, Ms and the context, which the
-/// kernels address by offset.
+/// Scratch tensors of one attention block: the two halves of
+/// `j = relu(concat(W_l l, W_g g))` (`jl` per window frame, `jg` per batch element: the
+/// query's half is the same for every slot), the two spatial-gate plane sets, and one
+/// tensor holding the channel means, Mc, Ms and the context, which the kernels address
+/// by offset.
+///
+/// `jl` and its means are a ring beside the window: a decoder step changes one window
+/// slot (the query's), so step k >= 1 recomputes that slot's `W_l l` and means and keeps
+/// the other M - 1 ([`Fresh`]). Step 0 computes every slot, so each forward starts over.
 pub struct AttScratch {
-    /// `relu(concat(W_l l, W_g g))`.
-    pub j: TensorId,
+    /// `relu(W_l l)` per window frame, `[M*B, C, hw]`.
+    pub jl: TensorId,
+    /// `relu(W_g g)` per batch element, `[B, C, hw]`.
+    pub jg: TensorId,
     /// First spatial-gate plane set.
     pub s1: TensorId,
     /// Second spatial-gate plane set.
     pub s2: TensorId,
     /// Means, Mc, Ms, context.
     pub scratch: TensorId,
-    /// Offset of the per-channel means of `j`.
-    pub means_off: usize,
+    /// Offset of the plane means of `jl` (`[M*B, C]`).
+    pub ml_off: usize,
+    /// Offset of the plane means of `jg` (`[B, C]`).
+    pub mg_off: usize,
     /// Offset of Mc `[M*B, C]`.
     pub mc_off: usize,
     /// Offset of Ms `[M*B, hw]`.
@@ -34,16 +44,19 @@ impl AttScratch {
         let mb = m * b;
         let r = 2 * c / 8;
         let align = |x: usize| x.div_ceil(4) * 4;
-        let means_off = 0;
-        let mc_off = align(means_off + mb * 2 * c);
+        let ml_off = 0;
+        let mg_off = align(ml_off + mb * c);
+        let mc_off = align(mg_off + b * c);
         let ms_off = align(mc_off + mb * c);
         let ctx_off = align(ms_off + mb * hw);
         Self {
-            j: g.tensor(mb * 2 * c * hw, format!("{name}.j")),
+            jl: g.tensor(mb * c * hw, format!("{name}.jl")),
+            jg: g.tensor(b * c * hw, format!("{name}.jg")),
             s1: g.tensor(mb * r * hw, format!("{name}.s1")),
             s2: g.tensor(mb * r * hw, format!("{name}.s2")),
             scratch: g.tensor(ctx_off + b * c * hw, format!("{name}.scratch")),
-            means_off,
+            ml_off,
+            mg_off,
             mc_off,
             ms_off,
             ctx_off,
@@ -57,19 +70,32 @@ impl AttScratch {
     }
 }
 
+/// Which window slots changed since the attention last ran in this forward.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fresh {
+    /// All of them (decoder step 0: the window was just filled).
+    All,
+    /// One slot (a later step: the previous step wrote its output there).
+    Slot(usize),
+}
+
 /// The attention block (spec "The attention block"): `context = sum over slots of
 /// l * sigmoid(Mc * Ms)` for the window `[M*B, C, h, w]` and the query at `g_off`
 /// (B frames) in the same tensor; the context lands in `scr.scratch` at `scr.ctx_off`.
+/// Only the `fresh` slots' `W_l l` and its means are computed (the rest are kept from
+/// the step before, bit for bit what recomputing them would give).
+#[allow(clippy::too_many_arguments)]
 pub fn attention(
     g: &mut Graph,
     att: &AttentionW,
     scr: &AttScratch,
     window: Slice,
     g_off: usize,
+    fresh: Fresh,
     h: usize,
     w: usize,
 ) {
-    project(g, att, scr, window, g_off, h, w);
+    project(g, att, scr, window, g_off, fresh, h, w);
     channel_gate(g, att, scr);
     spatial_gate(g, att, scr, h, w);
     let d = scr.dims;
@@ -84,78 +110,73 @@ pub fn attention(
     );
 }
 
-/// The attention's `j = relu(concat(W_l l, W_g g))` into `scr.j`, for every window slot
-/// `l` and the query `g` at `g_off`.
+/// The attention's `j = relu(concat(W_l l, W_g g))`: `relu(W_l l)` into `scr.jl` for the
+/// `fresh` window slots, `relu(W_g g)` into `scr.jg` for the query at `g_off`, and the
+/// plane means of both (the channel gate's input) beside them in `scr.scratch`.
+#[allow(clippy::too_many_arguments)]
 fn project(
     g: &mut Graph,
     att: &AttentionW,
     scr: &AttScratch,
     window: Slice,
     g_off: usize,
+    fresh: Fresh,
     h: usize,
     w: usize,
 ) {
     let d = scr.dims;
-    let (c, hw, mb) = (d.c, d.hw, d.frames);
-    // j = relu(concat(W_l l, W_g g)) as 1x1 convs into the two channel halves, so they
-    // run on the tiled conv kernels (the dedicated att_proj kernel read its weights
-    // from storage: 1.9 GFLOP/s on lavapipe, 1.5 s of a KITTI forward). W_g g is the
-    // same for every window slot: one conv per batch element b over the M slots
-    // (frames s*B + b), reading g's frame b with frame stride 0.
-    let j_fs = (2 * c * hw) as u32;
+    let (c, hw, b) = (d.c, d.hw, d.batch);
+    let chw = c * hw;
+    // 1x1 convs on the tiled conv kernels (the dedicated att_proj kernel read its
+    // weights from storage: 1.9 GFLOP/s on lavapipe, 1.5 s of a KITTI forward). A slot's
+    // B frames are contiguous (frame s * B + b), so a slot is one conv over B frames.
+    let (first, frames) = match fresh {
+        Fresh::All => (0, d.frames),
+        Fresh::Slot(s) => (s * b, b),
+    };
+    let slots = window.off as usize + first * chw;
     ops::conv(
         g,
-        src(window, c),
+        src(at(window.t, slots, chw), c),
         None,
-        Slice {
-            t: scr.j,
-            off: 0,
-            fs: j_fs,
-        },
+        at(scr.jl, first * chw, chw),
         &att.w_l,
-        ConvGeom::same2d(mb, h, w, 0, false),
+        ConvGeom::same2d(frames, h, w, 0, false),
         Act::Relu,
     );
-    let nb = d.batch;
-    for b in 0..nb {
-        let gs = Slice {
-            t: window.t,
-            off: (g_off + b * c * hw) as u32,
-            fs: 0,
-        };
-        ops::conv(
-            g,
-            src(gs, c),
-            None,
-            Slice {
-                t: scr.j,
-                off: ((b * 2 * c + c) * hw) as u32,
-                fs: j_fs * nb as u32,
-            },
-            &att.w_g,
-            ConvGeom::same2d(mb / nb, h, w, 0, false),
-            Act::Relu,
-        );
-    }
-}
-
-/// The attention's channel gate `Mc` `[M*B, C]`: the plane means of `j`, then the
-/// Conv1d, channel-axis normalisation and ReLU (one kernel), into `scr.mc_off`.
-fn channel_gate(g: &mut Graph, att: &AttentionW, scr: &AttScratch) {
-    let d = scr.dims;
-    let (c, hw, mb) = (d.c, d.hw, d.frames);
     ops::plane_mean(
         g,
-        whole(scr.j, 2 * c * hw),
-        at(scr.scratch, scr.means_off, 0),
-        mb * 2 * c,
+        at(scr.jl, first * chw, hw),
+        at(scr.scratch, scr.ml_off + first * c, 0),
+        frames * c,
         hw,
     );
+    ops::conv(
+        g,
+        src(at(window.t, g_off, chw), c),
+        None,
+        whole(scr.jg, chw),
+        &att.w_g,
+        ConvGeom::same2d(b, h, w, 0, false),
+        Act::Relu,
+    );
+    ops::plane_mean(
+        g,
+        whole(scr.jg, hw),
+        at(scr.scratch, scr.mg_off, 0),
+        b * c,
+        hw,
+    );
+}
+
+/// The attention's channel gate `Mc` `[M*B, C]` from the plane means of `j` (the
+/// Conv1d, channel-axis normalisation and ReLU, one kernel), into `scr.mc_off`.
+fn channel_gate(g: &mut Graph, att: &AttentionW, scr: &AttScratch) {
     ops::att_chan_gate(
         g,
-        d,
+        scr.dims,
         scr.scratch,
-        scr.means_off as u32,
+        (scr.ml_off as u32, scr.mg_off as u32),
         scr.mc_off as u32,
         &att.gate_c,
     );
@@ -166,17 +187,21 @@ fn channel_gate(g: &mut Graph, att: &AttentionW, scr: &AttScratch) {
 fn spatial_gate(g: &mut Graph, att: &AttentionW, scr: &AttScratch, h: usize, w: usize) {
     let d = scr.dims;
     let (c, hw, mb) = (d.c, d.hw, d.frames);
-    let r = 2 * c / 8;
+    let (r, b, m) = (2 * c / 8, d.batch, mb / d.batch);
     let one = |t: TensorId, ch: usize| src(whole(t, ch * hw), ch);
-    ops::conv(
-        g,
-        one(scr.j, 2 * c),
-        None,
-        whole(scr.s1, r * hw),
-        &att.s_reduce,
-        ConvGeom::same2d(mb, h, w, 0, false),
-        Act::None,
-    );
+    // The 1x1 reduce of concat(jl, jg) per batch element b: the M frames s * B + b of
+    // jl with jg's frame b (frame stride 0) as the second source.
+    for k in 0..b {
+        ops::conv(
+            g,
+            src(at(scr.jl, k * c * hw, b * c * hw), c),
+            Some(src(at(scr.jg, k * c * hw, 0), c)),
+            at(scr.s1, k * r * hw, b * r * hw),
+            &att.s_reduce,
+            ConvGeom::same2d(m, h, w, 0, false),
+            Act::None,
+        );
+    }
     ops::instance_norm(g, whole(scr.s1, 0), mb * r, hw, true);
     let dil = ConvGeom {
         frames: mb,

@@ -1,7 +1,7 @@
 //! One level of the recurrent part (spec "Forward pass", step 3): the encoder stack,
 //! the window and the N decoder steps with attention.
 
-use super::{at, attention, whole, AttScratch, Level};
+use super::{at, attention, whole, AttScratch, Fresh, Level};
 use crate::model::params::{AttentionW, LstmW};
 use crate::model::Model;
 use crate::plan::graph::{Graph, Slice, TensorId};
@@ -157,8 +157,17 @@ impl LevelDecoder<'_> {
         let chw = c * h * w;
         let (scratch, ctx_off) = (self.scr.scratch, self.scr.ctx_off);
         let window = self.window;
-        let g_off = ((k + m - 1) % m) * b * chw;
-        attention(g, self.att, &self.scr, whole(window, chw), g_off, h, w);
+        let g_slot = (k + m - 1) % m;
+        let g_off = g_slot * b * chw;
+        // The previous step wrote its output into the query's slot; step 0 follows
+        // window_init, which wrote them all.
+        let fresh = if k == 0 {
+            Fresh::All
+        } else {
+            Fresh::Slot(g_slot)
+        };
+        let win = whole(window, chw);
+        attention(g, self.att, &self.scr, win, g_off, fresh, h, w);
 
         // Decoder stack, one time step: concat(ctx, g) -> layer 0 -> ... -> last layer.
         for (layer, cw) in self.dec.iter().enumerate() {

@@ -19,7 +19,7 @@ uniform_struct! {
     AttP = "Att" {
         frames: u32, batch: u32, c: u32, hw: u32,
         l_off: u32, o_off: u32, wc_off: u32, bc_off: u32,
-        s_off: u32, mc_off: u32, _p0: u32, _p1: u32,
+        s_off: u32, mc_off: u32, mg_off: u32, _p1: u32,
     }
 }
 
@@ -77,17 +77,19 @@ fn att_params(d: AttDims) -> AttP {
     }
 }
 
-/// Channel gate `Mc` from the per-channel means of `j` (at `means` in `scratch`).
+/// Channel gate `Mc` from the per-channel means of `j` in `scratch`: the W_l half at
+/// `ml_off` (`[M*B, C]`), the W_g half at `mg_off` (`[B, C]`, shared by the slots).
 pub fn att_chan_gate(
     g: &mut Graph,
     d: AttDims,
     scratch: TensorId,
-    means_off: u32,
+    (ml_off, mg_off): (u32, u32),
     mc_off: u32,
     wc: &ConvW,
 ) {
     let p = AttP {
-        s_off: means_off,
+        s_off: ml_off,
+        mg_off,
         mc_off,
         wc_off: wc.off,
         bc_off: wc.bias.unwrap_or(0),
@@ -117,7 +119,12 @@ pub fn att_combine(
         ..att_params(d)
     };
     let bind = [("win", Res::T(window.t)), ("dst", Res::T(scratch))];
-    let groups = [d.hw.div_ceil(64) as u32, d.c as u32, d.batch as u32];
+    // 4 pixels x 4 channels an invocation, 64 invocations a workgroup.
+    let groups = [
+        d.hw.div_ceil(256) as u32,
+        d.c.div_ceil(4) as u32,
+        d.batch as u32,
+    ];
     let flops = (4 * d.frames * d.c * d.hw) as u64;
     let form = choose(&Op::AttCombine, &g.tuning);
     g.push(form.dispatch(&p, &bind, groups, Vec::new(), flops));
