@@ -212,8 +212,28 @@ fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usiz
 }
 
 /// The 2D transposed conv (kernel = stride = (2, 4)) of the last up block: `cin` ->
-/// `cout` channels from `h x w` to `2h x 4w`.
+/// `cout` channels from `h x w` to `2h x 4w`. Timed as the difference between a plan
+/// with the op 6 times and one with it once, over 5: the upload of the input and the
+/// readback of the 8x larger output would otherwise be most of the time measured.
 fn convt(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize, kind: Kind) {
+    let (t1, flops) = convt_reps(ctx, (cin, cout, frames, h, w), kind, 1);
+    let (t6, _) = convt_reps(ctx, (cin, cout, frames, h, w), kind, 6);
+    let t = (t6 - t1) / 5.0;
+    println!(
+        "convt2x4 {:<6} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
+        kind.name(),
+        t * 1e3,
+        flops / t / 1e9
+    );
+}
+
+/// The plan of [`convt`] with the op `reps` times: (median seconds, FLOPs of one op).
+fn convt_reps(
+    ctx: &Context,
+    (cin, cout, frames, h, w): (usize, usize, usize, usize, usize),
+    kind: Kind,
+    reps: usize,
+) -> (f64, f64) {
     let mut g = Graph {
         tuning: kind.tuning(),
         ..Graph::default()
@@ -238,25 +258,21 @@ fn convt(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usi
         let (wt, b) = (transpose_io(&wts[..n_w], &cw), wts[n_w..].to_vec());
         pack_conv_tiled(&mut wts, &wt, Some(&b), &mut cw);
     }
-    ops::convt(
-        &mut g,
-        whole(x, cin * h * w),
-        whole(y, cout * h * w * 8),
-        &cw,
-        frames,
-        (1, h, w),
-        Act::Leaky,
-    );
-    let flops = g.flops() as f64;
+    for _ in 0..reps {
+        ops::convt(
+            &mut g,
+            whole(x, cin * h * w),
+            whole(y, cout * h * w * 8),
+            &cw,
+            frames,
+            (1, h, w),
+            Act::Leaky,
+        );
+    }
+    let flops = g.flops() as f64 / reps as f64;
     let plan = Plan::new(ctx, &g, &wts, &[x], &[y]).unwrap();
     let xv = vec![0.5f32; frames * cin * h * w];
-    let t = time(&plan, &[&xv], 3);
-    println!(
-        "convt2x4 {:<6} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
-        kind.name(),
-        t * 1e3,
-        flops / t / 1e9
-    );
+    (time(&plan, &[&xv], 3), flops)
 }
 
 /// A whole KITTI-architecture forward (random weights) at `h x w`, batch 1.

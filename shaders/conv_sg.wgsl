@@ -1,5 +1,5 @@
-// Direct convolutions for CPU adapters with subgroups: 3x3 stride-1 pad-1 2D convs
-// (conv_sg4) and 1x1 stride-1 convs (conv1_sg4, conv1_sg8), 4 pixels per invocation,
+// Direct convolutions for CPU adapters with subgroups: 3x3 stride-1 2D convs with
+// padding = dilation (conv_sg4) and 1x1 stride-1 convs (conv1_sg4, conv1_sg8), 4 pixels per invocation,
 // weights from conv_tiled.wgsl's 64 KiB uniform windows ([cin][tap][HB] x vec4 = 4
 // output channels, then HB bias vec4s). The row helpers and why they look as they do:
 // row_common.wgsl.
@@ -61,8 +61,10 @@ fn row_w(wi: u32) -> RowW {
                 wb[min(i + s + 8u, 4095u)], wb[min(i + 2u * s, 4095u)], wb[min(i + 2u * s + 8u, 4095u)]);
 }
 
-// Where an invocation's rows start: its first output row, its 4 pixels' column and
-// neighbours (wrapped or clamped), whether the neighbours are read (circular, or inside).
+// Where an invocation's rows start: its first output row, its first pixel's column and
+// the neighbours' (wrapped or clamped), whether the neighbours are read (circular, or
+// inside). Its 4 pixels are x0 + d q and its rows oy + d r for the dilation d = p.dw
+// (= p.dh), so each loaded value still serves up to 3 taps.
 struct ConvAt {
     oy: i32,
     x0: u32,
@@ -74,13 +76,13 @@ struct ConvAt {
 
 // Input row k of an invocation's ROWS + 2 (k = 0: the row above its first output row).
 fn conv_row(a: bool, g: ConvAt, o: u32, relu6: bool, k: i32) -> Row6 {
-    let iy = g.oy - 1 + k;
+    let iy = g.oy + (k - 1) * i32(p.dh);
     let vy = iy >= 0 && iy < i32(p.hout);
     let row = u32(clamp(iy, 0, i32(p.hout) - 1)) * p.wout;
     let mrow = select(0.0, 1.0, vy);
     let m = vec4<f32>(select(0.0, mrow, g.use_l), mrow, mrow, mrow);
     let mr = select(0.0, mrow, g.use_r);
-    return row6(a, o + row, g.x0, g.xl, g.xr, relu6, m, mr);
+    return row6(a, o + row, g.x0, p.dw, g.xl, g.xr, relu6, m, mr);
 }
 
 // Output row r (accumulators 4r ..) += its 3 input rows t0..t2 against the tap rows'
@@ -112,31 +114,37 @@ fn conv_chan(a: bool, g: ConvAt, o: u32, relu6: bool, wi: u32) {
     }
 }
 
-// 3x3 stride-1 pad-1 conv (circular or zero in W, zero in H), 2D (tin = 1), output
-// width a multiple of 4 (the planner checks): 4 pixels of ROWS rows x 4*HB channels.
+// 3x3 stride-1 conv, padding = dilation d (circular or zero in W, zero in H), 2D
+// (tin = 1), output width a multiple of 4 d (the planner checks): 4 pixels of ROWS
+// rows x 4*HB channels. Tile (tx, ty) has its pixels at x0 = (tx / d) 4d + tx % d + d q
+// and its rows at oy = (ty / d) ROWS d + ty % d + d r, so d = 1 is 4 adjacent pixels of
+// ROWS adjacent rows; a row past the image is computed from clamped rows and not stored.
 @compute @workgroup_size(WG)
 fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
             @builtin(subgroup_invocation_id) sid: u32) {
     lane = sid & 7u;
     let w = p.wout;
+    let d = p.dw;
     let npix = p.hout * w;
     let tiles_x = w / 4u;
-    let tiles = ((p.hout + ROWS - 1u) / ROWS) * tiles_x;
+    let tiles = ((p.hout + ROWS * d - 1u) / (ROWS * d)) * d * tiles_x;
     // Invocations past the last tile compute it again and store nothing; none returns
     // early, as every lane of a subgroup takes part in the broadcasts.
     let t_raw = wid.x * WG + lid;
     let t = min(t_raw, tiles - 1u);
     let f = wid.z;
-    let oy = i32((t / tiles_x) * ROWS);
-    let x0 = (t % tiles_x) * 4u;
+    let ty = t / tiles_x;
+    let tx = t % tiles_x;
+    let oy = i32((ty / d) * ROWS * d + ty % d);
+    let x0 = (tx / d) * 4u * d + tx % d;
     let circ = p.circular != 0u;
-    let left = x0 > 0u;
-    let right = x0 + 4u < w;
-    var xl = select(0u, x0 - 1u, left);
-    var xr = select(w - 1u, x0 + 4u, right);
+    let left = x0 >= d;
+    let right = x0 + 4u * d < w;
+    var xl = select(0u, x0 - d, left);
+    var xr = select(w - 1u, x0 + 4u * d, right);
     if (circ) {
-        xl = select(w - 1u, x0 - 1u, left);
-        xr = select(0u, x0 + 4u, right);
+        xl = select(x0 + w - d, x0 - d, left);
+        xr = select(x0 + 4u * d - w, x0 + 4u * d, right);
     }
     clear_acc(4u * ROWS);
     let hw = npix;
@@ -155,20 +163,23 @@ fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
     let bias0 = (p.a_ch + p.b_ch) * 9u * HB;
     let b = array<vec4<f32>, 4>(wb[bias0], wb[bias0 + 1u], wb[bias0 + 2u], wb[bias0 + 3u]);
     let pix = u32(oy) * w + x0;
-    conv_out4(f, pix, npix, p.co0, b[0], b[1], b[2], b[3], acc0, acc1, acc2, acc3);
-    if (ROWS > 1u && u32(oy) + 1u < p.hout) {
-        conv_out4(f, pix + w, npix, p.co0, b[0], b[1], b[2], b[3], acc4, acc5, acc6, acc7);
+    if (u32(oy) < p.hout) {
+        conv_out4(f, pix, npix, p.co0, b[0], b[1], b[2], b[3], acc0, acc1, acc2, acc3);
     }
-    if (ROWS > 2u && u32(oy) + 2u < p.hout) {
-        conv_out4(f, pix + 2u * w, npix, p.co0, b[0], b[1], b[2], b[3], acc8, acc9, acc10, acc11);
+    if (ROWS > 1u && u32(oy) + d < p.hout) {
+        conv_out4(f, pix + d * w, npix, p.co0, b[0], b[1], b[2], b[3], acc4, acc5, acc6, acc7);
     }
-    if (ROWS > 3u && u32(oy) + 3u < p.hout) {
-        conv_out4(f, pix + 3u * w, npix, p.co0, b[0], b[1], b[2], b[3], acc12, acc13, acc14, acc15);
+    if (ROWS > 2u && u32(oy) + 2u * d < p.hout) {
+        conv_out4(f, pix + 2u * d * w, npix, p.co0, b[0], b[1], b[2], b[3], acc8, acc9, acc10, acc11);
+    }
+    if (ROWS > 3u && u32(oy) + 3u * d < p.hout) {
+        conv_out4(f, pix + 3u * d * w, npix, p.co0, b[0], b[1], b[2], b[3], acc12, acc13, acc14, acc15);
     }
 }
 
 // Bias, activation and stores of the 4 pixels x channels co0 .. co0 + 4*HB - 1
-// (accumulator j: channels co0 + 4j .. +3, column q: pixel pix + q).
+// (accumulator j: channels co0 + 4j .. +3, column q: pixel pix + q s, s = p.dw: the
+// dilation of conv_sg4, 1 for the 1x1 entries).
 fn conv_out4(f: u32, pix: u32, npix: u32, co0: u32, b0: vec4<f32>, b1: vec4<f32>, b2: vec4<f32>,
              b3: vec4<f32>, a0: mat4x4<f32>, a1: mat4x4<f32>, a2: mat4x4<f32>, a3: mat4x4<f32>) {
     let z0 = mat4x4<f32>(b0, b0, b0, b0) + a0;
@@ -176,9 +187,10 @@ fn conv_out4(f: u32, pix: u32, npix: u32, co0: u32, b0: vec4<f32>, b1: vec4<f32>
     let z2 = mat4x4<f32>(b2, b2, b2, b2) + a2;
     let z3 = mat4x4<f32>(b3, b3, b3, b3) + a3;
     conv_store(f, pix, npix, co0, z0[0], z1[0], z2[0], z3[0]);
-    conv_store(f, pix + 1u, npix, co0, z0[1], z1[1], z2[1], z3[1]);
-    conv_store(f, pix + 2u, npix, co0, z0[2], z1[2], z2[2], z3[2]);
-    conv_store(f, pix + 3u, npix, co0, z0[3], z1[3], z2[3], z3[3]);
+    let s = p.dw;
+    conv_store(f, pix + s, npix, co0, z0[1], z1[1], z2[1], z3[1]);
+    conv_store(f, pix + 2u * s, npix, co0, z0[2], z1[2], z2[2], z3[2]);
+    conv_store(f, pix + 3u * s, npix, co0, z0[3], z1[3], z2[3], z3[3]);
 }
 
 // acc_s += outer(w, v): 4 output channels x the 4 pixels of v (s constant per call).

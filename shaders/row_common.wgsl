@@ -110,26 +110,27 @@ fn apply_window(s0: u32, l0: vec4<f32>, l1: vec4<f32>, lo: vec4<f32>, e4: f32, e
     }
 }
 
-// The 6 values of one row of src_a (`a`) or src_b around x0 .. x0+3 (x0-1 and x0+4
-// masked or wrapped by the caller's xl / xr and masks m = (left, row, row, row), mr),
-// optionally clamped to [0, 6] (ReLU6 input). Shared by the LSTM and conv_sg4.
+// The 6 values of one row of src_a (`a`) or src_b around x0, x0+d, x0+2d, x0+3d (d the
+// dilation; x0-d and x0+4d masked or wrapped by the caller's xl / xr and masks m =
+// (left, row, row, row), mr), optionally clamped to [0, 6] (ReLU6 input); conv_sg4's.
 struct Row6 {
     lo: vec4<f32>,
     e4: f32,
     e5: f32,
 }
 
-fn row6(a: bool, o: u32, x0: u32, xl: u32, xr: u32, relu6: bool, m: vec4<f32>, mr: f32) -> Row6 {
+fn row6(a: bool, o: u32, x0: u32, d: u32, xl: u32, xr: u32, relu6: bool, m: vec4<f32>, mr: f32) -> Row6 {
     var lo: vec4<f32>;
     var e4: f32;
     var e5: f32;
+    let x = o + x0;
     if (a) {
-        lo = vec4<f32>(src_a[o + xl], src_a[o + x0], src_a[o + x0 + 1u], src_a[o + x0 + 2u]);
-        e4 = src_a[o + x0 + 3u];
+        lo = vec4<f32>(src_a[o + xl], src_a[x], src_a[x + d], src_a[x + 2u * d]);
+        e4 = src_a[x + 3u * d];
         e5 = src_a[o + xr];
     } else {
-        lo = vec4<f32>(src_b[o + xl], src_b[o + x0], src_b[o + x0 + 1u], src_b[o + x0 + 2u]);
-        e4 = src_b[o + x0 + 3u];
+        lo = vec4<f32>(src_b[o + xl], src_b[x], src_b[x + d], src_b[x + 2u * d]);
+        e4 = src_b[x + 3u * d];
         e5 = src_b[o + xr];
     }
     if (relu6) {

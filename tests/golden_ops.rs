@@ -233,12 +233,13 @@ fn conv_case(name: &str) {
             continue;
         }
         if cw.tiled.is_some() {
+            let d = geom.dil.0;
             let row = !three_d
                 && (cw.kh, cw.kw) == (3, 3)
                 && geom.stride == (1, 1, 1)
-                && geom.pad == (0, 1, 1)
-                && geom.dil == (1, 1)
-                && y.shape[3] % 4 == 0;
+                && geom.pad == (0, d, d)
+                && geom.dil == (d, d)
+                && y.shape[3] % (4 * d) == 0;
             let npix: usize = y.shape[2..].iter().product();
             let one = (cw.kt, cw.kh, cw.kw) == (1, 1, 1)
                 && geom.stride == (1, 1, 1)
@@ -290,6 +291,15 @@ fn conv2d_circular_3x3_on_1x1() {
 #[test]
 fn conv2d_dilated() {
     conv_case("conv2d_dil4");
+}
+
+/// conv_sg4 with pixels and rows d apart: the spatial gate's d = 4 (zero padding, a
+/// partial block of rows), circular d = 4 (the wrap inside a tile), d = 2.
+#[test]
+fn conv2d_dilated_rows() {
+    conv_case("conv2d_dil4_w32");
+    conv_case("conv2d_dil4_circ_w16");
+    conv_case("conv2d_dil2_w8");
 }
 
 #[test]

@@ -470,12 +470,16 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
             let (tout, hout, wout) = geom.output(w);
             let unit = geom.stride == (1, 1, 1);
             let sg = conv4 && t.subgroups && unit;
+            // 3x3 "same" convs, dilated too (the attention's spatial gate: d = 4):
+            // padding = dilation d in both axes, widths a multiple of 4 d (conv_sg4's
+            // tiles are 4 pixels d apart).
+            let d = geom.dil.0;
             if sg
                 && (w.kt, w.kh, w.kw) == (1, 3, 3)
                 && geom.input.0 == 1
-                && geom.dil == (1, 1)
-                && geom.pad == (0, 1, 1)
-                && wout % 4 == 0
+                && geom.dil == (d, d)
+                && geom.pad == (0, d, d)
+                && wout % (4 * d) == 0
             {
                 K::ConvSg4
             } else if sg

@@ -336,6 +336,15 @@ def make_ops():
     # 1x1 on 16 pixels (the subgroup kernel, conv1_sg8): 20 output channels = one block
     # of 16 and a partial second; its own generator.
     conv2d("conv2d_1x1_w8", 2, 6, 20, 2, 8, (1, 1), bias=True, g=np.random.default_rng(20261221))
+    # Dilated 3x3 "same" convs on widths a multiple of 4 d (conv_sg4, pixels d apart): the
+    # spatial gate's d = 4 zero-padded with a partial row block (9 rows, 2 x 4 a tile),
+    # circular with the wrap inside a tile, and d = 2; their own generators.
+    conv2d("conv2d_dil4_w32", 2, 8, 8, 9, 32, (3, 3), pad=(4, 4), dil=(4, 4), bias=True,
+           g=np.random.default_rng(20261223))
+    conv2d("conv2d_dil4_circ_w16", 1, 3, 5, 4, 16, (3, 3), pad=(4, 4), dil=(4, 4), circ=True,
+           act="leaky_relu", g=np.random.default_rng(20261224))
+    conv2d("conv2d_dil2_w8", 1, 4, 6, 7, 8, (3, 3), pad=(2, 2), dil=(2, 2), bias=True,
+           g=np.random.default_rng(20261225))
 
     # transposed conv 2d
     x = _rand(rng, (2, 3, 1, 3), -2, 2)

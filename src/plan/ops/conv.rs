@@ -182,12 +182,13 @@ pub fn conv(
     }
 }
 
-/// Output rows per `conv_sg4` invocation for an output of `h` rows: 4 (each loaded input
-/// row then feeds 3 output rows: 6 rows loaded per 4 instead of 3 per 1), fewer for
-/// images of fewer rows; 1 for the other forms.
-pub fn conv_rows(form: KernelForm, h: usize) -> usize {
+/// Output rows per `conv_sg4` invocation for an output of `h` rows and dilation `d`
+/// (its rows are `d` apart): 4 (each loaded input row then feeds 3 output rows: 6 rows
+/// loaded per 4 instead of 3 per 1), fewer where `rows x d` would pass the image; 1 for
+/// the other forms.
+pub fn conv_rows(form: KernelForm, h: usize, d: usize) -> usize {
     match form {
-        KernelForm::ConvSg4 => [4, 2, 1].into_iter().find(|&r| r <= h).unwrap_or(1),
+        KernelForm::ConvSg4 => [4, 2, 1].into_iter().find(|&r| r * d <= h).unwrap_or(1),
         _ => 1,
     }
 }
@@ -207,10 +208,12 @@ fn blocks(
     let nb = t.nb as usize;
     let per = form.windows();
     let win = |k: usize| Res::WeightsUniform(t.off + k.min(nblk - 1) as u32 * t.stride);
-    // conv_sg4's invocations: 4 pixels of `rows` output rows each (conv_rows).
-    let rows = conv_rows(form, p.hout as usize);
+    // conv_sg4's invocations: 4 pixels of `rows` output rows each (conv_rows), `d`
+    // apart; the rows come in blocks of `rows x d`, `d` invocation rows each.
+    let d = p.dw as usize;
+    let rows = conv_rows(form, p.hout as usize, d);
     let inv = match form {
-        KernelForm::ConvSg4 => (p.hout as usize).div_ceil(rows) * (p.wout as usize / 4),
+        KernelForm::ConvSg4 => (p.hout as usize).div_ceil(rows * d) * d * (p.wout as usize / 4),
         _ => npix.div_ceil(form.pixels()),
     };
     let (wg, mut constants) = if form.subgroup() {

@@ -47,7 +47,8 @@ pub fn heads(
         ("mask", Res::T(mask.t)),
         ("wts", Res::Weights),
     ];
-    let groups = split_groups(hw.div_ceil(64), frames);
+    // 8 pixels an invocation, 64 invocations a workgroup.
+    let groups = split_groups(hw.div_ceil(512), frames);
     let flops = (2 * frames * 2 * w.cin * hw) as u64;
     let form = choose(&Op::Heads, &g.tuning);
     g.push(form.dispatch(&p, &bind, groups, Vec::new(), flops));
