@@ -1,8 +1,8 @@
 // Direct convolutions for CPU adapters with subgroups: 3x3 stride-1 2D convs with
-// padding = dilation (conv_sg4) and 1x1 stride-1 convs (conv1_sg4, conv1_sg8), 4 pixels per invocation,
-// weights from conv_tiled.wgsl's 64 KiB uniform windows ([cin][tap][HB] x vec4 = 4
-// output channels, then HB bias vec4s). The row helpers and why they look as they do:
-// row_common.wgsl.
+// padding = dilation (conv_sg4) and 1x1 stride-1 convs (conv1_sg4, conv1_sg8), 4
+// pixels per invocation, weights from conv_tiled.wgsl's 64 KiB uniform windows
+// ([cin][tap][HB] x vec4 = 4 output channels, then HB bias vec4s). The row helpers and
+// why they look as they do: row_common.wgsl.
 
 //! include precision.wgsl
 //! f32 only
@@ -164,30 +164,29 @@ fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
     let b = array<vec4<f32>, 4>(wb[bias0], wb[bias0 + 1u], wb[bias0 + 2u], wb[bias0 + 3u]);
     let pix = u32(oy) * w + x0;
     if (u32(oy) < p.hout) {
-        conv_out4(f, pix, npix, p.co0, b[0], b[1], b[2], b[3], acc0, acc1, acc2, acc3);
+        conv_out4(f, pix, d, npix, p.co0, b[0], b[1], b[2], b[3], acc0, acc1, acc2, acc3);
     }
     if (ROWS > 1u && u32(oy) + d < p.hout) {
-        conv_out4(f, pix + d * w, npix, p.co0, b[0], b[1], b[2], b[3], acc4, acc5, acc6, acc7);
+        conv_out4(f, pix + d * w, d, npix, p.co0, b[0], b[1], b[2], b[3], acc4, acc5, acc6, acc7);
     }
     if (ROWS > 2u && u32(oy) + 2u * d < p.hout) {
-        conv_out4(f, pix + 2u * d * w, npix, p.co0, b[0], b[1], b[2], b[3], acc8, acc9, acc10, acc11);
+        conv_out4(f, pix + 2u * d * w, d, npix, p.co0, b[0], b[1], b[2], b[3], acc8, acc9, acc10, acc11);
     }
     if (ROWS > 3u && u32(oy) + 3u * d < p.hout) {
-        conv_out4(f, pix + 3u * d * w, npix, p.co0, b[0], b[1], b[2], b[3], acc12, acc13, acc14, acc15);
+        conv_out4(f, pix + 3u * d * w, d, npix, p.co0, b[0], b[1], b[2], b[3], acc12, acc13, acc14, acc15);
     }
 }
 
 // Bias, activation and stores of the 4 pixels x channels co0 .. co0 + 4*HB - 1
-// (accumulator j: channels co0 + 4j .. +3, column q: pixel pix + q s, s = p.dw: the
-// dilation of conv_sg4, 1 for the 1x1 entries).
-fn conv_out4(f: u32, pix: u32, npix: u32, co0: u32, b0: vec4<f32>, b1: vec4<f32>, b2: vec4<f32>,
+// (accumulator j: channels co0 + 4j .. +3, column q: pixel pix + q s; s is conv_sg4's
+// dilation, 1 for the 1x1 entries, whose pixels are adjacent whatever the dilation).
+fn conv_out4(f: u32, pix: u32, s: u32, npix: u32, co0: u32, b0: vec4<f32>, b1: vec4<f32>, b2: vec4<f32>,
              b3: vec4<f32>, a0: mat4x4<f32>, a1: mat4x4<f32>, a2: mat4x4<f32>, a3: mat4x4<f32>) {
     let z0 = mat4x4<f32>(b0, b0, b0, b0) + a0;
     let z1 = mat4x4<f32>(b1, b1, b1, b1) + a1;
     let z2 = mat4x4<f32>(b2, b2, b2, b2) + a2;
     let z3 = mat4x4<f32>(b3, b3, b3, b3) + a3;
     conv_store(f, pix, npix, co0, z0[0], z1[0], z2[0], z3[0]);
-    let s = p.dw;
     conv_store(f, pix + s, npix, co0, z0[1], z1[1], z2[1], z3[1]);
     conv_store(f, pix + 2u * s, npix, co0, z0[2], z1[2], z2[2], z3[2]);
     conv_store(f, pix + 3u * s, npix, co0, z0[3], z1[3], z2[3], z3[3]);
@@ -263,10 +262,10 @@ fn conv1_body(pair: bool, wid: vec3<u32>, lid: u32, sid: u32) {
         return;
     }
     let bias0 = p.a_ch + p.b_ch;
-    conv_out4(f, pix, npix, p.co0, wb[bias0 * HB], wb[bias0 * HB + 1u], wb[bias0 * HB + 2u],
+    conv_out4(f, pix, 1u, npix, p.co0, wb[bias0 * HB], wb[bias0 * HB + 1u], wb[bias0 * HB + 2u],
               wb[bias0 * HB + 3u], acc0, acc1, acc2, acc3);
     if (pair) {
-        conv_out4(f, pix, npix, p.co0 + 4u * HB, wb1[bias0 * HB], wb1[bias0 * HB + 1u],
+        conv_out4(f, pix, 1u, npix, p.co0 + 4u * HB, wb1[bias0 * HB], wb1[bias0 * HB + 1u],
                   wb1[bias0 * HB + 2u], wb1[bias0 * HB + 3u], acc4, acc5, acc6, acc7);
     }
 }
