@@ -339,7 +339,10 @@ fn main() {
             lstm(&ctx, 128, 128, h0 / 4, w0 / 16, 4, kind);
         }
     }
-    for kind in [Kind::Tiled(4), Kind::Plain] {
+    for kind in forms.iter().copied() {
+        if matches!(kind, Kind::Tiled(1)) {
+            continue;
+        }
         if want("convt", &kind.name()) {
             convt(&ctx, 32, 16, 5, h0, w0, kind);
             convt(&ctx, 64, 32, 5, h0 / 2, w0 / 4, kind);

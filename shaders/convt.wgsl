@@ -8,20 +8,9 @@
 
 //! include math.wgsl
 
-// plan::ops::convt's ConvTransposeP, field for field: `w_off` / `bias_off` for the
-// plain kernel (PyTorch layout), `co0` (the block's first output channel) for
-// convt_tiled4.
-struct ConvTranspose {
-    frames: u32, cin: u32, cout: u32, tin: u32,
-    hin: u32, win: u32, tout: u32, kt: u32,
-    in_off: u32, in_fs: u32, o_off: u32, o_fs: u32,
-    w_off: u32, bias_off: u32, act: u32, co0: u32,
-}
+//! include convt_params.wgsl
 
-@group(0) @binding(0) var<storage, read_write> src: array<f32>;
-@group(0) @binding(1) var<storage, read_write> dst: array<f32>;
 @group(0) @binding(2) var<storage, read> wts: array<f32>;
-@group(0) @binding(3) var<uniform> p: ConvTranspose;
 
 @compute @workgroup_size(64)
 fn convt(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {

@@ -347,8 +347,11 @@ fn convt_case(name: &str) {
         cw.tiled.is_some(),
         "{name}: the tiled form is one under test"
     );
-    // The plain kernel (one pixel per invocation), CPU adapters' tiled 4-pixel one, and
-    // the GPU form at f32 and f16 (on the Limits::default() context).
+    // The plain kernel (one pixel per invocation), CPU adapters' tiled 4-pixel one, the
+    // subgroup one (lavapipe's own choice), and the GPU form at f32 and f16 (on the
+    // Limits::default() context).
+    let sg = Tuning::for_context(common::ctx());
+    assert!(sg.subgroups, "subgroup CPU adapter expected (lavapipe)");
     for (tuning, entry, precision) in [
         (Tuning::one_pixel(), "convt", Precision::F32),
         (
@@ -356,6 +359,7 @@ fn convt_case(name: &str) {
             "convt_tiled4",
             Precision::F32,
         ),
+        (sg, "convt_sg4", Precision::F32),
         (Tuning::gpu(), "convt_gemm", Precision::F32),
         (Tuning::gpu(), "convt_gemm", Precision::F16),
     ] {
@@ -407,6 +411,15 @@ fn convt3d_overlapping_time_taps() {
 #[test]
 fn convt2d_two_column_tiles() {
     convt_case("convt2d_wide");
+}
+
+/// 37 output channels: three blocks of up to 16 (the last with one partial vec4), so
+/// convt_sg4's and convt_tiled4's block offsets and channel masks are exercised; 7
+/// input channels, 2x9 input pixels (18 pairs: a partial last invocation), two
+/// frames, bias.
+#[test]
+fn convt2d_three_blocks() {
+    convt_case("convt2d_blocks");
 }
 
 /// The one-pixel forms (`Tuning::one_pixel`, the GPU path before `lstm_gemm`; the GPU

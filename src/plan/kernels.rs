@@ -131,7 +131,7 @@ forms! {
     // Direct convs.
     Conv, ConvTiled, ConvTiled4, ConvSg4, Conv1Sg4, Conv1Sg8,
     // Transposed convs.
-    Convt, ConvtTiled4,
+    Convt, ConvtTiled4, ConvtSg4,
     // The GPU forms of both (implicit GEMM, one dispatch per op).
     ConvGemm, ConvGemmRows, ConvtGemm,
     // Conv-LSTM cells.
@@ -235,8 +235,8 @@ impl KernelForm {
     pub fn pixels(self) -> usize {
         use KernelForm::*;
         match self {
-            ConvTiled4 | ConvSg4 | Conv1Sg4 | Conv1Sg8 | ConvtTiled4 | LstmTiled4 | LstmSgW1
-            | LstmSgW2 | LstmSgW4 | LstmSgW8 => 4,
+            ConvTiled4 | ConvSg4 | Conv1Sg4 | Conv1Sg8 | ConvtTiled4 | ConvtSg4 | LstmTiled4
+            | LstmSgW1 | LstmSgW2 | LstmSgW4 | LstmSgW8 => 4,
             // Two 2x2 tiles side by side.
             LstmWino2 => 8,
             _ => 1,
@@ -336,7 +336,7 @@ const GEMM: &[&str] = &["WM", "WN"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 31] = {
+const DESCS: [(KernelForm, KernelDesc); 32] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -348,6 +348,7 @@ const DESCS: [(KernelForm, KernelDesc); 31] = {
         (K::Conv1Sg8, row("conv_sg.wgsl", "conv1_sg8", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
         (K::Convt, row("convt.wgsl", "convt", CONVT, 3, &[("src", 0), ("dst", 1), ("wts", 2)], &[], P::Storage)),
         (K::ConvtTiled4, row("convt.wgsl", "convt_tiled4", CONVT, 3, &[("src", 0), ("dst", 1), ("wb", 4)], &["NB"], P::ConvBlocks)),
+        (K::ConvtSg4, row("convt_sg.wgsl", "convt_sg4", CONVT, 3, &[("src", 0), ("dst", 1), ("wb", 4)], &["NB", "WG"], P::ConvBlocks)),
         (K::ConvGemm, row("conv_gemm.wgsl", "conv_gemm", CONV, 4, &CONV_STORAGE, GEMM_TILE, P::Storage)),
         (K::ConvGemmRows, row("conv_gemm_rows.wgsl", "conv_gemm_rows", CONV, 4, &CONV_STORAGE, GEMM_ROWS_TILE, P::Storage)),
         (K::ConvtGemm, row("conv_gemm.wgsl", "convt_gemm", CONVT, 5, &[("src_a", 0), ("dst", 2), ("wts", 3)], GEMM_TILE, P::Storage)),
@@ -498,7 +499,10 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
                 K::ConvTiled
             }
         }
+        // With subgroups, all 8 spatial taps of an input value in one invocation
+        // (convt_sg.wgsl); without, one tap per workgroup row.
         Op::ConvTranspose { w } => match (w.tiled, conv4) {
+            (Some(_), true) if t.subgroups => K::ConvtSg4,
             (Some(_), true) => K::ConvtTiled4,
             _ => K::Convt,
         },

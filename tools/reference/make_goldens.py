@@ -470,6 +470,17 @@ def make_ops():
     _save_op("convt2d_wide", {"x": x, "weight": w, "bias": b, "y": y},
              {"stride": "2,4", "padding": "0,0"})
     names.append("convt2d_wide")
+    # Three output-channel blocks of the windowed forms (37 = 16 + 16 + 5, the last
+    # vec4 partial), 7 input channels, 2x9 input pixels (18 pairs: a partial last
+    # 4-pair invocation), two frames, bias. Its own generator.
+    g = np.random.default_rng(20261224)
+    x = _rand(g, (2, 7, 2, 9), -2, 2)
+    w = _rand(g, (7, 37, 2, 4)) * math.sqrt(3.0 / 7)
+    b = _rand(g, (37,), -0.5, 0.5)
+    y = F.conv_transpose2d(x, w, b, stride=(2, 4))
+    _save_op("convt2d_blocks", {"x": x, "weight": w, "bias": b, "y": y},
+             {"stride": "2,4", "padding": "0,0"})
+    names.append("convt2d_blocks")
 
     # 3-D branch memory reinterpretation with the two 1x1x1 convs
     B, M, C, D, h, w_ = 2, 5, 6, 4, 2, 3

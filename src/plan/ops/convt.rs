@@ -1,13 +1,15 @@
 //! The transposed conv, kernel `(kt, 2, 4)` = stride `(1, 2, 4)`: `convt_gemm` (the GPU
 //! form: implicit GEMM over rows (frame, output time, input pixel) x columns (output
-//! channel, spatial tap), one dispatch), `convt` (storage weights) and `convt_tiled4`
-//! (uniform windows, 4 pixels per invocation).
+//! channel, spatial tap), one dispatch), `convt` (storage weights), `convt_tiled4`
+//! (uniform windows, 4 pixels per invocation, one tap per workgroup row) and
+//! `convt_sg4` (the same windows, 4 pixels x all 8 taps per invocation, weights shared
+//! over a subgroup).
 
 use super::conv::GemmTile;
 use super::Act;
 use crate::model::pack::ConvW;
 use crate::plan::graph::{Graph, Res, Slice};
-use crate::plan::kernels::{choose, uniform_struct, KernelForm, Op};
+use crate::plan::kernels::{choose, uniform_struct, workgroup_for, KernelForm, Op};
 
 uniform_struct! {
     /// `struct ConvTranspose` of shaders/convt.wgsl.
@@ -77,6 +79,26 @@ pub fn convt(
                 let constants = vec![("NB", tc.nb as u64)];
                 let flops = flops_per_co * n as u64;
                 g.push(KernelForm::ConvtTiled4.dispatch(&q, &bind, groups, constants, flops));
+            }
+        }
+        (KernelForm::ConvtSg4, Some(tc)) => {
+            // Workgroup row y = the vec4 of the block's output channels (NB of them);
+            // each invocation 4 (output time, input pixel) pairs x the 8 spatial taps.
+            let pairs = tout * h * ww;
+            let wg = workgroup_for(pairs);
+            let groups = [pairs.div_ceil(4 * wg) as u32, tc.nb, frames as u32];
+            for k in 0..tc.blocks {
+                let mut q = p;
+                q.co0 = k * tc.nb * 4;
+                let n = (w.cout - (k * tc.nb * 4) as usize).min(4 * tc.nb as usize);
+                let bind = [
+                    io[0],
+                    io[1],
+                    ("wb", Res::WeightsUniform(tc.off + k * tc.stride)),
+                ];
+                let constants = vec![("NB", tc.nb as u64), ("WG", wg as u64)];
+                let flops = flops_per_co * n as u64;
+                g.push(KernelForm::ConvtSg4.dispatch(&q, &bind, groups, constants, flops));
             }
         }
         _ => {
