@@ -174,6 +174,131 @@ fn cell_step(W: u32, wid: vec3<u32>, lid: u32, sid: u32) {
     }
 }
 
+// Window w's part of one input channel's 8-pixel row (halves a, b).
+fn apply_w8(w: u32, i0: u32, i1: u32, a: Row6, b: Row6) {
+    var l1 = vec4<f32>(0.0);
+    if (HB > 2u) {
+        l1 = win_load(w, i1);
+    }
+    apply_window8(w * HB, win_load(w, i0), l1, a, b);
+}
+
+// One input channel's row of 8 pixels against W windows (W a constant per entry,
+// W * HB <= 8; written out as chan is, so every accumulator index is a constant).
+fn chan8(W: u32, wi: u32, a: Row6, b: Row6) {
+    let i0 = min(wi + lane, 4095u);
+    let i1 = min(wi + 8u + lane, 4095u);
+    apply_w8(0u, i0, i1, a, b);
+    if (W > 1u) {
+        apply_w8(1u, i0, i1, a, b);
+    }
+    if (W > 2u) {
+        apply_w8(2u, i0, i1, a, b);
+        apply_w8(3u, i0, i1, a, b);
+    }
+    if (W > 4u) {
+        apply_w8(4u, i0, i1, a, b);
+        apply_w8(5u, i0, i1, a, b);
+        apply_w8(6u, i0, i1, a, b);
+        apply_w8(7u, i0, i1, a, b);
+    }
+}
+
+// The 8-pixel cells: 8 pixels of one row per invocation (w % 8 == 0, the planner
+// checks), W * HB <= 8 hidden channels, accumulators s (pixels 0-3) and s + 8 (pixels
+// 4-7). Each weight vec4 a lane loads, and each broadcast of it, feeds 8 pixels where
+// cell_step's feed 4; an input texel group is 10 fetches for 8 pixels instead of 6 for
+// 4 (plan::kernels::sg8_windows has the measurements).
+fn cell_step8(W: u32, wid: vec3<u32>, lid: u32, sid: u32) {
+    lane = sid & 7u;
+    let hw = p.h * p.w;
+    let pix_raw = (wid.x * WG + lid) * 8u;
+    let pix = min(pix_raw, hw - 8u);
+    let f = wid.z;
+    let oy = i32(pix / p.w);
+    let x0 = pix % p.w;
+    let left = x0 > 0u;
+    let right = x0 + 8u < p.w;
+    let xl = i32(select(0u, x0 - 1u, left));
+    let xr = i32(select(p.w - 1u, x0 + 8u, right));
+    let xi = i32(x0);
+    clear_acc(16u);
+    let groups = tex_groups();
+    for (var ky = 0; ky < 3; ky++) {
+        let iy = oy + ky - 1;
+        let vy = iy >= 0 && iy < i32(p.h);
+        let row = clamp(iy, 0, i32(p.h) - 1);
+        let mrow = select(0.0, 1.0, vy);
+        let ml = select(0.0, mrow, left);
+        let mr = select(0.0, mrow, right);
+        let tap0 = u32(ky * 3);
+        for (var g = 0u; g < groups; g++) {
+            // Ten texels: the row's values at x0-1 .. x0+8 of channels 4g .. 4g+3.
+            let y = row + i32(p.h * g);
+            let t0 = textureLoad(xt, vec2<i32>(xl, y), f, 0) * ml;
+            let t1 = textureLoad(xt, vec2<i32>(xi, y), f, 0) * mrow;
+            let t2 = textureLoad(xt, vec2<i32>(xi + 1, y), f, 0) * mrow;
+            let t3 = textureLoad(xt, vec2<i32>(xi + 2, y), f, 0) * mrow;
+            let t4 = textureLoad(xt, vec2<i32>(xi + 3, y), f, 0) * mrow;
+            let t5 = textureLoad(xt, vec2<i32>(xi + 4, y), f, 0) * mrow;
+            let t6 = textureLoad(xt, vec2<i32>(xi + 5, y), f, 0) * mrow;
+            let t7 = textureLoad(xt, vec2<i32>(xi + 6, y), f, 0) * mrow;
+            let t8 = textureLoad(xt, vec2<i32>(xi + 7, y), f, 0) * mrow;
+            let t9 = textureLoad(xt, vec2<i32>(xr, y), f, 0) * mr;
+            let tg = tex_group(g);
+            for (var k = 0u; k < tg.n; k++) {
+                let a = Row6(vec4<f32>(t0[k], t1[k], t2[k], t3[k]), t4[k], t5[k]);
+                let b = Row6(vec4<f32>(t4[k], t5[k], t6[k], t7[k]), t8[k], t9[k]);
+                chan8(W, ((tg.cat + k) * 9u + tap0) * HB, a, b);
+            }
+        }
+    }
+    if (pix_raw >= hw) {
+        return;
+    }
+    let bias0 = (p.a_ch + p.b_ch + p.hid) * 9u * HB;
+    let n = W * HB;
+    let c0 = p.ch0;
+    let b0 = slot_bias(0u, bias0);
+    let b1 = slot_bias(1u, bias0);
+    let b2 = slot_bias(2u, bias0);
+    let b3 = slot_bias(3u, bias0);
+    cell_out4(pix, f, c0, min(n, 4u), b0, b1, b2, b3, acc0, acc1, acc2, acc3);
+    cell_out4(pix + 4u, f, c0, min(n, 4u), b0, b1, b2, b3, acc8, acc9, acc10, acc11);
+    if (n > 4u) {
+        let b4 = slot_bias(4u, bias0);
+        let b5 = slot_bias(5u, bias0);
+        let b6 = slot_bias(6u, bias0);
+        let b7 = slot_bias(7u, bias0);
+        cell_out4(pix, f, c0 + 4u, n - 4u, b4, b5, b6, b7, acc4, acc5, acc6, acc7);
+        cell_out4(pix + 4u, f, c0 + 4u, n - 4u, b4, b5, b6, b7, acc12, acc13, acc14, acc15);
+    }
+}
+
+@compute @workgroup_size(WG)
+fn lstm_sg8_w1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+               @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step8(1u, wid, lid, sid);
+}
+
+@compute @workgroup_size(WG)
+fn lstm_sg8_w2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+               @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step8(2u, wid, lid, sid);
+}
+
+@compute @workgroup_size(WG)
+fn lstm_sg8_w4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+               @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step8(4u, wid, lid, sid);
+}
+
+@compute @workgroup_size(WG)
+fn lstm_sg8_w8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+               @builtin(subgroup_invocation_id) sid: u32) {
+    cell_step8(8u, wid, lid, sid);
+}
+
 // The gate biases of accumulator s (window s / HB, its channel s % HB; slots past
 // W * HB read something harmless and are not stored).
 fn slot_bias(s: u32, bias0: u32) -> vec4<f32> {

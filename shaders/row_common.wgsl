@@ -110,6 +110,34 @@ fn apply_window(s0: u32, l0: vec4<f32>, l1: vec4<f32>, lo: vec4<f32>, e4: f32, e
     }
 }
 
+// Both halves of an 8-pixel row (lstm_sg8_*): the tap weights w0..w2 into accumulator s
+// (pixels 0-3, row values a) and s + 8 (pixels 4-7, row values b).
+fn add_ch2(s: u32, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, a: Row6, b: Row6) {
+    add_ch(s, w0, w1, w2, a.lo, a.e4, a.e5);
+    add_ch(s + 8u, w0, w1, w2, b.lo, b.e4, b.e5);
+}
+
+// apply_window for 8 pixels of a row: each weight vec4 broadcast once and applied to
+// both halves (accumulators s0 .. s0+HB-1 and s0+8 ..), so a load and a broadcast feed
+// 8 pixels instead of 4.
+fn apply_window8(s0: u32, l0: vec4<f32>, l1: vec4<f32>, a: Row6, b: Row6) {
+    if (HB == 4u) {
+        add_ch2(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l1, 0u), a, b);
+        add_ch2(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 1u), a, b);
+        add_ch2(s0 + 2u, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 6u), subgroupBroadcast(l1, 2u), a, b);
+        add_ch2(s0 + 3u, subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 7u), subgroupBroadcast(l1, 3u), a, b);
+    } else if (HB == 3u) {
+        add_ch2(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 6u), a, b);
+        add_ch2(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l0, 7u), a, b);
+        add_ch2(s0 + 2u, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 0u), a, b);
+    } else if (HB == 2u) {
+        add_ch2(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 4u), a, b);
+        add_ch2(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 5u), a, b);
+    } else {
+        add_ch2(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 2u), a, b);
+    }
+}
+
 // The 6 values of one row of src_a (`a`) or src_b around x0, x0+d, x0+2d, x0+3d (d the
 // dilation; x0-d and x0+4d masked or wrapped by the caller's xl / xr and masks m =
 // (left, row, row, row), mr), optionally clamped to [0, 6] (ReLU6 input); conv_sg4's.

@@ -136,6 +136,7 @@ forms! {
     ConvGemm, ConvGemmRows, ConvtGemm,
     // Conv-LSTM cells.
     LstmCell, LstmTiled, LstmTiledSmall, LstmTiled4, LstmSgW1, LstmSgW2, LstmSgW4, LstmSgW8,
+    LstmSg8W1, LstmSg8W2, LstmSg8W4, LstmSg8W8,
     LstmGemm, LstmGemmPre,
     // The subgroup cells' input texture.
     LstmPack,
@@ -223,9 +224,9 @@ impl KernelForm {
     /// `conv1_sg8`, 1 to 8 for `lstm_sg_w*`, else 1.
     pub fn windows(self) -> usize {
         match self {
-            KernelForm::Conv1Sg8 | KernelForm::LstmSgW2 => 2,
-            KernelForm::LstmSgW4 => 4,
-            KernelForm::LstmSgW8 => 8,
+            KernelForm::Conv1Sg8 | KernelForm::LstmSgW2 | KernelForm::LstmSg8W2 => 2,
+            KernelForm::LstmSgW4 | KernelForm::LstmSg8W4 => 4,
+            KernelForm::LstmSgW8 | KernelForm::LstmSg8W8 => 8,
             _ => 1,
         }
     }
@@ -237,8 +238,8 @@ impl KernelForm {
         match self {
             ConvTiled4 | ConvSg4 | Conv1Sg4 | Conv1Sg8 | ConvtTiled4 | ConvtSg4 | LstmTiled4
             | LstmSgW1 | LstmSgW2 | LstmSgW4 | LstmSgW8 => 4,
-            // Two 2x2 tiles side by side.
-            LstmWino2 => 8,
+            // Two 2x2 tiles side by side; 8 pixels of a row.
+            LstmWino2 | LstmSg8W1 | LstmSg8W2 | LstmSg8W4 | LstmSg8W8 => 8,
             _ => 1,
         }
     }
@@ -336,7 +337,7 @@ const GEMM: &[&str] = &["WM", "WN"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 32] = {
+const DESCS: [(KernelForm, KernelDesc); 36] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -360,6 +361,10 @@ const DESCS: [(KernelForm, KernelDesc); 32] = {
         (K::LstmSgW2, row("lstm_sg.wgsl", "lstm_sg_w2", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
         (K::LstmSgW4, row("lstm_sg.wgsl", "lstm_sg_w4", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
         (K::LstmSgW8, row("lstm_sg.wgsl", "lstm_sg_w8", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
+        (K::LstmSg8W1, row("lstm_sg.wgsl", "lstm_sg8_w1", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
+        (K::LstmSg8W2, row("lstm_sg.wgsl", "lstm_sg8_w2", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
+        (K::LstmSg8W4, row("lstm_sg.wgsl", "lstm_sg8_w4", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
+        (K::LstmSg8W8, row("lstm_sg.wgsl", "lstm_sg8_w8", LSTM, 7, &LSTM_SG, SG, P::LstmBlocks)),
         (K::LstmGemm, row("lstm_gemm.wgsl", "lstm_gemm", LSTM, 7, &LSTM_GEMM, GEMM, P::LstmAnyStorage)),
         (K::LstmGemmPre, row("lstm_gemm.wgsl", "lstm_gemm_pre", LSTM, 7, &LSTM_PRE, GEMM, P::LstmAnyStorage)),
         (K::LstmPack, row("lstm_pack.wgsl", "lstm_pack", LSTM, 7, &[("src_a", 0), ("src_b", 1), ("src_h", 2), ("xt_out", 15)], &[], P::None)),
@@ -538,6 +543,15 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
             if !sg && pixels < SMALL_PIXELS && lstm_block_stride(blocks).is_some() {
                 return K::LstmTiledSmall;
             }
+            // 8 pixels of a row per invocation where the width allows.
+            if sg && width % 8 == 0 {
+                return match sg_windows_cap(*hb, blocks.len(), SG8_CHANNELS) {
+                    8 => K::LstmSg8W8,
+                    4 => K::LstmSg8W4,
+                    2 => K::LstmSg8W2,
+                    _ => K::LstmSg8W1,
+                };
+            }
             match (sg, sg_windows(*hb, blocks.len())) {
                 (true, 8) => K::LstmSgW8,
                 (true, 4) => K::LstmSgW4,
@@ -597,9 +611,23 @@ fn halo_patch(w: &ConvW, geom: &ConvGeom) -> bool {
 /// 20.5, 4 channels 82.7 / 42.7 / 21.3 (16 channels reading storage: 95.3 / 57.2 /
 /// 29.5). 8 keeps every entry in use (blocks of 4 or 3: 2 windows, of 2: 4, of 1: 8).
 pub fn sg_windows(hb: usize, blocks: usize) -> usize {
+    sg_windows_cap(hb, blocks, 8)
+}
+
+/// Hidden channels per invocation of the 8-pixel cells (`lstm_sg8_w*`, widths a
+/// multiple of 8): 8, as for the 4-pixel ones, so each weight vec4 a lane loads and
+/// broadcasts feeds 8 pixels instead of 4 (16 accumulators of 16 floats). Measured
+/// (`benches/kernels.rs lstm sg4`, AVX-512 EPYC, 3 runs each), KITTI level 0 / 1 / 2
+/// cells: 4-pixel 35.4-36.5 / 19.3-19.4 / 10.7-10.8 ms; 8-pixel with 4 channels
+/// 34.2-34.6 / 18.6 / 9.1-10.2; with 8 channels 34.7-35.0 / 17.6-17.7 / 9.5-9.6.
+pub const SG8_CHANNELS: usize = 8;
+
+/// The most of 8, 4, 2, 1 windows with at most `cap` channels and no more than there
+/// are blocks.
+pub fn sg_windows_cap(hb: usize, blocks: usize, cap: usize) -> usize {
     [8, 4, 2, 1]
         .into_iter()
-        .find(|&w| w <= blocks && w * hb <= 8)
+        .find(|&w| w <= blocks && w * hb <= cap)
         .unwrap_or(1)
 }
 
@@ -641,20 +669,23 @@ mod tests {
             tiled: Some((4, vec![0, 4096])),
             wino: None,
         };
-        let form = |cin: usize, h: usize, frames: usize| {
+        let form_w = |cin: usize, h: usize, frames: usize, width: usize| {
             let parts = [cin, 0, 0];
             let op = Op::Lstm {
                 w: &w,
-                pixels: h * 64 * frames,
-                width: 64,
-                texture: lstm_texture(parts, h, 64, frames),
+                pixels: h * width * frames,
+                width,
+                texture: lstm_texture(parts, h, width, frames),
             };
             choose(&op, &t)
         };
-        // 2 blocks of 4 channels: two windows per dispatch.
-        assert_eq!(form(32, 64, 1), KernelForm::LstmSgW2);
+        let form = |cin, h, frames| form_w(cin, h, frames, 64);
+        // 2 blocks of 4 channels: two windows per dispatch, 8 pixels an invocation
+        // (width 64), or 4 where the width is not a multiple of 8.
+        assert_eq!(form(32, 64, 1), KernelForm::LstmSg8W2);
+        assert_eq!(form_w(32, 64, 1, 36), KernelForm::LstmSgW2);
         // 2048 groups of 4 channels x 4 rows: 8192 rows, the most.
-        assert_eq!(form(8192, 4, 256), KernelForm::LstmSgW2);
+        assert_eq!(form(8192, 4, 256), KernelForm::LstmSg8W2);
         assert_eq!(form(8196, 4, 1), KernelForm::LstmTiled4);
         assert_eq!(form(32, 64, 257), KernelForm::LstmTiled4);
         // Groups of 4 per part: 5 + 2 + 4 channels take 2 + 1 + 1.

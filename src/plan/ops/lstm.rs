@@ -321,7 +321,12 @@ fn windows(
 ) {
     let (hw, hid) = ((p.h * p.w) as usize, p.hid as usize);
     let px = form.pixels();
-    let wg = if px == 4 { workgroup_for(hw) } else { 64 };
+    // workgroup_for counts 4-pixel invocations: the 8-pixel cells' are half as many.
+    let wg = if px >= 4 {
+        workgroup_for(hw * 4 / px)
+    } else {
+        64
+    };
     let per = form.windows();
     let constants = match form {
         _ if form.subgroup() => vec![("HB", hb as u64), ("WG", wg as u64)],
