@@ -472,12 +472,14 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
         let (hb, nblk) = cw.tiled.as_ref().map_or((0, 0), |t| (t.0, t.1.len()));
         let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
             _ if wino && cw.wino.is_some() && tuning.lstm_pixels == 4 => "lstm_wino2",
-            (4, true) if ww % 8 == 0 => match ops::sg_windows_cap(hb, nblk, ops::SG8_CHANNELS) {
-                8 => "lstm_sg8_w8",
-                4 => "lstm_sg8_w4",
-                2 => "lstm_sg8_w2",
-                _ => "lstm_sg8_w1",
-            },
+            (4, true) if ww % 8 == 0 && hh * ww * n >= ops::SG8_MIN_PIXELS => {
+                match ops::sg_windows_cap(hb, nblk, ops::SG8_CHANNELS) {
+                    8 => "lstm_sg8_w8",
+                    4 => "lstm_sg8_w4",
+                    2 => "lstm_sg8_w2",
+                    _ => "lstm_sg8_w1",
+                }
+            }
             (4, true) => match ops::sg_windows(hb, nblk) {
                 8 => "lstm_sg_w8",
                 4 => "lstm_sg_w4",

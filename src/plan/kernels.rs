@@ -543,8 +543,10 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
             if !sg && pixels < SMALL_PIXELS && lstm_block_stride(blocks).is_some() {
                 return K::LstmTiledSmall;
             }
-            // 8 pixels of a row per invocation where the width allows.
-            if sg && width % 8 == 0 {
+            // 8 pixels of a row per invocation where the width allows and the step
+            // still has 4 subgroups' worth of invocations (lavapipe spreads a dispatch
+            // over its threads by workgroup: nuScenes level 2, 4x16, would be one).
+            if sg && width % 8 == 0 && pixels >= SG8_MIN_PIXELS {
                 return match sg_windows_cap(*hb, blocks.len(), SG8_CHANNELS) {
                     8 => K::LstmSg8W8,
                     4 => K::LstmSg8W4,
@@ -613,6 +615,14 @@ fn halo_patch(w: &ConvW, geom: &ConvGeom) -> bool {
 pub fn sg_windows(hb: usize, blocks: usize) -> usize {
     sg_windows_cap(hb, blocks, 8)
 }
+
+/// The fewest pixels (h * w * frames) a step needs for the 8-pixel cells: 4 subgroups
+/// of 8 invocations, so each of lavapipe's threads (it spreads a dispatch over them by
+/// workgroup) has work. Measured (`bench --preset nuscenes --kernels`, interleaved
+/// twice): nuScenes level 2 (4x16: 8 invocations, one workgroup) 180 / 173 ms with the
+/// 8-pixel cells, 104 / 110 ms with the 4-pixel ones; KITTI level 2 (8x32: 32
+/// invocations) 357-429 -> 295-299 ms the other way.
+pub const SG8_MIN_PIXELS: usize = 8 * 8 * 4;
 
 /// Hidden channels per invocation of the 8-pixel cells (`lstm_sg8_w*`, widths a
 /// multiple of 8): 8, as for the 4-pixel ones, so each weight vec4 a lane loads and
@@ -684,6 +694,9 @@ mod tests {
         // (width 64), or 4 where the width is not a multiple of 8.
         assert_eq!(form(32, 64, 1), KernelForm::LstmSg8W2);
         assert_eq!(form_w(32, 64, 1, 36), KernelForm::LstmSgW2);
+        // And where 8-pixel invocations would be fewer than 4 subgroups' worth.
+        assert_eq!(form_w(32, 1, 3, 64), KernelForm::LstmSgW2);
+        assert_eq!(form_w(32, 1, 4, 64), KernelForm::LstmSg8W2);
         // 2048 groups of 4 channels x 4 rows: 8192 rows, the most.
         assert_eq!(form(8192, 4, 256), KernelForm::LstmSg8W2);
         assert_eq!(form(8196, 4, 1), KernelForm::LstmTiled4);
