@@ -10,6 +10,12 @@
 // address computation and a gather (0.57 G rgba texels/s: 9x the floats per second).
 // The cell reads each input value 3 x 3 x (hidden channels / 16) times, this kernel
 // once; ReLU6 is applied here, once per value, not per read.
+//
+// Two entries: lstm_pack4 (where every source offset is a multiple of 4, the planner
+// checks) reads each channel as vec4s of 4 pixels and writes 4 texels an invocation:
+// a storage load is a loop over the lanes whatever its width, so a vec4 brings 4
+// values for about 1.8 scalars' time (`bench --roofline`); lstm_pack, one texel an
+// invocation from scalar loads, takes any offsets.
 
 //! include precision.wgsl
 //! f32 only
@@ -56,5 +62,52 @@ fn lstm_pack(@builtin(global_invocation_id) gid: vec3<u32>) {
     let pix = y * p.w + x;
     for (var f = 0u; f < p.frames; f++) {
         textureStore(xt_out, vec2<u32>(x, y + p.h * g), f, group_values(t, f, pix));
+    }
+}
+
+// src_a, src_b and src_h again as vec4s (lstm_pack4).
+@group(0) @binding(16) var<storage, read_write> src_a4: array<vec4<f32>>;
+@group(0) @binding(17) var<storage, read_write> src_b4: array<vec4<f32>>;
+@group(0) @binding(18) var<storage, read_write> src_h4: array<vec4<f32>>;
+
+// Channel c of part `part` at pixels pix .. pix+3 of frame f (ReLU6 on a and b).
+fn quad(part: u32, f: u32, c: u32, pix: u32) -> vec4<f32> {
+    let hw = p.h * p.w;
+    if (part == 0u) {
+        let v = src_a4[(p.a_off + f * p.a_fs + c * hw + pix) / 4u];
+        return clamp(v, vec4<f32>(0.0), vec4<f32>(6.0));
+    } else if (part == 1u) {
+        let v = src_b4[(p.b_off + f * p.b_fs + c * hw + pix) / 4u];
+        return clamp(v, vec4<f32>(0.0), vec4<f32>(6.0));
+    }
+    return src_h4[(p.h_off + f * p.h_fs + c * hw + pix) / 4u];
+}
+
+// Invocation (i, g): texels 4i .. 4i+3 of the image (a row holds w / 4 of them; w % 4
+// == 0) of channel group g, for every frame. Channels past the part's last are 0
+// (loaded from its last channel, as group_values does).
+@compute @workgroup_size(64)
+fn lstm_pack4(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let hw = p.h * p.w;
+    let pix = gid.x * 4u;
+    if (pix >= hw) {
+        return;
+    }
+    let y = pix / p.w;
+    let x = pix % p.w;
+    let g = gid.z;
+    let t = tex_group(g);
+    let last = t.c + t.n - 1u;
+    let keep = vec3<f32>(f32(t.n > 1u), f32(t.n > 2u), f32(t.n > 3u));
+    let row = y + p.h * g;
+    for (var f = 0u; f < p.frames; f++) {
+        let c0 = quad(t.part, f, t.c, pix);
+        let c1 = quad(t.part, f, min(t.c + 1u, last), pix) * keep.x;
+        let c2 = quad(t.part, f, min(t.c + 2u, last), pix) * keep.y;
+        let c3 = quad(t.part, f, min(t.c + 3u, last), pix) * keep.z;
+        textureStore(xt_out, vec2<u32>(x, row), f, vec4<f32>(c0.x, c1.x, c2.x, c3.x));
+        textureStore(xt_out, vec2<u32>(x + 1u, row), f, vec4<f32>(c0.y, c1.y, c2.y, c3.y));
+        textureStore(xt_out, vec2<u32>(x + 2u, row), f, vec4<f32>(c0.z, c1.z, c2.z, c3.z));
+        textureStore(xt_out, vec2<u32>(x + 3u, row), f, vec4<f32>(c0.w, c1.w, c2.w, c3.w));
     }
 }

@@ -429,6 +429,12 @@ fn lstm_case(name: &str) {
 }
 
 fn lstm_case_tuned(name: &str, tuning: Tuning) {
+    lstm_case_at(name, tuning, 0);
+}
+
+/// The cell with its input `x` at float `x_off` of its tensor (an offset that is not a
+/// multiple of 4 makes the subgroup forms pack with scalar loads, `lstm_pack`).
+fn lstm_case_at(name: &str, tuning: Tuning, x_off: usize) {
     let f = load(name);
     let (x, h, c) = (
         f.f32("x").unwrap(),
@@ -450,13 +456,13 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
         tuning,
         ..Graph::default()
     };
-    let tx = g.pinned(x.data.len(), "x");
+    let tx = g.pinned(x_off + x.data.len(), "x");
     let th = g.pinned(h.data.len(), "h");
     let tc = g.pinned(c.data.len(), "c");
     let to = g.pinned(h.data.len(), "h_out");
     let chw = hid * hh * ww;
     let io = LstmIo {
-        a: whole(tx, cx * hh * ww),
+        a: at(tx, x_off, cx * hh * ww),
         a_ch: cx,
         b: None,
         h: Some(whole(th, chw)),
@@ -489,13 +495,21 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
             (4, false) => "lstm_tiled4",
             _ => "lstm_tiled",
         };
-        // The subgroup forms read a texture a pack dispatch writes first.
-        let packs = g.ops.iter().filter(|o| o.entry == "lstm_pack").count();
-        assert_eq!(packs, entry.starts_with("lstm_sg") as usize, "{name}: pack");
+        // The subgroup forms read a texture a pack dispatch writes first: vec4 loads
+        // where the offsets are multiples of 4, else scalar ones.
+        let pack = if x_off % 4 == 0 {
+            "lstm_pack4"
+        } else {
+            "lstm_pack"
+        };
+        let packs = g.ops.iter().filter(|o| o.entry == pack).count();
+        assert_eq!(
+            packs,
+            entry.starts_with("lstm_sg") as usize,
+            "{name}: {pack}"
+        );
         assert!(
-            g.ops
-                .iter()
-                .all(|o| o.entry == entry || o.entry == "lstm_pack"),
+            g.ops.iter().all(|o| o.entry == entry || o.entry == pack),
             "{name}: kernel under test"
         );
     } else if cw.tiled.is_some() {
@@ -505,10 +519,13 @@ fn lstm_case_tuned(name: &str, tuning: Tuning) {
             "{name}: kernel under test"
         );
     }
+    let xs: Vec<f32> = std::iter::repeat_n(f32::NAN, x_off)
+        .chain(x.data.iter().copied())
+        .collect();
     let r = run(
         &g,
         &pack,
-        &[(tx, &x.data), (th, &h.data), (tc, &c.data)],
+        &[(tx, &xs), (th, &h.data), (tc, &c.data)],
         &[to, tc],
     );
     check(&format!("{name}.h"), &r[0], &f.f32("h_out").unwrap());
@@ -587,6 +604,16 @@ fn lstm_cell_subgroup_partial_last_pair() {
 
 /// 2 frames of 2x8 pixels: below SMALL_PIXELS, where the other kernels switch to
 /// weights from storage; the subgroup kernel takes it as it is (`lstm_sg_w2`).
+/// The subgroup cells with an input slice at an offset that is not a multiple of 4:
+/// the pack takes scalar loads (`lstm_pack`; NaN before the slice, so a vec4 load
+/// from the wrong place would show), the 4-pixel and the 8-pixel cells.
+#[test]
+fn lstm_cell_subgroup_unaligned_input() {
+    for name in ["lstm_4x64_hb2", "lstm_8x36"] {
+        lstm_case_at(name, Tuning::for_context(common::ctx()), 1);
+    }
+}
+
 #[test]
 fn lstm_cell_subgroup_small_image() {
     lstm_case_tuned("lstm_2x8_small", Tuning::for_context(common::ctx()));

@@ -139,7 +139,7 @@ forms! {
     LstmSg8W1, LstmSg8W2, LstmSg8W4, LstmSg8W8,
     LstmGemm, LstmGemmPre,
     // The subgroup cells' input texture.
-    LstmPack,
+    LstmPack, LstmPack4,
     // Winograd F(2x2,3x3) forms.
     LstmWino2,
     // Reductions, attention, heads.
@@ -337,7 +337,7 @@ const GEMM: &[&str] = &["WM", "WN"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 36] = {
+const DESCS: [(KernelForm, KernelDesc); 37] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -368,6 +368,7 @@ const DESCS: [(KernelForm, KernelDesc); 36] = {
         (K::LstmGemm, row("lstm_gemm.wgsl", "lstm_gemm", LSTM, 7, &LSTM_GEMM, GEMM, P::LstmAnyStorage)),
         (K::LstmGemmPre, row("lstm_gemm.wgsl", "lstm_gemm_pre", LSTM, 7, &LSTM_PRE, GEMM, P::LstmAnyStorage)),
         (K::LstmPack, row("lstm_pack.wgsl", "lstm_pack", LSTM, 7, &[("src_a", 0), ("src_b", 1), ("src_h", 2), ("xt_out", 15)], &[], P::None)),
+        (K::LstmPack4, row("lstm_pack.wgsl", "lstm_pack4", LSTM, 7, &[("src_a4", 16), ("src_b4", 17), ("src_h4", 18), ("xt_out", 15)], &[], P::None)),
         (K::LstmWino2, row("lstm_wino.wgsl", "lstm_wino2", LSTM, 7, &LSTM_WINO, SG, P::LstmWino)),
         (K::InstanceNorm, row("norm.wgsl", "instance_norm", STAT, 2, &[("buf", 0)], &[], P::None)),
         (K::InstanceNormSeq, row("norm.wgsl", "instance_norm_seq", STAT, 2, &[("buf", 0)], &[], P::None)),
@@ -415,6 +416,12 @@ pub enum Op<'a> {
     PlaneMean {
         /// Pixels per plane.
         hw: usize,
+    },
+    /// The subgroup Conv-LSTM step's input texture.
+    LstmPack {
+        /// Whether every source offset and frame stride is a multiple of 4 (with the
+        /// image's pixels, which the subgroup cells need a multiple of 4 a row).
+        aligned: bool,
     },
     /// The attention window's initial fill.
     WindowInit,
@@ -567,6 +574,8 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
         Op::InstanceNorm { .. } => K::InstanceNorm,
         Op::PlaneMean { hw } if conv4 && hw <= SEQ_HW => K::PlaneMeanSeq,
         Op::PlaneMean { .. } => K::PlaneMean,
+        Op::LstmPack { aligned: true } => K::LstmPack4,
+        Op::LstmPack { aligned: false } => K::LstmPack,
         Op::WindowInit => K::WindowInit,
         Op::AttChanGate => K::AttChanGate,
         Op::AttCombine => K::AttCombine,

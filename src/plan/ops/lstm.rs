@@ -162,12 +162,30 @@ fn sg_input(
     let tex = Res::Tex(g.texture(texture));
     let (inputs, mut cell): (Vec<_>, Vec<_>) =
         io.into_iter().partition(|(n, _)| n.starts_with("src_"));
-    let mut pack = inputs;
+    let offsets = [p.a_off, p.a_fs, p.b_off, p.b_fs, p.h_off, p.h_fs];
+    let aligned = (p.h * p.w) % 4 == 0 && offsets.iter().all(|o| o % 4 == 0);
+    let form = choose(&Op::LstmPack { aligned }, &g.tuning);
+    let layers = texture.height / p.h.max(1);
+    let (mut pack, groups) = if form == KernelForm::LstmPack4 {
+        // The same tensors read as vec4s; one invocation per 4 texels of a group.
+        let v4 = inputs.into_iter().map(|(n, r)| (vec4_name(n), r)).collect();
+        (v4, [(p.h * p.w).div_ceil(256), 1, layers])
+    } else {
+        (inputs, [p.w.div_ceil(64), p.h, layers])
+    };
     pack.push(("xt_out", tex));
-    let groups = [p.w.div_ceil(64), p.h, texture.height / p.h.max(1)];
-    g.push(KernelForm::LstmPack.dispatch(p, &pack, groups, Vec::new(), 0));
+    g.push(form.dispatch(p, &pack, groups, Vec::new(), 0));
     cell.push(("xt", tex));
     cell
+}
+
+/// `lstm_pack4`'s name for a source's vec4 view.
+fn vec4_name(n: &'static str) -> &'static str {
+    match n {
+        "src_a" => "src_a4",
+        "src_b" => "src_b4",
+        _ => "src_h4",
+    }
 }
 
 /// The GPU form's workgroup, `(WM, WN)` invocations: WN hidden channels (4, 8 or 16:
