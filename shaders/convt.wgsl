@@ -113,14 +113,9 @@ fn convt_tiled4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     var a2 = mat4x4<f32>();
     var a3 = mat4x4<f32>();
     for (var kz = 0u; kz < p.kt; kz++) {
-        // Time taps overlap (stride 1): out(t) sums in(t - kz); missing frames add 0.
-        let it = ot - vec4<i32>(i32(kz));
-        let ok = it >= vec4<i32>(0) & it < vec4<i32>(i32(p.tin));
-        let m = select(vec4<f32>(0.0), vec4<f32>(1.0), ok);
-        let ib = vec4<u32>(clamp(it, vec4<i32>(0), vec4<i32>(i32(p.tin) - 1))) * hw_in + sp;
+        let tt = time_tap(ot, kz, sp);
         for (var ci = 0u; ci < p.cin; ci++) {
-            let o = base + ci * cs;
-            let v = vec4<f32>(src[o + ib.x], src[o + ib.y], src[o + ib.z], src[o + ib.w]) * m;
+            let v = tap_values(base + ci * cs, tt);
             let wi = (ci * taps + kz * 8u + tap) * NB;
             a0 += outer4(wb[wi], v);
             if (NB > 1u) { a1 += outer4(wb[wi + 1u], v); }

@@ -89,14 +89,9 @@ fn convt_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
     t6 = mat4x4<f32>();
     t7 = mat4x4<f32>();
     for (var kz = 0u; kz < p.kt; kz++) {
-        // Time taps overlap (stride 1): out(t) sums in(t - kz); missing frames add 0.
-        let it = ot - vec4<i32>(i32(kz));
-        let ok = it >= vec4<i32>(0) & it < vec4<i32>(i32(p.tin));
-        let m = select(vec4<f32>(0.0), vec4<f32>(1.0), ok);
-        let ib = vec4<u32>(clamp(it, vec4<i32>(0), vec4<i32>(i32(p.tin) - 1))) * hw_in + sp;
+        let tt = time_tap(ot, kz, sp);
         for (var ci = 0u; ci < p.cin; ci++) {
-            let o = base + ci * cs;
-            let v = vec4<f32>(src[o + ib.x], src[o + ib.y], src[o + ib.z], src[o + ib.w]) * m;
+            let v = tap_values(base + ci * cs, tt);
             let l = wb[min((ci * taps + kz * 8u + lane) * NB + j, 4095u)];
             t0 = outer_fma(t0, subgroupBroadcast(l, 0u), v);
             t1 = outer_fma(t1, subgroupBroadcast(l, 1u), v);

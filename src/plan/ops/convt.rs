@@ -64,29 +64,19 @@ pub fn convt(
             let form = KernelForm::ConvtGemm;
             g.push(form.dispatch(&p, &bind, t.groups(m, n), t.constants(), flops));
         }
-        (KernelForm::ConvtTiled4, Some(tc)) => {
-            // Workgroup row y = the spatial tap (8 of them).
-            let groups = [(tout * h * ww).div_ceil(256) as u32, 8, frames as u32];
-            for k in 0..tc.blocks {
-                let mut q = p;
-                q.co0 = k * tc.nb * 4;
-                let n = (w.cout - (k * tc.nb * 4) as usize).min(4 * tc.nb as usize);
-                let bind = [
-                    io[0],
-                    io[1],
-                    ("wb", Res::WeightsUniform(tc.off + k * tc.stride)),
-                ];
-                let constants = vec![("NB", tc.nb as u64)];
-                let flops = flops_per_co * n as u64;
-                g.push(KernelForm::ConvtTiled4.dispatch(&q, &bind, groups, constants, flops));
-            }
-        }
-        (KernelForm::ConvtSg4, Some(tc)) => {
-            // Workgroup row y = the vec4 of the block's output channels (NB of them);
-            // each invocation 4 (output time, input pixel) pairs x the 8 spatial taps.
+        (form @ (KernelForm::ConvtTiled4 | KernelForm::ConvtSg4), Some(tc)) => {
+            // convt_tiled4: workgroup row y = the spatial tap (8 of them), 64 lanes of
+            // 4 (output time, input pixel) pairs; convt_sg4: row y = the vec4 of the
+            // block's output channels (NB of them), each invocation 4 pairs x 8 taps.
             let pairs = tout * h * ww;
-            let wg = workgroup_for(pairs);
-            let groups = [pairs.div_ceil(4 * wg) as u32, tc.nb, frames as u32];
+            let (groups, mut constants) = if form == KernelForm::ConvtSg4 {
+                let wg = workgroup_for(pairs);
+                let groups = [pairs.div_ceil(4 * wg) as u32, tc.nb, frames as u32];
+                (groups, vec![("WG", wg as u64)])
+            } else {
+                ([pairs.div_ceil(256) as u32, 8, frames as u32], Vec::new())
+            };
+            constants.push(("NB", tc.nb as u64));
             for k in 0..tc.blocks {
                 let mut q = p;
                 q.co0 = k * tc.nb * 4;
@@ -96,9 +86,8 @@ pub fn convt(
                     io[1],
                     ("wb", Res::WeightsUniform(tc.off + k * tc.stride)),
                 ];
-                let constants = vec![("NB", tc.nb as u64), ("WG", wg as u64)];
                 let flops = flops_per_co * n as u64;
-                g.push(KernelForm::ConvtSg4.dispatch(&q, &bind, groups, constants, flops));
+                g.push(form.dispatch(&q, &bind, groups, constants.clone(), flops));
             }
         }
         _ => {
