@@ -89,9 +89,9 @@ fn conv_row(a: bool, g: ConvAt, o: u32, relu6: bool, k: i32) -> Row6 {
 // weights (r a constant at every call site: written out, as a loop over r would index
 // the accumulators at run time).
 fn conv_out_row(s0: u32, w: RowW, t0: Row6, t1: Row6, t2: Row6) {
-    apply_window(s0, w.a0, w.b0, t0.lo, t0.e4, t0.e5);
-    apply_window(s0, w.a1, w.b1, t1.lo, t1.e4, t1.e5);
-    apply_window(s0, w.a2, w.b2, t2.lo, t2.e4, t2.e5);
+    apply_window(s0, w.a0, w.b0, t0, t0, false);
+    apply_window(s0, w.a1, w.b1, t1, t1, false);
+    apply_window(s0, w.a2, w.b2, t2, t2, false);
 }
 
 // One input channel (plane at `o` of src_a when `a`, a constant at each call site, else
@@ -204,11 +204,6 @@ fn add_ch1(s: u32, w: vec4<f32>, v: vec4<f32>) {
         case 6u: { acc6 = outer_fma(acc6, w, v); }
         default: { acc7 = outer_fma(acc7, w, v); }
     }
-}
-
-fn outer_fma(a: mat4x4<f32>, w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
-    return mat4x4<f32>(fma(w, vec4<f32>(v.x), a[0]), fma(w, vec4<f32>(v.y), a[1]),
-                       fma(w, vec4<f32>(v.z), a[2]), fma(w, vec4<f32>(v.w), a[3]));
 }
 
 // One input channel of a 1x1 conv against one window of HB vec4s (lane l < HB holds

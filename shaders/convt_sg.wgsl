@@ -29,11 +29,6 @@ var<private> t5: mat4x4<f32>;
 var<private> t6: mat4x4<f32>;
 var<private> t7: mat4x4<f32>;
 
-fn outer_fma(a: mat4x4<f32>, w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
-    return mat4x4<f32>(fma(w, vec4<f32>(v.x), a[0]), fma(w, vec4<f32>(v.y), a[1]),
-                       fma(w, vec4<f32>(v.z), a[2]), fma(w, vec4<f32>(v.w), a[3]));
-}
-
 // Activation and stores of one output pixel's 4 channels c0 .. c0+3 (z biased).
 fn store4(o: u32, npix: u32, c0: u32, z: vec4<f32>) {
     for (var c = 0u; c < 4u; c++) {

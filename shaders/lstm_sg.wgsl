@@ -52,12 +52,7 @@ fn apply_w(w: u32, wide: bool, i0: u32, i1: u32, a: Row6, b: Row6) {
     if (HB > 2u) {
         l1 = win_load(w, i1);
     }
-    let l0 = win_load(w, i0);
-    if (wide) {
-        apply_window8(w * HB, l0, l1, a, b);
-    } else {
-        apply_window(w * HB, l0, l1, a.lo, a.e4, a.e5);
-    }
+    apply_window(w * HB, win_load(w, i0), l1, a, b, wide);
 }
 
 // One input channel's row against W windows (W a constant per entry: 1, 2, 4 or 8;

@@ -21,3 +21,9 @@ fn sigmoid(x: f32) -> f32 {
 fn outer4(w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
     return mat4x4<f32>(w * v.x, w * v.y, w * v.z, w * v.w);
 }
+
+// a + outer4(w, v), each column one fma (the subgroup kernels' accumulator update).
+fn outer_fma(a: mat4x4<f32>, w: vec4<f32>, v: vec4<f32>) -> mat4x4<f32> {
+    return mat4x4<f32>(fma(w, vec4<f32>(v.x), a[0]), fma(w, vec4<f32>(v.y), a[1]),
+                       fma(w, vec4<f32>(v.z), a[2]), fma(w, vec4<f32>(v.w), a[3]));
+}

@@ -88,53 +88,37 @@ fn add_ch(s: u32, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, lo: vec4<f32>, e4
     }
 }
 
-// One input channel's row against one window holding HB channels: the weights of its
-// 3 taps x HB channels (3*HB vec4s, lane l holding vec4 l and 8 + l of them: lanes
-// past 3*HB hold a neighbour that is never broadcast), broadcast back from the lanes
-// and applied to accumulators s0 .. s0+HB-1. Weight of tap t, channel j = vec4 t*HB + j.
-fn apply_window(s0: u32, l0: vec4<f32>, l1: vec4<f32>, lo: vec4<f32>, e4: f32, e5: f32) {
-    if (HB == 4u) {
-        add_ch(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l1, 0u), lo, e4, e5);
-        add_ch(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 1u), lo, e4, e5);
-        add_ch(s0 + 2u, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 6u), subgroupBroadcast(l1, 2u), lo, e4, e5);
-        add_ch(s0 + 3u, subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 7u), subgroupBroadcast(l1, 3u), lo, e4, e5);
-    } else if (HB == 3u) {
-        add_ch(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 6u), lo, e4, e5);
-        add_ch(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l0, 7u), lo, e4, e5);
-        add_ch(s0 + 2u, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 0u), lo, e4, e5);
-    } else if (HB == 2u) {
-        add_ch(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 4u), lo, e4, e5);
-        add_ch(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 5u), lo, e4, e5);
-    } else {
-        add_ch(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 2u), lo, e4, e5);
+// acc_s += the row's 3 taps with weights w0..w2 for row values a (pixels 0-3) and,
+// with `wide` (lstm_sg8_*: 8 pixels of a row), acc_{s+8} += the same for b (pixels
+// 4-7); `wide` is a constant at every call site.
+fn add_rows(s: u32, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, a: Row6, b: Row6, wide: bool) {
+    add_ch(s, w0, w1, w2, a.lo, a.e4, a.e5);
+    if (wide) {
+        add_ch(s + 8u, w0, w1, w2, b.lo, b.e4, b.e5);
     }
 }
 
-// Both halves of an 8-pixel row (lstm_sg8_*): the tap weights w0..w2 into accumulator s
-// (pixels 0-3, row values a) and s + 8 (pixels 4-7, row values b).
-fn add_ch2(s: u32, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>, a: Row6, b: Row6) {
-    add_ch(s, w0, w1, w2, a.lo, a.e4, a.e5);
-    add_ch(s + 8u, w0, w1, w2, b.lo, b.e4, b.e5);
-}
-
-// apply_window for 8 pixels of a row: each weight vec4 broadcast once and applied to
-// both halves (accumulators s0 .. s0+HB-1 and s0+8 ..), so a load and a broadcast feed
-// 8 pixels instead of 4.
-fn apply_window8(s0: u32, l0: vec4<f32>, l1: vec4<f32>, a: Row6, b: Row6) {
+// One input channel's row against one window holding HB channels: the weights of its
+// 3 taps x HB channels (3*HB vec4s, lane l holding vec4 l and 8 + l of them: lanes
+// past 3*HB hold a neighbour that is never broadcast), broadcast back from the lanes
+// and applied to accumulators s0 .. s0+HB-1 (and, `wide`, s0+8 .. for the second 4
+// pixels: each broadcast then feeds 8 pixels). Weight of tap t, channel j = vec4
+// t*HB + j.
+fn apply_window(s0: u32, l0: vec4<f32>, l1: vec4<f32>, a: Row6, b: Row6, wide: bool) {
     if (HB == 4u) {
-        add_ch2(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l1, 0u), a, b);
-        add_ch2(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 1u), a, b);
-        add_ch2(s0 + 2u, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 6u), subgroupBroadcast(l1, 2u), a, b);
-        add_ch2(s0 + 3u, subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 7u), subgroupBroadcast(l1, 3u), a, b);
+        add_rows(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l1, 0u), a, b, wide);
+        add_rows(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 1u), a, b, wide);
+        add_rows(s0 + 2u, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 6u), subgroupBroadcast(l1, 2u), a, b, wide);
+        add_rows(s0 + 3u, subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 7u), subgroupBroadcast(l1, 3u), a, b, wide);
     } else if (HB == 3u) {
-        add_ch2(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 6u), a, b);
-        add_ch2(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l0, 7u), a, b);
-        add_ch2(s0 + 2u, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 0u), a, b);
+        add_rows(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 6u), a, b, wide);
+        add_rows(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 4u), subgroupBroadcast(l0, 7u), a, b, wide);
+        add_rows(s0 + 2u, subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 5u), subgroupBroadcast(l1, 0u), a, b, wide);
     } else if (HB == 2u) {
-        add_ch2(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 4u), a, b);
-        add_ch2(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 5u), a, b);
+        add_rows(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 2u), subgroupBroadcast(l0, 4u), a, b, wide);
+        add_rows(s0 + 1u, subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 3u), subgroupBroadcast(l0, 5u), a, b, wide);
     } else {
-        add_ch2(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 2u), a, b);
+        add_rows(s0, subgroupBroadcast(l0, 0u), subgroupBroadcast(l0, 1u), subgroupBroadcast(l0, 2u), a, b, wide);
     }
 }
 

@@ -479,7 +479,7 @@ fn lstm_case_at(name: &str, tuning: Tuning, x_off: usize) {
         let entry = match (tuning.lstm_pixels, tuning.subgroups && ww % 4 == 0) {
             _ if wino && cw.wino.is_some() && tuning.lstm_pixels == 4 => "lstm_wino2",
             (4, true) if ww % 8 == 0 && hh * ww * n >= ops::SG8_MIN_PIXELS => {
-                match ops::sg_windows_cap(hb, nblk, ops::SG8_CHANNELS) {
+                match ops::sg_windows(hb, nblk) {
                     8 => "lstm_sg8_w8",
                     4 => "lstm_sg8_w4",
                     2 => "lstm_sg8_w2",

@@ -550,24 +550,22 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
             if !sg && pixels < SMALL_PIXELS && lstm_block_stride(blocks).is_some() {
                 return K::LstmTiledSmall;
             }
+            if !sg {
+                return if lstm4 { K::LstmTiled4 } else { K::LstmTiled };
+            }
             // 8 pixels of a row per invocation where the width allows and the step
             // still has 4 subgroups' worth of invocations (lavapipe spreads a dispatch
             // over its threads by workgroup: nuScenes level 2, 4x16, would be one).
-            if sg && width % 8 == 0 && pixels >= SG8_MIN_PIXELS {
-                return match sg_windows_cap(*hb, blocks.len(), SG8_CHANNELS) {
-                    8 => K::LstmSg8W8,
-                    4 => K::LstmSg8W4,
-                    2 => K::LstmSg8W2,
-                    _ => K::LstmSg8W1,
-                };
-            }
-            match (sg, sg_windows(*hb, blocks.len())) {
-                (true, 8) => K::LstmSgW8,
-                (true, 4) => K::LstmSgW4,
-                (true, 2) => K::LstmSgW2,
-                (true, _) => K::LstmSgW1,
-                (false, _) if lstm4 => K::LstmTiled4,
-                _ => K::LstmTiled,
+            let wide = width % 8 == 0 && pixels >= SG8_MIN_PIXELS;
+            match (wide, sg_windows(*hb, blocks.len())) {
+                (false, 8) => K::LstmSgW8,
+                (false, 4) => K::LstmSgW4,
+                (false, 2) => K::LstmSgW2,
+                (false, _) => K::LstmSgW1,
+                (true, 8) => K::LstmSg8W8,
+                (true, 4) => K::LstmSg8W4,
+                (true, 2) => K::LstmSg8W2,
+                (true, _) => K::LstmSg8W1,
             }
         }
         Op::InstanceNorm { hw } if conv4 && hw <= SEQ_HW => K::InstanceNormSeq,
@@ -622,33 +620,25 @@ fn halo_patch(w: &ConvW, geom: &ConvGeom) -> bool {
 /// 20.5, 4 channels 82.7 / 42.7 / 21.3 (16 channels reading storage: 95.3 / 57.2 /
 /// 29.5). 8 keeps every entry in use (blocks of 4 or 3: 2 windows, of 2: 4, of 1: 8).
 pub fn sg_windows(hb: usize, blocks: usize) -> usize {
-    sg_windows_cap(hb, blocks, 8)
-}
-
-/// The fewest pixels (h * w * frames) a step needs for the 8-pixel cells: 4 subgroups
-/// of 8 invocations, so each of lavapipe's threads (it spreads a dispatch over them by
-/// workgroup) has work. Measured (`bench --preset nuscenes --kernels`, interleaved
-/// twice): nuScenes level 2 (4x16: 8 invocations, one workgroup) 180 / 173 ms with the
-/// 8-pixel cells, 104 / 110 ms with the 4-pixel ones; KITTI level 2 (8x32: 32
-/// invocations) 357-429 -> 295-299 ms the other way.
-pub const SG8_MIN_PIXELS: usize = 8 * 8 * 4;
-
-/// Hidden channels per invocation of the 8-pixel cells (`lstm_sg8_w*`, widths a
-/// multiple of 8): 8, as for the 4-pixel ones, so each weight vec4 a lane loads and
-/// broadcasts feeds 8 pixels instead of 4 (16 accumulators of 16 floats). Measured
-/// (`benches/kernels.rs lstm sg4`, AVX-512 EPYC, 3 runs each), KITTI level 0 / 1 / 2
-/// cells: 4-pixel 35.4-36.5 / 19.3-19.4 / 10.7-10.8 ms; 8-pixel with 4 channels
-/// 34.2-34.6 / 18.6 / 9.1-10.2; with 8 channels 34.7-35.0 / 17.6-17.7 / 9.5-9.6.
-pub const SG8_CHANNELS: usize = 8;
-
-/// The most of 8, 4, 2, 1 windows with at most `cap` channels and no more than there
-/// are blocks.
-pub fn sg_windows_cap(hb: usize, blocks: usize, cap: usize) -> usize {
     [8, 4, 2, 1]
         .into_iter()
-        .find(|&w| w <= blocks && w * hb <= cap)
+        .find(|&w| w <= blocks && w * hb <= 8)
         .unwrap_or(1)
 }
+
+/// The fewest pixels (h * w * frames) a step needs for the 8-pixel cells
+/// (`lstm_sg8_w*`, widths a multiple of 8; the same windows and 8 channels as the
+/// 4-pixel ones, so each weight vec4 a lane loads and broadcasts feeds 8 pixels instead
+/// of 4): 4 subgroups of 8 invocations, so each of lavapipe's threads (it spreads a
+/// dispatch over them by workgroup) has work. Measured (`bench --preset nuscenes
+/// --kernels`, interleaved twice): nuScenes level 2 (4x16: 8 invocations, one
+/// workgroup) 180 / 173 ms with the 8-pixel cells, 104 / 110 ms with the 4-pixel ones;
+/// KITTI level 2 (8x32: 32 invocations) 357-429 -> 295-299 ms the other way. At most 8
+/// channels there too (`benches/kernels.rs lstm sg4`, AVX-512 EPYC, 3 runs each, KITTI
+/// level 0 / 1 / 2 cells): 4-pixel 35.4-36.5 / 19.3-19.4 / 10.7-10.8 ms; 8-pixel with 4
+/// channels 34.2-34.6 / 18.6 / 9.1-10.2; with 8 channels 34.7-35.0 / 17.6-17.7 /
+/// 9.5-9.6.
+pub const SG8_MIN_PIXELS: usize = 8 * 8 * 4;
 
 /// Workgroup size of the 4-pixel kernels over `pixels`: 64, or smaller so a dispatch has
 /// at least 16 workgroups. Lavapipe spreads a dispatch over its threads by workgroup;

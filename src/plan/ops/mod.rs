@@ -11,9 +11,7 @@ pub mod norm;
 
 use super::graph::Slice;
 
-pub use super::kernels::{
-    sg_windows, sg_windows_cap, SEQ_HW, SG8_CHANNELS, SG8_MIN_PIXELS, SMALL_PIXELS,
-};
+pub use super::kernels::{sg_windows, SEQ_HW, SG8_MIN_PIXELS, SMALL_PIXELS};
 pub use attention::{att_chan_gate, att_combine, window_init, AttDims};
 pub use conv::{conv, ConvGeom, GemmTile};
 pub use convt::convt;
