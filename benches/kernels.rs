@@ -160,6 +160,26 @@ fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, ki
 }
 
 fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize, kind: Kind) {
+    let (t1, flops) = conv_reps(ctx, (cin, cout, frames, h, w), kind, 1);
+    let (t6, _) = conv_reps(ctx, (cin, cout, frames, h, w), kind, 6);
+    let t = (t6 - t1) / 5.0;
+    println!(
+        "conv3x3 {:<6} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
+        kind.name(),
+        t * 1e3,
+        flops / t / 1e9
+    );
+}
+
+/// The plan of [`conv`] with the op `reps` times: (median seconds, FLOPs of one op).
+/// Timed as a difference like [`convt`]: at 64x2048 the upload and readback are a
+/// third of one op's time.
+fn conv_reps(
+    ctx: &Context,
+    (cin, cout, frames, h, w): (usize, usize, usize, usize, usize),
+    kind: Kind,
+    reps: usize,
+) -> (f64, f64) {
     let hw = h * w;
     let tiled = !matches!(kind, Kind::Plain);
     let mut g = Graph {
@@ -186,29 +206,25 @@ fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usiz
         let (w, b) = (wts[..n_w].to_vec(), wts[n_w..].to_vec());
         pack_conv_tiled(&mut wts, &w, Some(&b), &mut cw);
     }
-    ops::conv(
-        &mut g,
-        Src {
-            s: whole(x, cin * hw),
-            ch: cin,
-            relu6: false,
-        },
-        None,
-        whole(y, cout * hw),
-        &cw,
-        ConvGeom::same2d(frames, h, w, 1, true),
-        Act::Leaky,
-    );
-    let flops = g.flops() as f64;
+    for _ in 0..reps {
+        ops::conv(
+            &mut g,
+            Src {
+                s: whole(x, cin * hw),
+                ch: cin,
+                relu6: false,
+            },
+            None,
+            whole(y, cout * hw),
+            &cw,
+            ConvGeom::same2d(frames, h, w, 1, true),
+            Act::Leaky,
+        );
+    }
+    let flops = g.flops() as f64 / reps as f64;
     let plan = Plan::new(ctx, &g, &wts, &[x], &[y]).unwrap();
     let xv = vec![0.5f32; frames * cin * hw];
-    let t = time(&plan, &[&xv], 3);
-    println!(
-        "conv3x3 {:<6} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
-        kind.name(),
-        t * 1e3,
-        flops / t / 1e9
-    );
+    (time(&plan, &[&xv], 3), flops)
 }
 
 /// The 2D transposed conv (kernel = stride = (2, 4)) of the last up block: `cin` ->
@@ -350,8 +366,12 @@ fn main() {
     }
     for kind in forms.iter().copied() {
         if want("conv", &kind.name()) {
-            conv(&ctx, 32, 32, 5, h0, w0, kind);
-            conv(&ctx, 16, 16, 5, h0 * 2, w0 * 4, kind);
+            // The decoder's largest: up block 1's convs at 32x512, block 0's at 64x2048.
+            conv(&ctx, 64, 32, 5, h0, w0, kind);
+            conv(&ctx, 32, 16, 5, h0 * 2, w0 * 4, kind);
+            conv(&ctx, 32, 16, 5, h0, w0, kind);
+            conv(&ctx, 32, 16, 5, h0 * 2, w0, kind);
+            conv(&ctx, 32, 16, 5, h0, w0 * 4, kind);
         }
     }
 }

@@ -74,59 +74,90 @@ struct ConvAt {
     use_r: bool,
 }
 
-// Input row k of an invocation's ROWS + 2 (k = 0: the row above its first output row).
-fn conv_row(a: bool, g: ConvAt, o: u32, relu6: bool, k: i32) -> Row6 {
+// Input row k of an invocation's ROWS + 2 (k = 0: the row above its first output row):
+// its values around pixels 0-3 (`a`) and, `wide` (conv_sg8: pixels x0 + d q, q < 8),
+// around pixels 4-7 (`b`; else `a` again, unused).
+struct ConvRow {
+    a: Row6,
+    b: Row6,
+}
+
+fn conv_row(a: bool, g: ConvAt, o: u32, relu6: bool, k: i32, wide: bool) -> ConvRow {
+    let d = p.dw;
     let iy = g.oy + (k - 1) * i32(p.dh);
     let vy = iy >= 0 && iy < i32(p.hout);
-    let row = u32(clamp(iy, 0, i32(p.hout) - 1)) * p.wout;
+    let row = o + u32(clamp(iy, 0, i32(p.hout) - 1)) * p.wout;
     let mrow = select(0.0, 1.0, vy);
     let m = vec4<f32>(select(0.0, mrow, g.use_l), mrow, mrow, mrow);
     let mr = select(0.0, mrow, g.use_r);
-    return row6(a, o + row, g.x0, p.dw, g.xl, g.xr, relu6, m, mr);
+    if (!wide) {
+        let r = row6(a, row, g.x0, d, g.xl, g.xr, relu6, m, mr);
+        return ConvRow(r, r);
+    }
+    // Pixels 0-3 and their right neighbour pixel 4 (inside: the width is a multiple of
+    // 8 d), then pixels 3-7 and the row's right neighbour (xr).
+    let x4 = g.x0 + 4u * d;
+    let lo = row6(a, row, g.x0, d, g.xl, x4, relu6, m, mrow);
+    let hi = row6(a, row, x4, d, x4 - d, g.xr, relu6, vec4<f32>(mrow), mr);
+    return ConvRow(lo, hi);
 }
 
-// Output row r (accumulators 4r ..) += its 3 input rows t0..t2 against the tap rows'
-// weights (r a constant at every call site: written out, as a loop over r would index
-// the accumulators at run time).
-fn conv_out_row(s0: u32, w: RowW, t0: Row6, t1: Row6, t2: Row6) {
-    apply_window(s0, w.a0, w.b0, t0, t0, false);
-    apply_window(s0, w.a1, w.b1, t1, t1, false);
-    apply_window(s0, w.a2, w.b2, t2, t2, false);
+// Output row r (accumulators 4r .., and 4r + 8 .. for `wide`'s pixels 4-7) += its 3
+// input rows t0..t2 against the tap rows' weights (r a constant at every call site:
+// written out, as a loop over r would index the accumulators at run time).
+fn conv_out_row(s0: u32, w: RowW, t0: ConvRow, t1: ConvRow, t2: ConvRow, wide: bool) {
+    apply_window(s0, w.a0, w.b0, t0.a, t0.b, wide);
+    apply_window(s0, w.a1, w.b1, t1.a, t1.b, wide);
+    apply_window(s0, w.a2, w.b2, t2.a, t2.b, wide);
 }
 
 // One input channel (plane at `o` of src_a when `a`, a constant at each call site, else
 // src_b): its ROWS + 2 rows into the accumulators, weights from vec4 wi.
-fn conv_chan(a: bool, g: ConvAt, o: u32, relu6: bool, wi: u32) {
+fn conv_chan(a: bool, g: ConvAt, o: u32, relu6: bool, wi: u32, wide: bool) {
     let w = row_w(wi);
-    let r0 = conv_row(a, g, o, relu6, 0);
-    let r1 = conv_row(a, g, o, relu6, 1);
-    let r2 = conv_row(a, g, o, relu6, 2);
-    conv_out_row(0u, w, r0, r1, r2);
+    let r0 = conv_row(a, g, o, relu6, 0, wide);
+    let r1 = conv_row(a, g, o, relu6, 1, wide);
+    let r2 = conv_row(a, g, o, relu6, 2, wide);
+    conv_out_row(0u, w, r0, r1, r2, wide);
     if (ROWS > 1u) {
-        let r3 = conv_row(a, g, o, relu6, 3);
-        conv_out_row(4u, w, r1, r2, r3);
-        if (ROWS > 2u) {
-            let r4 = conv_row(a, g, o, relu6, 4);
-            let r5 = conv_row(a, g, o, relu6, 5);
-            conv_out_row(8u, w, r2, r3, r4);
-            conv_out_row(12u, w, r3, r4, r5);
+        let r3 = conv_row(a, g, o, relu6, 3, wide);
+        conv_out_row(4u, w, r1, r2, r3, wide);
+        if (ROWS > 2u && !wide) {
+            let r4 = conv_row(a, g, o, relu6, 4, wide);
+            let r5 = conv_row(a, g, o, relu6, 5, wide);
+            conv_out_row(8u, w, r2, r3, r4, wide);
+            conv_out_row(12u, w, r3, r4, r5, wide);
         }
     }
 }
 
 // 3x3 stride-1 conv, padding = dilation d (circular or zero in W, zero in H), 2D
-// (tin = 1), output width a multiple of 4 d (the planner checks): 4 pixels of ROWS
-// rows x 4*HB channels. Tile (tx, ty) has its pixels at x0 = (tx / d) 4d + tx % d + d q
-// and its rows at oy = (ty / d) ROWS d + ty % d + d r, so d = 1 is 4 adjacent pixels of
-// ROWS adjacent rows; a row past the image is computed from clamped rows and not stored.
+// (tin = 1): ROWS rows x 4 pixels (conv_sg4; output width a multiple of 4 d) or 8
+// (conv_sg8, ROWS <= 2: a multiple of 8 d; each weight broadcast then feeds 8 pixels)
+// x 4*HB channels an invocation. Tile (tx, ty) has its pixels at x0 = (tx / d) px d +
+// tx % d + d q and its rows at oy = (ty / d) ROWS d + ty % d + d r, so d = 1 is px
+// adjacent pixels of ROWS adjacent rows; a row past the image is computed from clamped
+// rows and not stored.
 @compute @workgroup_size(WG)
 fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
             @builtin(subgroup_invocation_id) sid: u32) {
+    conv3x3(false, wid, lid, sid);
+}
+
+@compute @workgroup_size(WG)
+fn conv_sg8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+            @builtin(subgroup_invocation_id) sid: u32) {
+    conv3x3(true, wid, lid, sid);
+}
+
+// `wide` is a constant at both call sites.
+fn conv3x3(wide: bool, wid: vec3<u32>, lid: u32, sid: u32) {
     lane = sid & 7u;
+    let px = select(4u, 8u, wide);
     let w = p.wout;
     let d = p.dw;
     let npix = p.hout * w;
-    let tiles_x = w / 4u;
+    let tiles_x = w / px;
     let tiles = ((p.hout + ROWS * d - 1u) / (ROWS * d)) * d * tiles_x;
     // Invocations past the last tile compute it again and store nothing; none returns
     // early, as every lane of a subgroup takes part in the broadcasts.
@@ -136,26 +167,26 @@ fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
     let ty = t / tiles_x;
     let tx = t % tiles_x;
     let oy = i32((ty / d) * ROWS * d + ty % d);
-    let x0 = (tx / d) * 4u * d + tx % d;
+    let x0 = (tx / d) * px * d + tx % d;
     let circ = p.circular != 0u;
     let left = x0 >= d;
-    let right = x0 + 4u * d < w;
+    let right = x0 + px * d < w;
     var xl = select(0u, x0 - d, left);
-    var xr = select(w - 1u, x0 + 4u * d, right);
+    var xr = select(w - 1u, x0 + px * d, right);
     if (circ) {
         xl = select(x0 + w - d, x0 - d, left);
-        xr = select(x0 + 4u * d - w, x0 + 4u * d, right);
+        xr = select(x0 + px * d - w, x0 + px * d, right);
     }
-    clear_acc(4u * ROWS);
+    clear_acc(select(4u * ROWS, 16u, wide));
     let hw = npix;
     let ab = p.a_off + f * p.a_fs;
     let bb = p.b_off + f * p.b_fs;
     let g = ConvAt(oy, x0, xl, xr, left || circ, right || circ);
     for (var ci = 0u; ci < p.a_ch; ci++) {
-        conv_chan(true, g, ab + ci * hw, p.relu6_a != 0u, ci * 9u * HB);
+        conv_chan(true, g, ab + ci * hw, p.relu6_a != 0u, ci * 9u * HB, wide);
     }
     for (var ci = 0u; ci < p.b_ch; ci++) {
-        conv_chan(false, g, bb + ci * hw, p.relu6_b != 0u, (p.a_ch + ci) * 9u * HB);
+        conv_chan(false, g, bb + ci * hw, p.relu6_b != 0u, (p.a_ch + ci) * 9u * HB, wide);
     }
     if (t_raw >= tiles) {
         return;
@@ -163,16 +194,23 @@ fn conv_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
     let bias0 = (p.a_ch + p.b_ch) * 9u * HB;
     let b = array<vec4<f32>, 4>(wb[bias0], wb[bias0 + 1u], wb[bias0 + 2u], wb[bias0 + 3u]);
     let pix = u32(oy) * w + x0;
+    let pix4 = pix + 4u * d;
     if (u32(oy) < p.hout) {
         conv_out4(f, pix, d, npix, p.co0, b[0], b[1], b[2], b[3], acc0, acc1, acc2, acc3);
+        if (wide) {
+            conv_out4(f, pix4, d, npix, p.co0, b[0], b[1], b[2], b[3], acc8, acc9, acc10, acc11);
+        }
     }
     if (ROWS > 1u && u32(oy) + d < p.hout) {
         conv_out4(f, pix + d * w, d, npix, p.co0, b[0], b[1], b[2], b[3], acc4, acc5, acc6, acc7);
+        if (wide) {
+            conv_out4(f, pix4 + d * w, d, npix, p.co0, b[0], b[1], b[2], b[3], acc12, acc13, acc14, acc15);
+        }
     }
-    if (ROWS > 2u && u32(oy) + 2u * d < p.hout) {
+    if (!wide && ROWS > 2u && u32(oy) + 2u * d < p.hout) {
         conv_out4(f, pix + 2u * d * w, d, npix, p.co0, b[0], b[1], b[2], b[3], acc8, acc9, acc10, acc11);
     }
-    if (ROWS > 3u && u32(oy) + 3u * d < p.hout) {
+    if (!wide && ROWS > 3u && u32(oy) + 3u * d < p.hout) {
         conv_out4(f, pix + 3u * d * w, d, npix, p.co0, b[0], b[1], b[2], b[3], acc12, acc13, acc14, acc15);
     }
 }

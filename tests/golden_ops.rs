@@ -182,7 +182,7 @@ fn conv_case(name: &str) {
     // Both forms of the tiled kernel: one output pixel per invocation (GPUs) and four
     // (CPU adapters; these small images end in partial invocations).
     // And the adapter's own choice (lavapipe: subgroups, so 3x3 "same" convs on widths
-    // that are a multiple of 4 run conv_sg4). Then the GPU form (conv_gemm) at f32 and
+    // that are a multiple of 4 run conv_sg4, of 8 conv_sg8). Then the GPU form (conv_gemm) at f32 and
     // f16 on the Limits::default() context.
     for (tuning, precision) in [
         (Tuning::one_pixel(), Precision::F32),
@@ -247,6 +247,7 @@ fn conv_case(name: &str) {
                 && npix % 4 == 0;
             let blocks = cw.tiled.as_ref().map_or(0, |t| t.blocks);
             let entry = match tuning.conv_pixels {
+                4 if tuning.subgroups && row && y.shape[3] % (8 * d) == 0 => "conv_sg8",
                 4 if tuning.subgroups && row => "conv_sg4",
                 4 if tuning.subgroups && one && blocks > 1 => "conv1_sg8",
                 4 if tuning.subgroups && one => "conv1_sg4",

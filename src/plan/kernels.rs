@@ -129,7 +129,7 @@ macro_rules! forms {
 
 forms! {
     // Direct convs.
-    Conv, ConvTiled, ConvTiled4, ConvSg4, Conv1Sg4, Conv1Sg8,
+    Conv, ConvTiled, ConvTiled4, ConvSg4, ConvSg8, Conv1Sg4, Conv1Sg8,
     // Transposed convs.
     Convt, ConvtTiled4, ConvtSg4,
     // The GPU forms of both (implicit GEMM, one dispatch per op).
@@ -232,14 +232,15 @@ impl KernelForm {
     }
 
     /// Pixels per invocation: 4 for the 4-pixel and subgroup forms (conv_sg4: per output
-    /// row, `plan::ops::conv::conv_rows` rows), 8 for `lstm_wino2` (two 2x2 tiles), else 1.
+    /// row, `plan::ops::conv::conv_rows` rows), 8 for `lstm_wino2` (two 2x2 tiles), the
+    /// 8-pixel cells and `conv_sg8` (per output row), else 1.
     pub fn pixels(self) -> usize {
         use KernelForm::*;
         match self {
             ConvTiled4 | ConvSg4 | Conv1Sg4 | Conv1Sg8 | ConvtTiled4 | ConvtSg4 | LstmTiled4
             | LstmSgW1 | LstmSgW2 | LstmSgW4 | LstmSgW8 => 4,
             // Two 2x2 tiles side by side; 8 pixels of a row.
-            LstmWino2 | LstmSg8W1 | LstmSg8W2 | LstmSg8W4 | LstmSg8W8 => 8,
+            ConvSg8 | LstmWino2 | LstmSg8W1 | LstmSg8W2 | LstmSg8W4 | LstmSg8W8 => 8,
             _ => 1,
         }
     }
@@ -337,7 +338,7 @@ const GEMM: &[&str] = &["WM", "WN"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 37] = {
+const DESCS: [(KernelForm, KernelDesc); 38] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -345,6 +346,7 @@ const DESCS: [(KernelForm, KernelDesc); 37] = {
         (K::ConvTiled, row("conv_tiled.wgsl", "conv_tiled", CONV, 4, &CONV_WINDOW, &["NB"], P::ConvBlocks)),
         (K::ConvTiled4, row("conv_tiled.wgsl", "conv_tiled4", CONV, 4, &CONV_WINDOW, &["NB"], P::ConvBlocks)),
         (K::ConvSg4, row("conv_sg.wgsl", "conv_sg4", CONV, 4, &CONV_WINDOW, &["HB", "WG", "ROWS"], P::ConvBlocks)),
+        (K::ConvSg8, row("conv_sg.wgsl", "conv_sg8", CONV, 4, &CONV_WINDOW, &["HB", "WG", "ROWS"], P::ConvBlocks)),
         (K::Conv1Sg4, row("conv_sg.wgsl", "conv1_sg4", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
         (K::Conv1Sg8, row("conv_sg.wgsl", "conv1_sg8", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
         (K::Convt, row("convt.wgsl", "convt", CONVT, 3, &[("src", 0), ("dst", 1), ("wts", 2)], &[], P::Storage)),
@@ -485,7 +487,8 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
             let sg = conv4 && t.subgroups && unit;
             // 3x3 "same" convs, dilated too (the attention's spatial gate: d = 4):
             // padding = dilation d in both axes, widths a multiple of 4 d (conv_sg4's
-            // tiles are 4 pixels d apart).
+            // tiles are 4 pixels d apart; conv_sg8's, 8 where the width allows it:
+            // each weight broadcast then feeds 8 pixels, see plan::ops::conv::conv_rows).
             let d = geom.dil.0;
             if sg
                 && (w.kt, w.kh, w.kw) == (1, 3, 3)
@@ -494,7 +497,11 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
                 && geom.pad == (0, d, d)
                 && wout % (4 * d) == 0
             {
-                K::ConvSg4
+                if wout % (8 * d) == 0 {
+                    K::ConvSg8
+                } else {
+                    K::ConvSg4
+                }
             } else if sg
                 && (w.kt, w.kh, w.kw) == (1, 1, 1)
                 && geom.pad == (0, 0, 0)

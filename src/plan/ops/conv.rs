@@ -182,13 +182,20 @@ pub fn conv(
     }
 }
 
-/// Output rows per `conv_sg4` invocation for an output of `h` rows and dilation `d`
-/// (its rows are `d` apart): 4 (each loaded input row then feeds 3 output rows: 6 rows
-/// loaded per 4 instead of 3 per 1), fewer where `rows x d` would pass the image; 1 for
-/// the other forms.
+/// Output rows per `conv_sg4` / `conv_sg8` invocation for an output of `h` rows and
+/// dilation `d` (its rows are `d` apart): 4 for conv_sg4 (each loaded input row then
+/// feeds 3 output rows: 6 rows loaded per 4 instead of 3 per 1), 2 for conv_sg8 (its
+/// 16 accumulators are 2 rows x 8 pixels), fewer where `rows x d` would pass the
+/// image; 1 for the other forms.
+///
+/// conv_sg8 against conv_sg4 (`cargo bench --bench kernels -- conv sg4`, AVX-512
+/// EPYC, interleaved, 3 runs each): 32->16 x5 at 64x2048 155 / 176 / 170 -> 150 / 143
+/// / 147 ms, at 32x512 and 64->32 x5 at 32x512 the same within noise (60-72 ms both).
+/// conv_sg4 with 2 rows measured no better than with 4 at 64x2048 (145-161 ms).
 pub fn conv_rows(form: KernelForm, h: usize, d: usize) -> usize {
     match form {
         KernelForm::ConvSg4 => [4, 2, 1].into_iter().find(|&r| r * d <= h).unwrap_or(1),
+        KernelForm::ConvSg8 => [2, 1].into_iter().find(|&r| r * d <= h).unwrap_or(1),
         _ => 1,
     }
 }
@@ -213,7 +220,9 @@ fn blocks(
     let d = p.dw as usize;
     let rows = conv_rows(form, p.hout as usize, d);
     let inv = match form {
-        KernelForm::ConvSg4 => (p.hout as usize).div_ceil(rows * d) * d * (p.wout as usize / 4),
+        KernelForm::ConvSg4 | KernelForm::ConvSg8 => {
+            (p.hout as usize).div_ceil(rows * d) * d * (p.wout as usize / form.pixels())
+        }
         _ => npix.div_ceil(form.pixels()),
     };
     let (wg, mut constants) = if form.subgroup() {
@@ -222,7 +231,7 @@ fn blocks(
     } else {
         (64, vec![("NB", nb as u64)])
     };
-    if form == KernelForm::ConvSg4 {
+    if matches!(form, KernelForm::ConvSg4 | KernelForm::ConvSg8) {
         constants.push(("ROWS", rows as u64));
     }
     let groups = [inv.div_ceil(wg) as u32, 1, p.frames];
