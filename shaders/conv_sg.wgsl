@@ -1,6 +1,7 @@
 // Direct convolutions for CPU adapters with subgroups: 3x3 stride-1 2D convs with
-// padding = dilation (conv_sg4) and 1x1 stride-1 convs (conv1_sg4, conv1_sg8), 4
-// pixels per invocation, weights from conv_tiled.wgsl's 64 KiB uniform windows
+// padding = dilation (conv_sg4, conv_sg8: 4 or 8 pixels of a row), the down blocks'
+// strided conv (conv_down_sg4) and 1x1 stride-1 convs (conv1_sg4, conv1_sg8), 4
+// pixels per invocation unless named 8, weights from conv_tiled.wgsl's 64 KiB uniform windows
 // ([cin][tap][HB] x vec4 = 4 output channels, then HB bias vec4s). The row helpers and
 // why they look as they do: row_common.wgsl.
 
@@ -228,6 +229,91 @@ fn conv_out4(f: u32, pix: u32, s: u32, npix: u32, co0: u32, b0: vec4<f32>, b1: v
     conv_store(f, pix + s, npix, co0, z0[1], z1[1], z2[1], z3[1]);
     conv_store(f, pix + 2u * s, npix, co0, z0[2], z1[2], z2[2], z3[2]);
     conv_store(f, pix + 3u * s, npix, co0, z0[3], z1[3], z2[3], z3[3]);
+}
+
+// The down blocks' strided conv, kernel = stride = (2, 4), no padding, 2D (conv_down_sg4;
+// output width a multiple of 4, the planner checks): 4 pixels of an output row x 4*HB
+// channels an invocation. Each output pixel reads its own 2 x 4 patch, so a channel is
+// 2 rows of 16 consecutive values for the 4 pixels, and its 8 taps x HB weight vec4s
+// (at most 32) are spread over the lanes, 4 each, and broadcast back (conv_tiled4,
+// which these convs ran before, read each with an 8-lane gather of one address:
+// row_common.wgsl says why).
+@compute @workgroup_size(WG)
+fn conv_down_sg4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+                 @builtin(subgroup_invocation_id) sid: u32) {
+    lane = sid & 7u;
+    let wq = p.wout / 4u;
+    let npix = p.hout * p.wout;
+    let tiles = p.hout * wq;
+    // Invocations past the last tile compute it again and store nothing; none returns
+    // early, as every lane of a subgroup takes part in the broadcasts.
+    let t_raw = wid.x * WG + lid;
+    let t = min(t_raw, tiles - 1u);
+    let f = wid.z;
+    let oy = t / wq;
+    let x0 = (t % wq) * 4u;
+    clear_acc(4u);
+    let hw_in = p.hin * p.win;
+    let base = oy * 2u * p.win + x0 * 4u;
+    let ab = p.a_off + f * p.a_fs + base;
+    for (var ci = 0u; ci < p.a_ch; ci++) {
+        down_chan(true, ab + ci * hw_in, p.relu6_a != 0u, ci * 8u * HB);
+    }
+    let bb = p.b_off + f * p.b_fs + base;
+    for (var ci = 0u; ci < p.b_ch; ci++) {
+        down_chan(false, bb + ci * hw_in, p.relu6_b != 0u, (p.a_ch + ci) * 8u * HB);
+    }
+    if (t_raw >= tiles) {
+        return;
+    }
+    let bias0 = (p.a_ch + p.b_ch) * 8u * HB;
+    conv_out4(f, oy * p.wout + x0, 1u, npix, p.co0, wb[bias0], wb[bias0 + 1u], wb[bias0 + 2u],
+              wb[bias0 + 3u], acc0, acc1, acc2, acc3);
+}
+
+// One input channel of conv_down_sg4 (its patch rows from `o`, weights from vec4 wi:
+// [tap][HB], tap = ky * 4 + kx): lane l holds vec4s l, l + 8, l + 16, l + 24.
+fn down_chan(a: bool, o: u32, relu6: bool, wi: u32) {
+    let i = wi + lane;
+    let l = array<vec4<f32>, 4>(wb[min(i, 4095u)], wb[min(i + 8u, 4095u)],
+                                wb[min(i + 16u, 4095u)], wb[min(i + 24u, 4095u)]);
+    down_row(a, o, relu6, 0u, l);
+    down_row(a, o + p.win, relu6, 1u, l);
+}
+
+// Patch row ky of the 4 pixels: pixel q's taps kx are values 4q + kx (ky a constant at
+// both call sites, the taps written out, so every broadcast lane is a constant).
+fn down_row(a: bool, o: u32, relu6: bool, ky: u32, l: array<vec4<f32>, 4>) {
+    let m = transpose(mat4x4<f32>(load4(a, o, relu6), load4(a, o + 4u, relu6),
+                                  load4(a, o + 8u, relu6), load4(a, o + 12u, relu6)));
+    down_tap(ky * 4u, l, m[0]);
+    down_tap(ky * 4u + 1u, l, m[1]);
+    down_tap(ky * 4u + 2u, l, m[2]);
+    down_tap(ky * 4u + 3u, l, m[3]);
+}
+
+// One tap's HB weight vec4s against the 4 pixels' values v.
+fn down_tap(tap: u32, l: array<vec4<f32>, 4>, v: vec4<f32>) {
+    add_ch1(0u, bcast32(tap * HB, l), v);
+    if (HB > 1u) { add_ch1(1u, bcast32(tap * HB + 1u, l), v); }
+    if (HB > 2u) { add_ch1(2u, bcast32(tap * HB + 2u, l), v); }
+    if (HB > 3u) { add_ch1(3u, bcast32(tap * HB + 3u, l), v); }
+}
+
+// Vec4 k of the 32 a subgroup holds 4 a lane (lane k % 8, its vec4 k / 8; k a constant
+// once the loops above are unrolled, as subgroupBroadcast takes constant lanes).
+fn bcast32(k: u32, l: array<vec4<f32>, 4>) -> vec4<f32> {
+    let v = l[k / 8u];
+    switch k % 8u {
+        case 0u: { return subgroupBroadcast(v, 0u); }
+        case 1u: { return subgroupBroadcast(v, 1u); }
+        case 2u: { return subgroupBroadcast(v, 2u); }
+        case 3u: { return subgroupBroadcast(v, 3u); }
+        case 4u: { return subgroupBroadcast(v, 4u); }
+        case 5u: { return subgroupBroadcast(v, 5u); }
+        case 6u: { return subgroupBroadcast(v, 6u); }
+        default: { return subgroupBroadcast(v, 7u); }
+    }
 }
 
 // acc_s += outer(w, v): 4 output channels x the 4 pixels of v (s constant per call).

@@ -245,10 +245,15 @@ fn conv_case(name: &str) {
                 && geom.stride == (1, 1, 1)
                 && geom.pad == (0, 0, 0)
                 && npix % 4 == 0;
+            let down = !three_d
+                && (cw.kh, cw.kw) == (2, 4)
+                && geom.stride == (1, 2, 4)
+                && y.shape[3] % 4 == 0;
             let blocks = cw.tiled.as_ref().map_or(0, |t| t.blocks);
             let entry = match tuning.conv_pixels {
                 4 if tuning.subgroups && row && y.shape[3] % (8 * d) == 0 => "conv_sg8",
                 4 if tuning.subgroups && row => "conv_sg4",
+                4 if tuning.subgroups && down => "conv_down_sg4",
                 4 if tuning.subgroups && one && blocks > 1 => "conv1_sg8",
                 4 if tuning.subgroups && one => "conv1_sg4",
                 4 => "conv_tiled4",
@@ -306,6 +311,13 @@ fn conv2d_dilated_rows() {
 #[test]
 fn conv2d_strided_down() {
     conv_case("conv2d_down");
+}
+
+/// The subgroup form of the down blocks' strided conv (output widths a multiple of 4):
+/// a partial second channel block, a partial workgroup.
+#[test]
+fn conv2d_strided_down_rows() {
+    conv_case("conv2d_down_w12");
 }
 
 #[test]

@@ -129,7 +129,7 @@ macro_rules! forms {
 
 forms! {
     // Direct convs.
-    Conv, ConvTiled, ConvTiled4, ConvSg4, ConvSg8, Conv1Sg4, Conv1Sg8,
+    Conv, ConvTiled, ConvTiled4, ConvSg4, ConvSg8, ConvDownSg4, Conv1Sg4, Conv1Sg8,
     // Transposed convs.
     Convt, ConvtTiled4, ConvtSg4,
     // The GPU forms of both (implicit GEMM, one dispatch per op).
@@ -237,8 +237,8 @@ impl KernelForm {
     pub fn pixels(self) -> usize {
         use KernelForm::*;
         match self {
-            ConvTiled4 | ConvSg4 | Conv1Sg4 | Conv1Sg8 | ConvtTiled4 | ConvtSg4 | LstmTiled4
-            | LstmSgW1 | LstmSgW2 | LstmSgW4 | LstmSgW8 => 4,
+            ConvTiled4 | ConvSg4 | ConvDownSg4 | Conv1Sg4 | Conv1Sg8 | ConvtTiled4 | ConvtSg4
+            | LstmTiled4 | LstmSgW1 | LstmSgW2 | LstmSgW4 | LstmSgW8 => 4,
             // Two 2x2 tiles side by side; 8 pixels of a row.
             ConvSg8 | LstmWino2 | LstmSg8W1 | LstmSg8W2 | LstmSg8W4 | LstmSg8W8 => 8,
             _ => 1,
@@ -338,7 +338,7 @@ const GEMM: &[&str] = &["WM", "WN"];
 
 /// Every form's descriptor, in [`KernelForm`] order (a unit test checks the order).
 #[rustfmt::skip]
-const DESCS: [(KernelForm, KernelDesc); 38] = {
+const DESCS: [(KernelForm, KernelDesc); 39] = {
     use KernelForm as K;
     use Packing as P;
     [
@@ -347,6 +347,7 @@ const DESCS: [(KernelForm, KernelDesc); 38] = {
         (K::ConvTiled4, row("conv_tiled.wgsl", "conv_tiled4", CONV, 4, &CONV_WINDOW, &["NB"], P::ConvBlocks)),
         (K::ConvSg4, row("conv_sg.wgsl", "conv_sg4", CONV, 4, &CONV_WINDOW, &["HB", "WG", "ROWS"], P::ConvBlocks)),
         (K::ConvSg8, row("conv_sg.wgsl", "conv_sg8", CONV, 4, &CONV_WINDOW, &["HB", "WG", "ROWS"], P::ConvBlocks)),
+        (K::ConvDownSg4, row("conv_sg.wgsl", "conv_down_sg4", CONV, 4, &CONV_WINDOW, SG, P::ConvBlocks)),
         (K::Conv1Sg4, row("conv_sg.wgsl", "conv1_sg4", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
         (K::Conv1Sg8, row("conv_sg.wgsl", "conv1_sg8", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
         (K::Convt, row("convt.wgsl", "convt", CONVT, 3, &[("src", 0), ("dst", 1), ("wts", 2)], &[], P::Storage)),
@@ -502,6 +503,17 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
                 } else {
                     K::ConvSg4
                 }
+            } else if conv4
+                && t.subgroups
+                && (w.kt, w.kh, w.kw) == (1, 2, 4)
+                && geom.stride == (1, 2, 4)
+                && geom.input.0 == 1
+                && geom.pad == (0, 0, 0)
+                && geom.dil == (1, 1)
+                && wout % 4 == 0
+            {
+                // The down blocks' strided conv: 4 pixels of a row, their 2 x 4 patches.
+                K::ConvDownSg4
             } else if sg
                 && (w.kt, w.kh, w.kw) == (1, 1, 1)
                 && geom.pad == (0, 0, 0)

@@ -332,6 +332,11 @@ def make_ops():
     conv2d("conv2d_zero3x3_w12", 1, 7, 9, 4, 12, (3, 3), pad=(1, 1), bias=True,
            g=np.random.default_rng(20261219))
     conv2d("conv2d_down", 2, 3, 6, 4, 8, (2, 4), stride=(2, 4))
+    # The down blocks' strided conv on output widths a multiple of 4 (the subgroup form
+    # conv_down_sg4): 20 output channels = a block of 16 and a partial one, 3 x 12 output
+    # pixels a frame (a partial workgroup); its own generator.
+    conv2d("conv2d_down_w12", 2, 5, 20, 6, 48, (2, 4), stride=(2, 4), act="leaky_relu",
+           bias=True, g=np.random.default_rng(20261225))
     conv2d("conv2d_1x1_bias", 1, 1, 5, 3, 5, (1, 1), bias=True)
     # 1x1 on 16 pixels (the subgroup kernel, conv1_sg8): 20 output channels = one block
     # of 16 and a partial second; its own generator.

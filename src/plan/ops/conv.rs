@@ -2,8 +2,8 @@
 //! GPU forms, implicit GEMM, one dispatch per op, tile shape by [`GemmTile::for_cols`];
 //! `_rows` stages a halo patch for 3x3 stride-1 2D convs), `conv` (storage
 //! weights, no packing), `conv_tiled` / `conv_tiled4` (uniform weight windows, 1 or 4
-//! pixels per invocation), `conv_sg4` / `conv1_sg4` / `conv1_sg8` (subgroup row kernels
-//! on CPU adapters).
+//! pixels per invocation), `conv_sg4` / `conv_sg8` / `conv_down_sg4` / `conv1_sg4` /
+//! `conv1_sg8` (subgroup row kernels on CPU adapters).
 
 use super::{Act, Src};
 use crate::model::pack::{ConvW, TiledConv};
