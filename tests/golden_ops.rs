@@ -7,7 +7,8 @@
 mod common;
 
 use atppnet::model::params::{
-    pack_conv_tiled, pack_lstm, pack_lstm_wino, transpose_io, AttentionW, Branch3dW, ConvW, LstmW,
+    pack_conv_tiled, pack_lstm, pack_lstm_wino, split_reduce, transpose_io, AttentionW, Branch3dW,
+    ConvW, LstmW, SpatialSplit, SplitPart,
 };
 use atppnet::model::schema::attention_parts;
 use atppnet::plan::graph::{Graph, Precision, Slice, Tuning};
@@ -883,12 +884,28 @@ fn attention_case(name: &str) {
     let t = |n: &str| f.f32(n).unwrap();
     // The schema's parts of one attention block, by the golden's (unprefixed) names;
     // the reference's shapes must be the schema's.
-    let att = AttentionW::from_parts(attention_parts(0, c).map(|part| {
-        let local = |n: &str| n.strip_prefix("attention.0.").unwrap().to_string();
+    let parts = attention_parts(0, c);
+    let local = |n: &str| n.strip_prefix("attention.0.").unwrap().to_string();
+    let convs = parts.clone().map(|part| {
         let (w, b) = (t(&local(&part.weight)), t(&local(&part.bias_name())));
         assert_eq!(w.shape, part.shape, "{}", part.weight);
         pack.conv(&w, Some(&b), false)
-    }));
+    });
+    // The spatial gate's reduce split by its input halves, as the loader does.
+    let reduce = &parts[3];
+    let (rw, rb) = (t(&local(&reduce.weight)), t(&local(&reduce.bias_name())));
+    let [rl, rg, sum] = split_reduce(&rw.data, &rb.data, rw.shape[0], rw.shape[1] / 2);
+    let mut split = |(w, b, shape): SplitPart| {
+        let tensor = |data: Vec<f32>, shape: Vec<usize>| Tensor { shape, data };
+        let bias = b.map(|b| tensor(b, vec![shape[0]]));
+        pack.conv(&tensor(w, shape.to_vec()), bias.as_ref(), false)
+    };
+    let s_split = SpatialSplit {
+        l: split(rl),
+        g: split(rg),
+        sum: split(sum),
+    };
+    let att = AttentionW::from_parts(convs, s_split);
     // The engine's window is slot-major [M, B, C, h, w]; put the query in an extra slot.
     let mut win = vec![0f32; (m + 1) * b * chw];
     for bi in 0..b {

@@ -85,12 +85,31 @@ pub struct AttentionW {
     pub s_dil: ConvW,
     /// Spatial gate 1x1 `2C/8 -> 1`.
     pub s_final: ConvW,
+    /// `s_reduce` split by its input halves ([`SpatialSplit`]).
+    pub s_split: SpatialSplit,
+}
+
+/// The spatial gate's 1x1 reduce `R [j_l | j_g] + b` split by its input halves, so the
+/// planner computes `R_l j_l` once per window slot (a ring, as `j_l` is) and `R_g j_g +
+/// b` once per step instead of for every slot, then adds the two per slot:
+/// `plan::network::attention` says why. Derived from `s_reduce`'s tensors at load.
+#[derive(Clone, Debug)]
+pub struct SpatialSplit {
+    /// `R_l`: `C -> 2C/8`, no bias.
+    pub l: ConvW,
+    /// `R_g` with the reduce's bias: `C -> 2C/8`.
+    pub g: ConvW,
+    /// `[I | I]`: `2 (2C/8) -> 2C/8`, the sum of the two halves (exact: 1 * a + 1 * b).
+    pub sum: ConvW,
 }
 
 impl AttentionW {
     /// The block from its convs in the schema's order
     /// ([`super::schema::attention_parts`]).
-    pub fn from_parts([w_l, w_g, gate_c, s_reduce, s_dil, s_final]: [ConvW; 6]) -> Self {
+    pub fn from_parts(
+        [w_l, w_g, gate_c, s_reduce, s_dil, s_final]: [ConvW; 6],
+        s_split: SpatialSplit,
+    ) -> Self {
         Self {
             w_l,
             w_g,
@@ -98,8 +117,31 @@ impl AttentionW {
             s_reduce,
             s_dil,
             s_final,
+            s_split,
         }
     }
+}
+
+/// One conv of [`split_reduce`]: weights, bias, shape `[out, in, 1, 1]`.
+pub type SplitPart = (Vec<f32>, Option<Vec<f32>>, [usize; 4]);
+
+/// [`SpatialSplit`]'s three convs from the reduce's weights `w` `[r, 2c]` and bias `b`:
+/// `R_l` (`w`'s first `c` columns, no bias), `R_g` (the last `c`, with `b`) and `[I |
+/// I]` `[r, 2r]`.
+pub fn split_reduce(w: &[f32], b: &[f32], r: usize, c: usize) -> [SplitPart; 3] {
+    let half = |k: usize| -> Vec<f32> {
+        (0..r)
+            .flat_map(|o| w[o * 2 * c + k * c..][..c].to_vec())
+            .collect()
+    };
+    let sum: Vec<f32> = (0..r)
+        .flat_map(|o| (0..2 * r).map(move |i| f32::from(u8::from(i % r == o))))
+        .collect();
+    [
+        (half(0), None, [r, c, 1, 1]),
+        (half(1), Some(b.to_vec()), [r, c, 1, 1]),
+        (sum, None, [r, 2 * r, 1, 1]),
+    ]
 }
 
 /// All parameters, folded and packed.
@@ -230,6 +272,20 @@ impl Packer<'_> {
         Ok(lw)
     }
 
+    /// The spatial gate's reduce `[r, 2C, 1, 1]` (with bias) split by its input halves
+    /// ([`SpatialSplit`]).
+    fn spatial_split(&mut self, part: &Part) -> Result<SpatialSplit> {
+        let w = self.tensor(&part.weight, &part.shape)?;
+        let b = self.tensor(&part.bias_name(), &[part.shape[0]])?;
+        let [l, g, sum] = split_reduce(&w, &b, part.shape[0], part.shape[1] / 2);
+        let mut pack = |(w, b, shape): SplitPart| self.pack_conv(&w, b.as_deref(), &shape, false);
+        Ok(SpatialSplit {
+            l: pack(l),
+            g: pack(g),
+            sum: pack(sum),
+        })
+    }
+
     fn convs<const N: usize>(&mut self, parts: &[Part; N]) -> Result<[ConvW; N]> {
         let v = parts
             .iter()
@@ -289,7 +345,9 @@ impl Params {
             let (enc, dec) = p.cells(&schema.encoder[s], &schema.decoder[s])?;
             encoder.push(enc);
             decoder.push(dec);
-            attention.push(AttentionW::from_parts(p.convs(&schema.attention[s])?));
+            let parts = p.convs(&schema.attention[s])?;
+            let split = p.spatial_split(&schema.attention[s][3])?;
+            attention.push(AttentionW::from_parts(parts, split));
         }
         let (scale, shift) = p.bn(&schema.norm.weight, schema.norm.shape[0])?;
         let ns: Vec<f32> = scale.iter().chain(&shift).map(|v| *v as f32).collect();

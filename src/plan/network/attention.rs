@@ -6,19 +6,23 @@ use crate::plan::graph::{Graph, Slice, TensorId};
 use crate::plan::ops::{self, Act, AttDims, ConvGeom};
 
 /// Scratch tensors of one attention block: the two halves of
-/// `j = relu(concat(W_l l, W_g g))` (`jl` per window frame, `jg` per batch element: the
-/// query's half is the same for every slot), the two spatial-gate plane sets, and one
-/// tensor holding the channel means, Mc, Ms and the context, which the kernels address
-/// by offset.
+/// `j = relu(concat(W_l l, W_g g))` (`jl` for one window slot, `jg` per batch element:
+/// the query's half is the same for every slot), the spatial gate's reduce of `jl` per
+/// slot (`sl`), its two plane sets, and one tensor holding the channel means, Mc, Ms
+/// and the context, which the kernels address by offset.
 ///
-/// `jl` and its means are a ring beside the window: a decoder step changes one window
-/// slot (the query's), so step k >= 1 recomputes that slot's `W_l l` and means and keeps
-/// the other M - 1 ([`Fresh`]). Step 0 computes every slot, so each forward starts over.
+/// `sl` and the means of `jl` are a ring beside the window: a decoder step changes one
+/// window slot (the query's), so step k >= 1 recomputes that slot's `W_l l`, its means
+/// and `R_l relu(W_l l)` and keeps the other M - 1 ([`Fresh`]). Step 0 computes every
+/// slot, so each forward starts over.
 pub struct AttScratch {
-    /// `relu(W_l l)` per window frame, `[M*B, C, hw]`.
+    /// `relu(W_l l)` of the slot being computed, `[B, C, hw]`.
     pub jl: TensorId,
     /// `relu(W_g g)` per batch element, `[B, C, hw]`.
     pub jg: TensorId,
+    /// `R_l jl` per window frame (the spatial gate's reduce, `jl`'s half), `[M*B, 2C/8,
+    /// hw]`.
+    pub sl: TensorId,
     /// First spatial-gate plane set.
     pub s1: TensorId,
     /// Second spatial-gate plane set.
@@ -50,8 +54,9 @@ impl AttScratch {
         let ms_off = align(mc_off + mb * c);
         let ctx_off = align(ms_off + mb * hw);
         Self {
-            jl: g.tensor(mb * c * hw, format!("{name}.jl")),
+            jl: g.tensor(b * c * hw, format!("{name}.jl")),
             jg: g.tensor(b * c * hw, format!("{name}.jg")),
+            sl: g.tensor(mb * r * hw, format!("{name}.sl")),
             s1: g.tensor(mb * r * hw, format!("{name}.s1")),
             s2: g.tensor(mb * r * hw, format!("{name}.s2")),
             scratch: g.tensor(ctx_off + b * c * hw, format!("{name}.scratch")),
@@ -110,9 +115,11 @@ pub fn attention(
     );
 }
 
-/// The attention's `j = relu(concat(W_l l, W_g g))`: `relu(W_l l)` into `scr.jl` for the
-/// `fresh` window slots, `relu(W_g g)` into `scr.jg` for the query at `g_off`, and the
-/// plane means of both (the channel gate's input) beside them in `scr.scratch`.
+/// The attention's `j = relu(concat(W_l l, W_g g))`: for each `fresh` window slot,
+/// `relu(W_l l)` into `scr.jl`, its plane means (the channel gate's input) into
+/// `scr.scratch` and the spatial gate's `R_l jl` into the slot's frames of `scr.sl`;
+/// for the query at `g_off`, `relu(W_g g)` into `scr.jg`, its means, and `R_g jg + b`
+/// into `scr.s2` (free until the spatial gate's dilated conv writes it).
 #[allow(clippy::too_many_arguments)]
 fn project(
     g: &mut Graph,
@@ -126,38 +133,50 @@ fn project(
 ) {
     let d = scr.dims;
     let (c, hw, b) = (d.c, d.hw, d.batch);
-    let chw = c * hw;
+    let (chw, r) = (c * hw, 2 * c / 8);
+    let m = d.frames / b;
     // 1x1 convs on the tiled conv kernels (the dedicated att_proj kernel read its
     // weights from storage: 1.9 GFLOP/s on lavapipe, 1.5 s of a KITTI forward). A slot's
     // B frames are contiguous (frame s * B + b), so a slot is one conv over B frames.
-    let (first, frames) = match fresh {
-        Fresh::All => (0, d.frames),
-        Fresh::Slot(s) => (s * b, b),
+    let slots = match fresh {
+        Fresh::All => 0..m,
+        Fresh::Slot(s) => s..s + 1,
     };
-    let slots = window.off as usize + first * chw;
-    ops::conv(
-        g,
-        src(at(window.t, slots, chw), c),
-        None,
-        at(scr.jl, first * chw, chw),
-        &att.w_l,
-        ConvGeom::same2d(frames, h, w, 0, false),
-        Act::Relu,
-    );
-    ops::plane_mean(
-        g,
-        at(scr.jl, first * chw, hw),
-        at(scr.scratch, scr.ml_off + first * c, 0),
-        frames * c,
-        hw,
-    );
+    let one = ConvGeom::same2d(b, h, w, 0, false);
+    for s in slots {
+        ops::conv(
+            g,
+            src(at(window.t, window.off as usize + s * b * chw, chw), c),
+            None,
+            whole(scr.jl, chw),
+            &att.w_l,
+            one,
+            Act::Relu,
+        );
+        ops::plane_mean(
+            g,
+            whole(scr.jl, hw),
+            at(scr.scratch, scr.ml_off + s * b * c, 0),
+            b * c,
+            hw,
+        );
+        ops::conv(
+            g,
+            src(whole(scr.jl, chw), c),
+            None,
+            at(scr.sl, s * b * r * hw, r * hw),
+            &att.s_split.l,
+            one,
+            Act::None,
+        );
+    }
     ops::conv(
         g,
         src(at(window.t, g_off, chw), c),
         None,
         whole(scr.jg, chw),
         &att.w_g,
-        ConvGeom::same2d(b, h, w, 0, false),
+        one,
         Act::Relu,
     );
     ops::plane_mean(
@@ -166,6 +185,15 @@ fn project(
         at(scr.scratch, scr.mg_off, 0),
         b * c,
         hw,
+    );
+    ops::conv(
+        g,
+        src(whole(scr.jg, chw), c),
+        None,
+        whole(scr.s2, r * hw),
+        &att.s_split.g,
+        one,
+        Act::None,
     );
 }
 
@@ -189,15 +217,19 @@ fn spatial_gate(g: &mut Graph, att: &AttentionW, scr: &AttScratch, h: usize, w: 
     let (c, hw, mb) = (d.c, d.hw, d.frames);
     let (r, b, m) = (2 * c / 8, d.batch, mb / d.batch);
     let one = |t: TensorId, ch: usize| src(whole(t, ch * hw), ch);
-    // The 1x1 reduce of concat(jl, jg) per batch element b: the M frames s * B + b of
-    // jl with jg's frame b (frame stride 0) as the second source.
+    // The 1x1 reduce of concat(jl, jg), R_l jl + (R_g jg + b), per batch element b: the
+    // M frames s * B + b of sl with the query's half (in s2, see project) at frame b,
+    // frame stride 0, summed by [I | I]. Per step this reads 2 (2C/8) channels a slot
+    // where the reduce itself read 2C, and the reduce runs on one slot and one query
+    // (KITTI level 0: C = 32, so 64 -> 16 channels a slot; bench --kernels, level 0's
+    // conv1_sg4: see ARCHITECTURE.md).
     for k in 0..b {
         ops::conv(
             g,
-            src(at(scr.jl, k * c * hw, b * c * hw), c),
-            Some(src(at(scr.jg, k * c * hw, 0), c)),
+            src(at(scr.sl, k * r * hw, b * r * hw), r),
+            Some(src(at(scr.s2, k * r * hw, 0), r)),
             at(scr.s1, k * r * hw, b * r * hw),
-            &att.s_reduce,
+            &att.s_split.sum,
             ConvGeom::same2d(m, h, w, 0, false),
             Act::None,
         );
