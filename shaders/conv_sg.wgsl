@@ -15,6 +15,12 @@ override WG: u32 = 64u;
 //! include math.wgsl
 //! include row_common.wgsl
 
+// conv_down_sg4's sources read as vec4s (the planner checks every offset, frame stride
+// and row a multiple of 4): a storage load on lavapipe is a loop over the lanes
+// whatever its width, so one vec4 costs about what one float does.
+@group(0) @binding(16) var<storage, read_write> src_a4: array<vec4<f32>>;
+@group(0) @binding(17) var<storage, read_write> src_b4: array<vec4<f32>>;
+
 // The block's window, and the next block's (conv1_sg8; conv1_body names it, so both
 // 1x1 entries' layouts have it).
 @group(0) @binding(3) var<uniform> wb: array<vec4<f32>, 4096>;
@@ -232,7 +238,7 @@ fn conv_out4(f: u32, pix: u32, s: u32, npix: u32, co0: u32, b0: vec4<f32>, b1: v
 }
 
 // The down blocks' strided conv, kernel = stride = (2, 4), no padding, 2D (conv_down_sg4;
-// output width a multiple of 4, the planner checks): 4 pixels of an output row x 4*HB
+// output width a multiple of 4, sources aligned to vec4s, the planner checks): 4 pixels of an output row x 4*HB
 // channels an invocation. Each output pixel reads its own 2 x 4 patch, so a channel is
 // 2 rows of 16 consecutive values for the 4 pixels, and its 8 taps x HB weight vec4s
 // (at most 32) are spread over the lanes, 4 each, and broadcast back (conv_tiled4,
@@ -284,12 +290,26 @@ fn down_chan(a: bool, o: u32, relu6: bool, wi: u32) {
 // Patch row ky of the 4 pixels: pixel q's taps kx are values 4q + kx (ky a constant at
 // both call sites, the taps written out, so every broadcast lane is a constant).
 fn down_row(a: bool, o: u32, relu6: bool, ky: u32, l: array<vec4<f32>, 4>) {
-    let m = transpose(mat4x4<f32>(load4(a, o, relu6), load4(a, o + 4u, relu6),
-                                  load4(a, o + 8u, relu6), load4(a, o + 12u, relu6)));
+    let m = transpose(mat4x4<f32>(load_v4(a, o, relu6), load_v4(a, o + 4u, relu6),
+                                  load_v4(a, o + 8u, relu6), load_v4(a, o + 12u, relu6)));
     down_tap(ky * 4u, l, m[0]);
     down_tap(ky * 4u + 1u, l, m[1]);
     down_tap(ky * 4u + 2u, l, m[2]);
     down_tap(ky * 4u + 3u, l, m[3]);
+}
+
+// Values o .. o + 3 (o a multiple of 4) of src_a4 (`a`) or src_b4, optionally ReLU6.
+fn load_v4(a: bool, o: u32, relu6: bool) -> vec4<f32> {
+    var v: vec4<f32>;
+    if (a) {
+        v = src_a4[o / 4u];
+    } else {
+        v = src_b4[o / 4u];
+    }
+    if (relu6) {
+        v = clamp(v, vec4<f32>(0.0), vec4<f32>(6.0));
+    }
+    return v;
 }
 
 // One tap's HB weight vec4s against the 4 pixels' values v.

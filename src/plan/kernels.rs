@@ -185,6 +185,8 @@ const fn cat<const A: usize, const B: usize, const N: usize>(
 const CONV_STORAGE: [(&str, u32); 4] = cat(CONV_IO, [("wts", 3)]);
 const CONV_WINDOW: [(&str, u32); 4] = cat(CONV_IO, [("wb", 3)]);
 const CONV_PAIR: [(&str, u32); 5] = cat(CONV_IO, [("wb", 3), ("wb1", 5)]);
+// conv_down_sg4 reads its sources as vec4s (the same tensors).
+const CONV_DOWN: [(&str, u32); 4] = [("src_a4", 16), ("src_b4", 17), ("dst", 2), ("wb", 3)];
 const LSTM_STORAGE: [(&str, u32); 7] = cat(LSTM_IO, [("wts", 6)]);
 // The GPU form: the eight storage buffers of wgpu::Limits::default() (pre-gates at 8).
 const LSTM_GEMM: [(&str, u32); 8] = cat(LSTM_STORAGE, [("pre", 8)]);
@@ -347,7 +349,7 @@ const DESCS: [(KernelForm, KernelDesc); 39] = {
         (K::ConvTiled4, row("conv_tiled.wgsl", "conv_tiled4", CONV, 4, &CONV_WINDOW, &["NB"], P::ConvBlocks)),
         (K::ConvSg4, row("conv_sg.wgsl", "conv_sg4", CONV, 4, &CONV_WINDOW, &["HB", "WG", "ROWS"], P::ConvBlocks)),
         (K::ConvSg8, row("conv_sg.wgsl", "conv_sg8", CONV, 4, &CONV_WINDOW, &["HB", "WG", "ROWS"], P::ConvBlocks)),
-        (K::ConvDownSg4, row("conv_sg.wgsl", "conv_down_sg4", CONV, 4, &CONV_WINDOW, SG, P::ConvBlocks)),
+        (K::ConvDownSg4, row("conv_sg.wgsl", "conv_down_sg4", CONV, 4, &CONV_DOWN, SG, P::ConvBlocks)),
         (K::Conv1Sg4, row("conv_sg.wgsl", "conv1_sg4", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
         (K::Conv1Sg8, row("conv_sg.wgsl", "conv1_sg8", CONV, 4, &CONV_PAIR, SG, P::ConvBlocks)),
         (K::Convt, row("convt.wgsl", "convt", CONVT, 3, &[("src", 0), ("dst", 1), ("wts", 2)], &[], P::Storage)),
@@ -393,6 +395,9 @@ pub enum Op<'a> {
         w: &'a ConvW,
         /// Its geometry.
         geom: &'a ConvGeom,
+        /// Whether the sources' offsets, frame strides and rows are multiples of 4 (the
+        /// vec4 reads of `conv_down_sg4`).
+        aligned: bool,
     },
     /// A transposed conv.
     ConvTranspose {
@@ -476,10 +481,10 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
         // The GPU forms take every conv shape (tile shape per op: plan::ops::conv::GemmTile):
         // 3x3 stride-1 2D convs stage a halo patch (each input value loaded once for its
         // 9 taps), the others im2col rows.
-        Op::Conv { w, geom } if t.gemm && halo_patch(w, geom) => K::ConvGemmRows,
+        Op::Conv { w, geom, .. } if t.gemm && halo_patch(w, geom) => K::ConvGemmRows,
         Op::Conv { .. } if t.gemm => K::ConvGemm,
         Op::ConvTranspose { .. } if t.gemm => K::ConvtGemm,
-        Op::Conv { w, geom } => {
+        Op::Conv { w, geom, aligned } => {
             let Some(tiled) = w.tiled else {
                 return K::Conv;
             };
@@ -511,6 +516,7 @@ pub fn choose(op: &Op<'_>, t: &Tuning) -> KernelForm {
                 && geom.pad == (0, 0, 0)
                 && geom.dil == (1, 1)
                 && wout % 4 == 0
+                && aligned
             {
                 // The down blocks' strided conv: 4 pixels of a row, their 2 x 4 patches.
                 K::ConvDownSg4
@@ -728,6 +734,43 @@ mod tests {
                 layers: 2
             }
         );
+    }
+
+    /// The down blocks' strided conv takes `conv_down_sg4` (vec4 reads) only where the
+    /// sources are aligned to vec4s and the output width is a multiple of 4.
+    #[test]
+    fn strided_down_conv_needs_aligned_sources() {
+        let mut t = Tuning::for_device_type(wgpu::DeviceType::Cpu);
+        t.subgroups = true;
+        let w = ConvW {
+            off: 0,
+            bias: None,
+            cout: 32,
+            cin: 16,
+            kt: 1,
+            kh: 2,
+            kw: 4,
+            tiled: Some(crate::model::pack::TiledConv {
+                off: 0,
+                nb: 4,
+                blocks: 2,
+                stride: 4096,
+            }),
+        };
+        let form = |wout: usize, aligned: bool| {
+            let geom = ConvGeom::down(1, (1, 8, wout * 4));
+            choose(
+                &Op::Conv {
+                    w: &w,
+                    geom: &geom,
+                    aligned,
+                },
+                &t,
+            )
+        };
+        assert_eq!(form(8, true), KernelForm::ConvDownSg4);
+        assert_eq!(form(8, false), KernelForm::ConvTiled4);
+        assert_eq!(form(6, true), KernelForm::ConvTiled4);
     }
 
     #[test]

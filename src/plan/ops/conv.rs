@@ -147,7 +147,16 @@ pub fn conv(
         ("src_b", Res::T(b.s.t)),
         ("dst", Res::T(dst.t)),
     ];
-    let form = choose(&Op::Conv { w, geom: &geom }, &g.tuning);
+    let offsets = [p.a_off, p.a_fs, p.b_off, p.b_fs, p.win];
+    let aligned = offsets.iter().all(|o| o % 4 == 0);
+    let form = choose(
+        &Op::Conv {
+            w,
+            geom: &geom,
+            aligned,
+        },
+        &g.tuning,
+    );
     if matches!(form, KernelForm::ConvGemm | KernelForm::ConvGemmRows) {
         let bind = [io[0], io[1], io[2], ("wts", Res::Weights)];
         let flops = 2 * (w.cout * macs) as u64;
@@ -241,6 +250,11 @@ fn blocks(
         q.co0 = (k * nb * 4) as u32;
         let n = (p.cout as usize - k * nb * 4).min(per * 4 * nb);
         let mut bind = vec![io[0], io[1], io[2], ("wb", win(k))];
+        if form == KernelForm::ConvDownSg4 {
+            // The same sources, read as vec4s.
+            bind[0].0 = "src_a4";
+            bind[1].0 = "src_b4";
+        }
         if pair {
             bind.push(("wb1", win(k + 1)));
         }
