@@ -160,11 +160,25 @@ fn lstm(ctx: &Context, c: usize, cin: usize, h: usize, w: usize, reps: usize, ki
 }
 
 fn conv(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize, kind: Kind) {
-    let (t1, flops) = conv_reps(ctx, (cin, cout, frames, h, w), kind, 1);
-    let (t6, _) = conv_reps(ctx, (cin, cout, frames, h, w), kind, 6);
+    let shape = (cin, cout, frames, h, w);
+    by_difference("conv3x3", kind, shape, |reps| {
+        conv_reps(ctx, shape, kind, reps)
+    });
+}
+
+/// Prints the time of one op as the difference between a plan with it 6 times and one
+/// with it once, over 5 (`reps(n)`: median seconds of the plan with `n`, FLOPs of one).
+fn by_difference(
+    name: &str,
+    kind: Kind,
+    (cin, cout, frames, h, w): (usize, usize, usize, usize, usize),
+    reps: impl Fn(usize) -> (f64, f64),
+) {
+    let (t1, flops) = reps(1);
+    let (t6, _) = reps(6);
     let t = (t6 - t1) / 5.0;
     println!(
-        "conv3x3 {:<6} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
+        "{name} {:<6} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
         kind.name(),
         t * 1e3,
         flops / t / 1e9
@@ -232,15 +246,10 @@ fn conv_reps(
 /// with the op 6 times and one with it once, over 5: the upload of the input and the
 /// readback of the 8x larger output would otherwise be most of the time measured.
 fn convt(ctx: &Context, cin: usize, cout: usize, frames: usize, h: usize, w: usize, kind: Kind) {
-    let (t1, flops) = convt_reps(ctx, (cin, cout, frames, h, w), kind, 1);
-    let (t6, _) = convt_reps(ctx, (cin, cout, frames, h, w), kind, 6);
-    let t = (t6 - t1) / 5.0;
-    println!(
-        "convt2x4 {:<6} {cin:>3}->{cout:<3} x{frames} {h}x{w}: {:8.2} ms  {:6.2} GFLOP/s",
-        kind.name(),
-        t * 1e3,
-        flops / t / 1e9
-    );
+    let shape = (cin, cout, frames, h, w);
+    by_difference("convt2x4", kind, shape, |reps| {
+        convt_reps(ctx, shape, kind, reps)
+    });
 }
 
 /// The plan of [`convt`] with the op `reps` times: (median seconds, FLOPs of one op).
@@ -369,9 +378,6 @@ fn main() {
             // The decoder's largest: up block 1's convs at 32x512, block 0's at 64x2048.
             conv(&ctx, 64, 32, 5, h0, w0, kind);
             conv(&ctx, 32, 16, 5, h0 * 2, w0 * 4, kind);
-            conv(&ctx, 32, 16, 5, h0, w0, kind);
-            conv(&ctx, 32, 16, 5, h0 * 2, w0, kind);
-            conv(&ctx, 32, 16, 5, h0, w0 * 4, kind);
         }
     }
 }

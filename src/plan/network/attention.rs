@@ -1,7 +1,7 @@
 //! The attention block of one level (spec: "Attention"): scratch layout and dispatches.
 
 use super::{at, src, whole};
-use crate::model::params::AttentionW;
+use crate::model::params::{AttentionW, ConvW};
 use crate::plan::graph::{Graph, Slice, TensorId};
 use crate::plan::ops::{self, Act, AttDims, ConvGeom};
 
@@ -144,55 +144,53 @@ fn project(
     };
     let one = ConvGeom::same2d(b, h, w, 0, false);
     for s in slots {
-        ops::conv(
+        let l = at(window.t, window.off as usize + s * b * chw, chw);
+        let means = (scr.scratch, scr.ml_off + s * b * c);
+        let reduced = at(scr.sl, s * b * r * hw, r * hw);
+        half(
             g,
-            src(at(window.t, window.off as usize + s * b * chw, chw), c),
-            None,
-            whole(scr.jl, chw),
-            &att.w_l,
-            one,
-            Act::Relu,
-        );
-        ops::plane_mean(
-            g,
-            whole(scr.jl, hw),
-            at(scr.scratch, scr.ml_off + s * b * c, 0),
-            b * c,
-            hw,
-        );
-        ops::conv(
-            g,
-            src(whole(scr.jl, chw), c),
-            None,
-            at(scr.sl, s * b * r * hw, r * hw),
-            &att.s_split.l,
-            one,
-            Act::None,
+            (l, c, one),
+            scr.jl,
+            (&att.w_l, &att.s_split.l),
+            means,
+            reduced,
         );
     }
+    let q = at(window.t, g_off, chw);
+    let reduced = whole(scr.s2, r * hw);
+    let means = (scr.scratch, scr.mg_off);
+    half(
+        g,
+        (q, c, one),
+        scr.jg,
+        (&att.w_g, &att.s_split.g),
+        means,
+        reduced,
+    );
+}
+
+/// One half of `j` for the `geom.frames` frames of `x` (`ch` channels): `relu(W x)`
+/// into `j` (`jl` or `jg`), its plane means at `means` (a tensor and offset) and the
+/// spatial gate's reduce of it, `R j` (`R_l`, or `R_g` with the reduce's bias), into
+/// `reduced`.
+fn half(
+    g: &mut Graph,
+    (x, ch, geom): (Slice, usize, ConvGeom),
+    j: TensorId,
+    (w, r): (&ConvW, &ConvW),
+    (scratch, means): (TensorId, usize),
+    reduced: Slice,
+) {
+    let hw = geom.input.1 * geom.input.2;
+    ops::conv(g, src(x, ch), None, whole(j, ch * hw), w, geom, Act::Relu);
+    ops::plane_mean(g, whole(j, hw), at(scratch, means, 0), geom.frames * ch, hw);
     ops::conv(
         g,
-        src(at(window.t, g_off, chw), c),
+        src(whole(j, ch * hw), ch),
         None,
-        whole(scr.jg, chw),
-        &att.w_g,
-        one,
-        Act::Relu,
-    );
-    ops::plane_mean(
-        g,
-        whole(scr.jg, hw),
-        at(scr.scratch, scr.mg_off, 0),
-        b * c,
-        hw,
-    );
-    ops::conv(
-        g,
-        src(whole(scr.jg, chw), c),
-        None,
-        whole(scr.s2, r * hw),
-        &att.s_split.g,
-        one,
+        reduced,
+        r,
+        geom,
         Act::None,
     );
 }
