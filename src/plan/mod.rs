@@ -8,6 +8,7 @@
 //! `mask_logits`.
 
 mod build;
+pub mod choose;
 pub mod graph;
 pub mod kernels;
 pub mod network;
