@@ -3,8 +3,8 @@
 //! uniform struct and its binding, every other binding by name, the override constants,
 //! the weight packing it reads) and chosen by one function, [`choose`], from the op and
 //! the adapter's [`Tuning`](super::tuning::Tuning). The op builders (`plan::ops::*`)
-//! fill a form's uniform struct and name its bindings; [`KernelForm::dispatch`] turns names into binding
-//! numbers. `tests/uniform_layout.rs` reflects every descriptor against its WGSL with
+//! fill a form's uniform struct and name its bindings; [`KernelForm::dispatch`] turns
+//! names into binding numbers. `tests/uniform_layout.rs` reflects every descriptor against its WGSL with
 //! naga (binding names and numbers, overrides, the uniform struct's size and field
 //! offsets against the Rust type), so a mismatch fails there rather than in a golden.
 //!
