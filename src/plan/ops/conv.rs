@@ -5,7 +5,7 @@
 //! pixels per invocation), `conv_sg4` / `conv_sg8` / `conv_down_sg4` / `conv1_sg4` /
 //! `conv1_sg8` (subgroup row kernels on CPU adapters).
 
-use super::{Act, Src};
+use super::{vec4_aligned, vec4_name, Act, Src};
 use crate::model::pack::{ConvW, TiledConv};
 use crate::plan::graph::{Graph, Res, Slice};
 use crate::plan::kernels::{choose, uniform_struct, workgroup_for, KernelForm, Op};
@@ -147,8 +147,7 @@ pub fn conv(
         ("src_b", Res::T(b.s.t)),
         ("dst", Res::T(dst.t)),
     ];
-    let offsets = [p.a_off, p.a_fs, p.b_off, p.b_fs, p.win];
-    let aligned = offsets.iter().all(|o| o % 4 == 0);
+    let aligned = vec4_aligned(&[p.a_off, p.a_fs, p.b_off, p.b_fs, p.win]);
     let form = choose(
         &Op::Conv {
             w,
@@ -252,8 +251,9 @@ fn blocks(
         let mut bind = vec![io[0], io[1], io[2], ("wb", win(k))];
         if form == KernelForm::ConvDownSg4 {
             // The same sources, read as vec4s.
-            bind[0].0 = "src_a4";
-            bind[1].0 = "src_b4";
+            for b in &mut bind[..2] {
+                b.0 = vec4_name(b.0);
+            }
         }
         if pair {
             bind.push(("wb1", win(k + 1)));

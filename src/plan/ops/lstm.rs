@@ -5,6 +5,7 @@
 //! dispatch), `lstm_gemm` (the GPU form: one implicit GEMM per step for every hidden
 //! channel, weights from storage in either packing).
 
+use super::{vec4_aligned, vec4_name};
 use crate::model::pack::{lstm_block_stride, LstmW};
 use crate::plan::graph::{Graph, OpDesc, Res, Slice, TensorId, TexInfo};
 use crate::plan::kernels::{choose, lstm_texture, uniform_struct, workgroup_for, KernelForm, Op};
@@ -162,8 +163,7 @@ fn sg_input(
     let tex = Res::Tex(g.texture(texture));
     let (inputs, mut cell): (Vec<_>, Vec<_>) =
         io.into_iter().partition(|(n, _)| n.starts_with("src_"));
-    let offsets = [p.a_off, p.a_fs, p.b_off, p.b_fs, p.h_off, p.h_fs];
-    let aligned = (p.h * p.w) % 4 == 0 && offsets.iter().all(|o| o % 4 == 0);
+    let aligned = vec4_aligned(&[p.h * p.w, p.a_off, p.a_fs, p.b_off, p.b_fs, p.h_off, p.h_fs]);
     let form = choose(&Op::LstmPack { aligned }, &g.tuning);
     let layers = texture.height / p.h.max(1);
     let (mut pack, groups) = if form == KernelForm::LstmPack4 {
@@ -177,15 +177,6 @@ fn sg_input(
     g.push(form.dispatch(p, &pack, groups, Vec::new(), 0));
     cell.push(("xt", tex));
     cell
-}
-
-/// `lstm_pack4`'s name for a source's vec4 view.
-fn vec4_name(n: &'static str) -> &'static str {
-    match n {
-        "src_a" => "src_a4",
-        "src_b" => "src_b4",
-        _ => "src_h4",
-    }
 }
 
 /// The GPU form's workgroup, `(WM, WN)` invocations: WN hidden channels (4, 8 or 16:

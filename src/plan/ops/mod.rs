@@ -45,3 +45,21 @@ pub struct Src {
 fn split_groups(n: usize, z: usize) -> [u32; 3] {
     [n.min(65535) as u32, n.div_ceil(65535) as u32, z as u32]
 }
+
+/// Whether sources at these offsets and frame strides (and plane or row sizes) can be
+/// read as vec4s: every one a multiple of 4 (`lstm_pack4`, `conv_down_sg4`).
+fn vec4_aligned(offsets: &[u32]) -> bool {
+    offsets.iter().all(|o| o % 4 == 0)
+}
+
+/// The binding name of a source's vec4 view (`src_a` -> `src_a4`, `src_b`, `src_h`): the
+/// same tensor, declared `array<vec4<f32>>` at bindings 16-18 by the kernels that read
+/// it so (`lstm_pack.wgsl`, `conv_sg.wgsl`).
+fn vec4_name(n: &'static str) -> &'static str {
+    match n {
+        "src_a" => "src_a4",
+        "src_b" => "src_b4",
+        "src_h" => "src_h4",
+        other => other,
+    }
+}
