@@ -8,7 +8,7 @@ mod common;
 
 use atppnet::model::params::{
     pack_conv_tiled, pack_lstm, pack_lstm_wino, split_reduce, transpose_io, AttentionW, Branch3dW,
-    ConvW, LstmW, SpatialSplit, SplitPart,
+    ConvW, LstmW, SpatialSplit, SplitPart, ATTENTION_CONVS, SPATIAL_REDUCE,
 };
 use atppnet::model::schema::attention_parts;
 use atppnet::plan::graph::{Graph, Precision, Slice, Tuning};
@@ -886,14 +886,16 @@ fn attention_case(name: &str) {
     // the reference's shapes must be the schema's.
     let parts = attention_parts(0, c);
     let local = |n: &str| n.strip_prefix("attention.0.").unwrap().to_string();
-    let convs = parts.clone().map(|part| {
+    let convs = ATTENTION_CONVS.map(|i| {
+        let part = &parts[i];
         let (w, b) = (t(&local(&part.weight)), t(&local(&part.bias_name())));
         assert_eq!(w.shape, part.shape, "{}", part.weight);
         pack.conv(&w, Some(&b), false)
     });
     // The spatial gate's reduce split by its input halves, as the loader does.
-    let reduce = &parts[3];
+    let reduce = &parts[SPATIAL_REDUCE];
     let (rw, rb) = (t(&local(&reduce.weight)), t(&local(&reduce.bias_name())));
+    assert_eq!(rw.shape, reduce.shape, "{}", reduce.weight);
     let [rl, rg, sum] = split_reduce(&rw.data, &rb.data, rw.shape[0], rw.shape[1] / 2);
     let mut split = |(w, b, shape): SplitPart| {
         let tensor = |data: Vec<f32>, shape: Vec<usize>| Tensor { shape, data };

@@ -79,20 +79,19 @@ pub struct AttentionW {
     pub w_g: ConvW,
     /// Channel gate Conv1d `2C -> C`.
     pub gate_c: ConvW,
-    /// Spatial gate 1x1 `2C -> 2C/8`.
-    pub s_reduce: ConvW,
     /// Spatial gate 3x3 dilation 4 `2C/8 -> 2C/8`.
     pub s_dil: ConvW,
     /// Spatial gate 1x1 `2C/8 -> 1`.
     pub s_final: ConvW,
-    /// `s_reduce` split by its input halves ([`SpatialSplit`]).
+    /// Spatial gate 1x1 `2C -> 2C/8`, split by its input halves ([`SpatialSplit`]: the
+    /// planner runs only the halves, so the reduce itself is not packed).
     pub s_split: SpatialSplit,
 }
 
 /// The spatial gate's 1x1 reduce `R [j_l | j_g] + b` split by its input halves, so the
 /// planner computes `R_l j_l` once per window slot (a ring, as `j_l` is) and `R_g j_g +
 /// b` once per step instead of for every slot, then adds the two per slot:
-/// `plan::network::attention` says why. Derived from `s_reduce`'s tensors at load.
+/// `plan::network::attention` says why. Derived from the reduce's tensors at load.
 #[derive(Clone, Debug)]
 pub struct SpatialSplit {
     /// `R_l`: `C -> 2C/8`, no bias.
@@ -105,22 +104,29 @@ pub struct SpatialSplit {
 
 impl AttentionW {
     /// The block from its convs in the schema's order
-    /// ([`super::schema::attention_parts`]).
+    /// ([`super::schema::attention_parts`]), the spatial gate's reduce (part
+    /// [`SPATIAL_REDUCE`]) as its split.
     pub fn from_parts(
-        [w_l, w_g, gate_c, s_reduce, s_dil, s_final]: [ConvW; 6],
+        [w_l, w_g, gate_c, s_dil, s_final]: [ConvW; 5],
         s_split: SpatialSplit,
     ) -> Self {
         Self {
             w_l,
             w_g,
             gate_c,
-            s_reduce,
             s_dil,
             s_final,
             s_split,
         }
     }
 }
+
+/// The index of the spatial gate's reduce among [`super::schema::attention_parts`]; the
+/// other five are [`AttentionW::from_parts`]'s convs, in order ([`ATTENTION_CONVS`]).
+pub const SPATIAL_REDUCE: usize = 3;
+
+/// The attention parts packed as convs as they are (all but [`SPATIAL_REDUCE`]).
+pub const ATTENTION_CONVS: [usize; 5] = [0, 1, 2, 4, 5];
 
 /// One conv of [`split_reduce`]: weights, bias, shape `[out, in, 1, 1]`.
 pub type SplitPart = (Vec<f32>, Option<Vec<f32>>, [usize; 4]);
@@ -345,9 +351,10 @@ impl Params {
             let (enc, dec) = p.cells(&schema.encoder[s], &schema.decoder[s])?;
             encoder.push(enc);
             decoder.push(dec);
-            let parts = p.convs(&schema.attention[s])?;
-            let split = p.spatial_split(&schema.attention[s][3])?;
-            attention.push(AttentionW::from_parts(parts, split));
+            let parts = &schema.attention[s];
+            let convs = p.convs(&ATTENTION_CONVS.map(|i| parts[i].clone()))?;
+            let split = p.spatial_split(&parts[SPATIAL_REDUCE])?;
+            attention.push(AttentionW::from_parts(convs, split));
         }
         let (scale, shift) = p.bn(&schema.norm.weight, schema.norm.shape[0])?;
         let ns: Vec<f32> = scale.iter().chain(&shift).map(|v| *v as f32).collect();
