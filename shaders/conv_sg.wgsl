@@ -102,11 +102,27 @@ fn conv_row(a: bool, g: ConvAt, o: u32, relu6: bool, k: i32, wide: bool) -> Conv
         return ConvRow(r, r);
     }
     // Pixels 0-3 and their right neighbour pixel 4 (inside: the width is a multiple of
-    // 8 d), then pixels 3-7 and the row's right neighbour (xr).
+    // 8 d), then pixels 3-7 and the row's right neighbour (xr): 3 and 4 from `lo`, the
+    // other four loaded, 10 loads for the 10 values.
     let x4 = g.x0 + 4u * d;
     let lo = row6(a, row, g.x0, d, g.xl, x4, relu6, m, mrow);
-    let hi = row6(a, row, x4, d, x4 - d, g.xr, relu6, vec4<f32>(mrow), mr);
-    return ConvRow(lo, hi);
+    let t = row_tail(a, row, x4 + d, d, g.xr, relu6) * vec4<f32>(mrow, mrow, mrow, mr);
+    return ConvRow(lo, Row6(vec4<f32>(lo.e4, lo.e5, t.x, t.y), t.z, t.w));
+}
+
+// Values x, x + d, x + 2d and xr of the row at `o` of src_a (`a`) or src_b,
+// optionally clamped to [0, 6] (conv_sg8's pixels 5-7 and right neighbour).
+fn row_tail(a: bool, o: u32, x: u32, d: u32, xr: u32, relu6: bool) -> vec4<f32> {
+    var v: vec4<f32>;
+    if (a) {
+        v = vec4<f32>(src_a[o + x], src_a[o + x + d], src_a[o + x + 2u * d], src_a[o + xr]);
+    } else {
+        v = vec4<f32>(src_b[o + x], src_b[o + x + d], src_b[o + x + 2u * d], src_b[o + xr]);
+    }
+    if (relu6) {
+        v = clamp(v, vec4<f32>(0.0), vec4<f32>(6.0));
+    }
+    return v;
 }
 
 // Output row r (accumulators 4r .., and 4r + 8 .. for `wide`'s pixels 4-7) += its 3
