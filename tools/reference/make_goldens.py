@@ -465,27 +465,24 @@ def make_ops():
              {"stride": "1,1", "padding": "1,1", "dilation": "1,1", "circular": "true",
               "act": "leaky_relu", "relu6_b": "true"})
     names.append("conv2d_two_src")
+    # Transposed convs (kernel = stride = (2, 4)) with bias, each its own generator.
+    def convt2d(name, seed, N, Cin, Cout, H, W):
+        g = np.random.default_rng(seed)
+        x = _rand(g, (N, Cin, H, W), -2, 2)
+        w = _rand(g, (Cin, Cout, 2, 4)) * math.sqrt(3.0 / Cin)
+        b = _rand(g, (Cout,), -0.5, 0.5)
+        y = F.conv_transpose2d(x, w, b, stride=(2, 4))
+        _save_op(name, {"x": x, "weight": w, "bias": b, "y": y},
+                 {"stride": "2,4", "padding": "0,0"})
+        names.append(name)
+
     # convt_gemm's column tiles: 12 channels x 8 taps = 96 columns (64 + 32), K = 20
-    # (16 + a partial 4), with bias. Its own generator.
-    g = np.random.default_rng(20261223)
-    x = _rand(g, (2, 20, 3, 5), -2, 2)
-    w = _rand(g, (20, 12, 2, 4)) * math.sqrt(3.0 / 20)
-    b = _rand(g, (12,), -0.5, 0.5)
-    y = F.conv_transpose2d(x, w, b, stride=(2, 4))
-    _save_op("convt2d_wide", {"x": x, "weight": w, "bias": b, "y": y},
-             {"stride": "2,4", "padding": "0,0"})
-    names.append("convt2d_wide")
+    # (16 + a partial 4).
+    convt2d("convt2d_wide", 20261223, 2, 20, 12, 3, 5)
     # Three output-channel blocks of the windowed forms (37 = 16 + 16 + 5, the last
     # vec4 partial), 7 input channels, 2x9 input pixels (18 pairs: a partial last
-    # 4-pair invocation), two frames, bias. Its own generator.
-    g = np.random.default_rng(20261224)
-    x = _rand(g, (2, 7, 2, 9), -2, 2)
-    w = _rand(g, (7, 37, 2, 4)) * math.sqrt(3.0 / 7)
-    b = _rand(g, (37,), -0.5, 0.5)
-    y = F.conv_transpose2d(x, w, b, stride=(2, 4))
-    _save_op("convt2d_blocks", {"x": x, "weight": w, "bias": b, "y": y},
-             {"stride": "2,4", "padding": "0,0"})
-    names.append("convt2d_blocks")
+    # 4-pair invocation), two frames.
+    convt2d("convt2d_blocks", 20261224, 2, 7, 37, 2, 9)
 
     # 3-D branch memory reinterpretation with the two 1x1x1 convs
     B, M, C, D, h, w_ = 2, 5, 6, 4, 2, 3
