@@ -1,8 +1,9 @@
 // Direct convolutions for CPU adapters with subgroups: 3x3 stride-1 2D convs with
 // padding = dilation (conv_sg4, conv_sg8: 4 or 8 pixels of a row), the down blocks'
-// strided conv (conv_down_sg4) and 1x1 stride-1 convs (conv1_sg4, conv1_sg8), 4
-// pixels per invocation unless named 8, weights from conv_tiled.wgsl's 64 KiB uniform windows
-// ([cin][tap][HB] x vec4 = 4 output channels, then HB bias vec4s). The row helpers and
+// strided conv (conv_down_sg4) and 1x1 stride-1 convs (conv1_sg4, conv1_sg8: one or
+// two blocks of channels), 4 pixels per invocation but for conv_sg8, weights from
+// conv_tiled.wgsl's 64 KiB uniform windows ([cin][tap][HB] x vec4 = 4 output
+// channels, then HB bias vec4s). The row helpers and
 // why they look as they do: row_common.wgsl.
 
 //! include precision.wgsl
@@ -253,9 +254,9 @@ fn conv_out4(f: u32, pix: u32, s: u32, npix: u32, co0: u32, b0: vec4<f32>, b1: v
     conv_store(f, pix + 3u * s, npix, co0, z0[3], z1[3], z2[3], z3[3]);
 }
 
-// The down blocks' strided conv, kernel = stride = (2, 4), no padding, 2D (conv_down_sg4;
-// output width a multiple of 4, sources aligned to vec4s, the planner checks): 4 pixels of an output row x 4*HB
-// channels an invocation. Each output pixel reads its own 2 x 4 patch, so a channel is
+// The down blocks' strided conv, kernel = stride = (2, 4), no padding, 2D
+// (conv_down_sg4; output width a multiple of 4, sources aligned to vec4s, the planner
+// checks): 4 pixels of an output row x 4*HB channels an invocation. Each output pixel reads its own 2 x 4 patch, so a channel is
 // 2 rows of 16 consecutive values for the 4 pixels, and its 8 taps x HB weight vec4s
 // (at most 32) are spread over the lanes, 4 each, and broadcast back (conv_tiled4,
 // which these convs ran before, read each with an 8-lane gather of one address:

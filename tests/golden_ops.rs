@@ -183,8 +183,8 @@ fn conv_case(name: &str) {
     // Both forms of the tiled kernel: one output pixel per invocation (GPUs) and four
     // (CPU adapters; these small images end in partial invocations).
     // And the adapter's own choice (lavapipe: subgroups, so 3x3 "same" convs on widths
-    // that are a multiple of 4 run conv_sg4, of 8 conv_sg8). Then the GPU form (conv_gemm) at f32 and
-    // f16 on the Limits::default() context.
+    // that are a multiple of 4 run conv_sg4, of 8 conv_sg8). Then the GPU form
+    // (conv_gemm) at f32 and f16 on the Limits::default() context.
     for (tuning, precision) in [
         (Tuning::one_pixel(), Precision::F32),
         (
